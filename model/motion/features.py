@@ -1,0 +1,116 @@
+"""The motion representation the UMSD model sees (paper 3, "Pose Representation").
+
+Content / denoised variable, per frame (D_MOTION = 4J + 4 = 88):
+  - local joint rotations as unit quaternions (J x 4), the Hips' with its heading (yaw)
+    removed, signs continuous along time;
+  - a root track (4): ground-plane velocity in the heading frame (vx, vz, cm/frame),
+    yaw rate (rad/frame) and Hips height (cm). Integrating it from a start pose
+    rebuilds the world trajectory exactly, so a walk still travels.
+Style input, per frame: root-relative joint positions (J x 3), heading removed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .fk import forward_kinematics
+from .quat import quat_conj, quat_continuous, quat_mul, quat_rotate
+from .skeleton import NUM_JOINTS, OFFSETS, PARENTS, Motion, heading_angle, yaw_quat
+
+D_ROT = 4 * NUM_JOINTS
+D_ROOT = 4
+D_MOTION = D_ROT + D_ROOT
+D_STYLE = 3 * NUM_JOINTS
+
+
+@dataclass
+class MotionFeatures:
+    rot: np.ndarray  # (T, J, 4) local quats, Hips heading-free
+    root: np.ndarray  # (T, 4) vx, vz, yaw rate, height
+    init_yaw: float  # heading of frame 0 (rad)
+    init_xz: np.ndarray  # (2,) ground position of frame 0
+    fps: float
+
+    def vector(self) -> np.ndarray:
+        """(T, D_MOTION) float32 for the network."""
+        T = self.rot.shape[0]
+        return np.concatenate([self.rot.reshape(T, -1), self.root], -1).astype(np.float32)
+
+
+def _wrap(a: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(a + np.pi, 2 * np.pi) - np.pi
+
+
+def encode(m: Motion) -> MotionFeatures:
+    rot = torch.from_numpy(m.rot).double()
+    pos = torch.from_numpy(m.root_pos).double()
+    yaw = heading_angle(rot[:, 0])  # (T,)
+    yq = yaw_quat(yaw)  # (T, 4)
+    hips = quat_mul(quat_conj(yq), rot[:, 0])
+    rot = rot.clone()
+    rot[:, 0] = hips
+    rot = quat_continuous(rot, dim=0)
+    T = rot.shape[0]
+    vel = torch.zeros(T, 3, dtype=torch.float64)
+    yaw_rate = torch.zeros(T, dtype=torch.float64)
+    if T > 1:
+        d = pos[1:] - pos[:-1]
+        d[:, 1] = 0.0
+        vel[:-1] = quat_rotate(quat_conj(yq[:-1]), d)
+        vel[-1] = vel[-2]
+        yaw_rate[:-1] = _wrap(yaw[1:] - yaw[:-1])
+        yaw_rate[-1] = yaw_rate[-2]
+    root = torch.stack((vel[:, 0], vel[:, 2], yaw_rate, pos[:, 1]), -1)
+    return MotionFeatures(rot.numpy(), root.numpy(), float(yaw[0]), pos[0, [0, 2]].numpy().copy(), m.fps)
+
+
+def integrate_root(root: torch.Tensor, init_yaw: float = 0.0, init_xz=(0.0, 0.0)) -> tuple[torch.Tensor, torch.Tensor]:
+    """Root track (..., T, 4) -> world yaw (..., T) and Hips position (..., T, 3)."""
+    vx, vz, rate, h = root.unbind(-1)
+    yaw = init_yaw + torch.cumsum(rate, -1) - rate  # yaw[t] = init + sum_{s<t} rate[s]
+    yq = yaw_quat(yaw)
+    v = torch.stack((vx, torch.zeros_like(vx), vz), -1)
+    step = quat_rotate(yq, v)  # (..., T, 3) world displacement from t to t+1
+    xz0 = torch.tensor([init_xz[0], 0.0, init_xz[1]], dtype=root.dtype)
+    pos = xz0 + torch.cumsum(step, -2) - step
+    pos = torch.cat((pos[..., :1], h[..., None], pos[..., 2:]), -1)
+    return yaw, pos
+
+
+def decode_tensor(rot: torch.Tensor, root: torch.Tensor, init_yaw: float = 0.0, init_xz=(0.0, 0.0)):
+    """(..., T, J, 4), (..., T, 4) -> world rotations with Hips heading restored, Hips positions."""
+    yaw, pos = integrate_root(root, init_yaw, init_xz)
+    hips = quat_mul(yaw_quat(yaw), rot[..., 0, :])
+    rot = torch.cat((hips[..., None, :], rot[..., 1:, :]), -2)
+    return rot, pos
+
+
+def decode(f: MotionFeatures, name: str = "") -> Motion:
+    rot, pos = decode_tensor(torch.from_numpy(f.rot).double(), torch.from_numpy(f.root).double(),
+                             f.init_yaw, tuple(f.init_xz))
+    return Motion(rot.numpy(), pos.numpy(), f.fps, name)
+
+
+def from_vector(x: np.ndarray | torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(..., T, D_MOTION) -> normalised quats (..., T, J, 4), root (..., T, 4)."""
+    x = torch.as_tensor(x)
+    rot = x[..., :D_ROT].reshape(*x.shape[:-1], NUM_JOINTS, 4)
+    rot = rot / rot.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    return rot, x[..., D_ROT:]
+
+
+def local_positions(rot: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
+    """Root-relative joint positions: heading-free rotations (..., J, 4), Hips height (...) -> (..., J, 3).
+
+    The Hips sit at (0, height, 0) facing +Z; this is the style input and what the position
+    losses compare (paper eq. 12), computed by differentiable FK.
+    """
+    root = torch.stack((torch.zeros_like(height), height, torch.zeros_like(height)), -1)
+    return forward_kinematics(rot, torch.from_numpy(OFFSETS).to(rot.dtype), PARENTS, root)[0]
+
+
+def style_positions(f: MotionFeatures) -> np.ndarray:
+    """(T, J, 3) float32 root-relative joint positions of a clip."""
+    return local_positions(torch.from_numpy(f.rot), torch.from_numpy(f.root[:, 3])).float().numpy()

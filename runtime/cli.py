@@ -1,0 +1,36 @@
+"""`umsd` console script: one subcommand per module, imported lazily so `umsd data` does
+not pay for importing the server stack.
+
+Each command module defines `add_arguments(parser)` and `run(args) -> int`.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help); modules are added by the issues that build them
+COMMANDS: dict[str, tuple[str, str]] = {
+    "data": ("model.motion.datacheck", "load the dataset, print counts, hours and skipped files"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    top = argparse.ArgumentParser(prog="umsd", description="UMSD Live: real-time motion style transfer")
+    sub = top.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, helptext) in COMMANDS.items():
+        sub.add_parser(name, help=helptext, add_help=False)
+    if not argv or argv[0] not in COMMANDS:
+        top.parse_args(argv or ["--help"])
+        return 2
+    name = argv[0]
+    mod = importlib.import_module(COMMANDS[name][0])
+    p = argparse.ArgumentParser(prog=f"umsd {name}", description=COMMANDS[name][1])
+    mod.add_arguments(p)
+    args = p.parse_args(argv[1:])
+    return int(mod.run(args) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
