@@ -3,8 +3,8 @@
 Content / denoised variable, per frame (D_MOTION = 4J + 4 = 88):
   - local joint rotations as unit quaternions (J x 4), the Hips' with its heading (yaw)
     removed, signs continuous along time;
-  - a root track (4): ground-plane velocity in the heading frame (vx, vz, cm/frame),
-    yaw rate (rad/frame) and Hips height (cm). Integrating it from a start pose
+  - a root track (4): ground-plane velocity in the previous frame's heading frame (vx, vz,
+    cm/frame, backward difference), yaw rate (rad/frame, backward) and Hips height (cm). Integrating it from a start pose
     rebuilds the world trajectory exactly, so a walk still travels.
 Style input, per frame: root-relative joint positions (J x 3), heading removed.
 """
@@ -56,12 +56,14 @@ def encode(m: Motion) -> MotionFeatures:
     vel = torch.zeros(T, 3, dtype=torch.float64)
     yaw_rate = torch.zeros(T, dtype=torch.float64)
     if T > 1:
+        # backward differences: frame t's root features depend on frames <= t only, so a live
+        # stream can encode a frame the moment it arrives (no one-frame delay)
         d = pos[1:] - pos[:-1]
         d[:, 1] = 0.0
-        vel[:-1] = quat_rotate(quat_conj(yq[:-1]), d)
-        vel[-1] = vel[-2]
-        yaw_rate[:-1] = _wrap(yaw[1:] - yaw[:-1])
-        yaw_rate[-1] = yaw_rate[-2]
+        vel[1:] = quat_rotate(quat_conj(yq[:-1]), d)
+        vel[0] = vel[1]
+        yaw_rate[1:] = _wrap(yaw[1:] - yaw[:-1])
+        yaw_rate[0] = yaw_rate[1]
     root = torch.stack((vel[:, 0], vel[:, 2], yaw_rate, pos[:, 1]), -1)
     return MotionFeatures(rot.numpy(), root.numpy(), float(yaw[0]), pos[0, [0, 2]].numpy().copy(), m.fps)
 
@@ -69,12 +71,15 @@ def encode(m: Motion) -> MotionFeatures:
 def integrate_root(root: torch.Tensor, init_yaw: float = 0.0, init_xz=(0.0, 0.0)) -> tuple[torch.Tensor, torch.Tensor]:
     """Root track (..., T, 4) -> world yaw (..., T) and Hips position (..., T, 3)."""
     vx, vz, rate, h = root.unbind(-1)
-    yaw = init_yaw + torch.cumsum(rate, -1) - rate  # yaw[t] = init + sum_{s<t} rate[s]
-    yq = yaw_quat(yaw)
+    # frame 0's rate/velocity are copies (padding) and ignored: yaw[t] = init + sum_{1<=s<=t} rate[s]
+    rate = torch.cat((torch.zeros_like(rate[..., :1]), rate[..., 1:]), -1)
+    yaw = init_yaw + torch.cumsum(rate, -1)
+    yaw_prev = torch.cat((yaw[..., :1], yaw[..., :-1]), -1)
     v = torch.stack((vx, torch.zeros_like(vx), vz), -1)
-    step = quat_rotate(yq, v)  # (..., T, 3) world displacement from t to t+1
+    step = quat_rotate(yaw_quat(yaw_prev), v)  # (..., T, 3) world displacement from t-1 to t
+    step = torch.cat((torch.zeros_like(step[..., :1, :]), step[..., 1:, :]), -2)
     xz0 = torch.tensor([init_xz[0], 0.0, init_xz[1]], dtype=root.dtype)
-    pos = xz0 + torch.cumsum(step, -2) - step
+    pos = xz0 + torch.cumsum(step, -2)
     pos = torch.cat((pos[..., :1], h[..., None], pos[..., 2:]), -1)
     return yaw, pos
 
