@@ -12,6 +12,8 @@ import sys
 # name -> (module, one-line help); modules are added by the issues that build them
 COMMANDS: dict[str, tuple[str, str]] = {
     "data": ("model.motion.datacheck", "load the dataset, print counts, hours and skipped files"),
+    "live": ("runtime.live", "restyle live pose streams; publish to ZeroMQ, VMC/OSC and the browser viewer"),
+    "train": ("model.net.train", "train the UMSD network (AdamW, checkpoints, --resume, curve PNG)"),
 }
 
 

@@ -184,10 +184,12 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
         if i >= n:
             raise BvhError(path, n, f"expected '{key}' after MOTION, file ends")
         s = lines[i].strip()
-        if not s.startswith(key):
+        # whitespace-insensitive ("Frame\tTime:" from tab-separated exporters)
+        want, toks = key.split(), s.split()
+        if toks[:len(want)] != want:
             raise BvhError(path, i + 1, f"expected '{key}', got {s[:40]!r}")
         i += 1
-        return s[len(key):].strip(), i
+        return " ".join(toks[len(want):]), i
 
     val, ln = header("Frames:")
     try:
@@ -253,16 +255,22 @@ def channels_to_local(skel: BvhSkeleton, data: np.ndarray) -> tuple[np.ndarray, 
     rot[..., 0] = 1.0
     pos = np.broadcast_to(skel.offsets, (T, J, 3)).copy()
     col = 0
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}  # order -> joints, angle columns
     for j, chans in enumerate(skel.channels):
-        block = data[:, col:col + len(chans)]
-        col += len(chans)
         for ci, c in enumerate(chans):
             if c in _POS:
-                pos[:, j, _POS.index(c)] = block[:, ci]
+                pos[:, j, _POS.index(c)] = data[:, col + ci]
         order = skel.rot_order(j)
         if order:
-            ang = np.stack([block[:, ci] for ci, c in enumerate(chans) if c in _ROT], -1)
-            rot[:, j] = euler_to_quat(torch.from_numpy(ang), order).numpy()
+            js, cols = by_order.setdefault(order, ([], []))
+            js.append(j)
+            cols.append([col + ci for ci, c in enumerate(chans) if c in _ROT])
+        col += len(chans)
+    # one euler_to_quat call per Euler order (not per joint): the per-call overhead of small
+    # torch ops dominated the cold load of the dataset
+    for order, (js, cols) in by_order.items():
+        ang = data[:, np.array(cols)]  # (T, Jo, 3)
+        rot[:, js] = euler_to_quat(torch.from_numpy(ang), order).numpy()
     rot = quat_continuous(torch.from_numpy(rot), dim=0).numpy()
     return rot, pos
 

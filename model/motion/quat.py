@@ -125,17 +125,20 @@ def quat_to_euler(q: torch.Tensor, order: str) -> torch.Tensor:
 
     R = R_i(a) R_j(b) R_k(c) with (i, j, k) a permutation of the axes; s = +1 for even
     permutations. Then sin b = s R[i,k], tan a = -s R[j,k] / R[k,k], tan c = -s R[i,j] / R[i,i].
-    At gimbal lock (|sin b| ~ 1) c is set to 0 and a absorbs the whole twist.
+    b comes from atan2(sin b, cos b) with cos b = hypot(R[i,i], R[i,j]): asin loses half the
+    digits near +-90 degrees. a and c stay accurate to about eps / cos b, so only a true
+    gimbal lock (cos b < 1e-8, where the error of setting c = 0 is about 2 cos b rad) falls
+    back to c = 0 with a absorbing the whole twist: both errors stay below ~1e-6 degrees.
     """
     i, j, k = (_AXIS[c] for c in order)
     s = 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
     m = quat_to_matrix(q)
-    sb = (s * m[..., i, k]).clamp(-1.0, 1.0)
-    b = torch.asin(sb)
+    cb = torch.hypot(m[..., i, i], m[..., i, j])
+    b = torch.atan2(s * m[..., i, k], cb)
     a = torch.atan2(-s * m[..., j, k], m[..., k, k])
     c = torch.atan2(-s * m[..., i, j], m[..., i, i])
     # gimbal lock: R[j,k], R[k,k], R[i,j], R[i,i] all vanish; use the remaining block instead
-    lock = sb.abs() > 1.0 - 1e-9
+    lock = cb < 1e-8
     if bool(lock.any()):
         a_lock = torch.atan2(s * m[..., k, j], m[..., j, j])
         a = torch.where(lock, a_lock, a)
@@ -147,7 +150,20 @@ def quat_continuous(q: torch.Tensor, dim: int = 0) -> torch.Tensor:
     """Flip signs so consecutive quaternions along `dim` lie in the same hemisphere.
 
     q and -q are the same rotation; a network sees a jump unless the sign is continuous.
+    Vectorised: the sign of frame t is the running product of the signs of the raw dot
+    products q[s].q[s-1], s <= t (`quat_continuous_ref` is the per-frame loop twin).
     """
+    q = q.movedim(dim, 0)
+    if q.shape[0] < 2:
+        return q.clone().movedim(0, dim)
+    d = (q[1:] * q[:-1]).sum(-1, keepdim=True)  # (T-1, ..., 1) raw neighbour dots
+    step = torch.where(d < 0, -1.0, 1.0).to(q.dtype)
+    sign = torch.cat((torch.ones_like(step[:1]), torch.cumprod(step, 0)), 0)
+    return (q * sign).movedim(0, dim)
+
+
+def quat_continuous_ref(q: torch.Tensor, dim: int = 0) -> torch.Tensor:
+    """Reference twin of `quat_continuous`: the plain per-frame loop."""
     q = q.movedim(dim, 0).clone()
     for t in range(1, q.shape[0]):
         flip = (q[t] * q[t - 1]).sum(-1, keepdim=True) < 0

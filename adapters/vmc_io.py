@@ -1,0 +1,236 @@
+"""VMC/OSC drivers: the UDP sender to a Marionette, the receiver for mocap apps, OSC control.
+
+The receivers use python-osc's asyncio UDP server with a dispatcher that has strict timing
+off (python-osc would otherwise sleep on bundles with future timetags) and that counts what
+it cannot parse instead of swallowing it. asyncio reads whole datagrams (python-osc's
+socketserver variants truncate at 8192 bytes); we drop anything over `max_datagram`.
+
+Canonical <-> VRM/Unity conversion is model/retarget/vrm.py (the VRM T-pose rest with
+identity local rotations, Unity's left-handed coordinates); this file only moves bytes.
+"""
+from __future__ import annotations
+
+import asyncio
+import socket
+from typing import Awaitable, Callable
+
+import numpy as np
+from pythonosc import osc_packet
+from pythonosc.dispatcher import Dispatcher
+from pythonosc.osc_server import AsyncIOOSCUDPServer
+
+from runtime.frames import PoseFrames
+
+from .base import Counters, OutFrame, QueueSource, Sink, now
+from .control import ControlCommand, ControlError, command_from_osc
+from .vmc_codec import VmcAssembler, encode_vmc_frame
+from .zmq_io import LOOPBACK
+
+MAX_OSC_DATAGRAM = 16 * 1024
+
+
+def check_bind_host(host: str, bind_all: bool, what: str) -> str:
+    if host not in LOOPBACK and not bind_all:
+        raise ValueError(f"{what} on {host} binds beyond loopback; pass --bind-all to allow it")
+    return host
+
+
+def _vrm():
+    """model.retarget.vrm (issue 6), imported when first needed so the rest runs without it."""
+    try:
+        from model.retarget import vrm
+    except ImportError as e:
+        raise RuntimeError("VMC needs model/retarget/vrm.py (canonical <-> VRM T-pose retargeting), "
+                           f"which is not installed: {e}") from None
+    return vrm
+
+
+class PacketDispatcher(Dispatcher):
+    """A python-osc Dispatcher that hands every parsed message to `on_message(address, args)`,
+    calls `on_packet_end()` after each datagram, and counts oversized/unparsable datagrams."""
+
+    def __init__(self, on_message: Callable[[str, list], None], on_packet_end: Callable[[], None] | None = None,
+                 counters: Counters | None = None, max_datagram: int = MAX_OSC_DATAGRAM) -> None:
+        super().__init__(strict_timing=False)
+        self.on_message, self.on_packet_end = on_message, on_packet_end
+        self.counters = counters or Counters()
+        self.max_datagram = max_datagram
+
+    def call_handlers_for_packet(self, data: bytes, client_address) -> list:
+        self.counters.received += 1
+        if len(data) > self.max_datagram:
+            self.counters.drop("oversize")
+            return []
+        try:
+            msgs = [tm.message for tm in osc_packet.OscPacket(data).messages]
+        except Exception:  # ParseError, but also struct/index/unicode errors on garbage
+            self.counters.drop("malformed")
+            return []
+        for m in msgs:
+            try:
+                self.on_message(m.address, list(m.params))
+            except Exception:  # a handler bug must not kill the receiver; count it
+                self.counters.drop("handler_error")
+        if self.on_packet_end is not None:
+            self.on_packet_end()
+        return []
+
+
+async def _serve_udp(host: str, port: int, dispatcher: Dispatcher):
+    server = AsyncIOOSCUDPServer((host, port), dispatcher, asyncio.get_running_loop())
+    transport, _ = await server.create_serve_endpoint()
+    return transport
+
+
+class VmcReceiverSource(QueueSource):
+    """Pose frames from a VMC Performer (mocap app / tracker) sending Unity bone names."""
+
+    kind = "vmc"
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 39539, bind_all: bool = False) -> None:
+        super().__init__()
+        self.host, self.port = check_bind_host(host, bind_all, "VMC receiver"), port
+        self.assembler = VmcAssembler(self.counters)
+        self.dispatcher = PacketDispatcher(self._on_message, counters=self.counters)
+        self.vrm = _vrm()
+        self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float32)
+        self.transport = None
+
+    async def start(self) -> None:
+        self.transport = await _serve_udp(self.host, self.port, self.dispatcher)
+        self.port = self.transport.get_extra_info("sockname")[1]
+
+    def _on_message(self, address: str, args: list) -> None:
+        f = self.assembler.feed(address, args)
+        if f is None:
+            return
+        hips_p, hips_q = f.hips_world()
+        rot = f.bone_rot.copy()
+        rot[0] = hips_q
+        pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
+                                rest_offsets=self.rest)
+        crot, croot = self.vrm.vrm_to_canonical(pose)
+        crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)
+        if not (np.isfinite(crot).all() and np.isfinite(croot).all()):
+            self.counters.drop("nan")
+            return
+        self.push(PoseFrames(np.array([now()]), crot.reshape(1, -1, 4), croot.reshape(1, 3)))
+
+    def stop(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+        self._close_queue()
+
+    def describe(self) -> str:
+        return f"VMC receiver udp://{self.host}:{self.port}"
+
+
+class OscControlServer:
+    """Control commands over OSC (see adapters/control.py for the addresses)."""
+
+    def __init__(self, host: str, port: int, on_command: Callable[[ControlCommand], Awaitable[dict]],
+                 bind_all: bool = False) -> None:
+        self.host, self.port = check_bind_host(host, bind_all, "OSC control"), port
+        self.on_command = on_command
+        self.counters = Counters()
+        self.dispatcher = PacketDispatcher(self._on_message, counters=self.counters)
+        self.transport = None
+        self.last_error = ""
+        self._tasks: set[asyncio.Task] = set()
+
+    async def start(self) -> None:
+        self.transport = await _serve_udp(self.host, self.port, self.dispatcher)
+        self.port = self.transport.get_extra_info("sockname")[1]
+
+    def _on_message(self, address: str, args: list) -> None:
+        try:
+            cmd = command_from_osc(address, args)
+        except ControlError as e:
+            self.counters.drop("invalid")
+            self.last_error = str(e)
+            return
+        task = asyncio.get_running_loop().create_task(self._run(cmd))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _run(self, cmd: ControlCommand) -> None:
+        res = await self.on_command(cmd)
+        if res.get("ok"):
+            self.counters.frames += 1
+        else:
+            self.counters.drop("rejected")
+            self.last_error = res.get("error", "")
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+            self.transport = None
+        for t in list(self._tasks):
+            t.cancel()
+
+    def describe(self) -> str:
+        return f"OSC control udp://{self.host}:{self.port} (/umsd/style, /umsd/strength, /umsd/blend, /umsd/avatar/*)"
+
+
+class VmcSenderSink(Sink):
+    """Drives one avatar of a VMC Marionette (VSeeFace, Warudo, VNyan, VirtualMotionCapture).
+
+    Per tick the newest frame of the chosen avatar is retargeted to the VRM T-pose rest and
+    sent (Marionettes apply the latest pose; older frames of the same tick add nothing).
+    Root/Pos carries the ground-plane travel; the Hips bone carries height and rotation.
+    """
+
+    kind = "vmc"
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 39539, avatar: str | None = None,
+                 bundle: bool = True, t0: float | None = None) -> None:
+        super().__init__()
+        self.host, self.port, self.avatar, self.bundle = host, port, avatar, bundle
+        self.vrm = _vrm()
+        self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float64)  # (J, 3) m
+        self.sock: socket.socket | None = None
+        self.t0 = now() if t0 is None else t0
+        self.datagrams = 0
+
+    async def start(self) -> None:
+        info = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]
+        self.sock = socket.socket(info[0], socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self._addr = info[4]
+
+    def send(self, frames: list[OutFrame]) -> None:
+        if self.sock is None:
+            return
+        if self.avatar is None and frames:
+            self.avatar = frames[0].avatar
+        mine = [f for f in frames if f.avatar == self.avatar]
+        if not mine:
+            return
+        f = mine[-1]
+        pose = self.vrm.canonical_to_vrm(f.rot[None].astype(np.float32), f.root_pos[None].astype(np.float32))
+        rot = np.asarray(pose.rot, np.float64)[0]  # (J, 4) xyzw Unity local
+        hips = np.asarray(pose.root_pos, np.float64)[0]  # (3,) m Unity
+        bone_pos = self.rest.copy()
+        bone_pos[0] = (0.0, hips[1], 0.0)
+        root_pos = (hips[0], 0.0, hips[2])
+        for dg in encode_vmc_frame(f.t - self.t0, root_pos, (0.0, 0.0, 0.0, 1.0), bone_pos, rot, self.bundle):
+            try:
+                self.sock.sendto(dg, self._addr)
+                self.datagrams += 1
+            except (BlockingIOError, OSError):
+                self.counters.drop("udp")
+        self.counters.frames += 1
+
+    def avatar_removed(self, avatar: str) -> None:
+        if avatar == self.avatar:
+            self.avatar = None
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def describe(self) -> str:
+        return f"VMC/OSC udp://{self.host}:{self.port} ({'bundles' if self.bundle else 'one message per datagram'}" \
+               f", avatar {self.avatar or 'first'})"

@@ -1,0 +1,226 @@
+"""The viewer's server: static files over plain HTTP and a WebSocket at /ws, one port.
+
+One asyncio server (python-websockets) answers both: a GET without Upgrade gets a file from
+web_viewer/ (same origin for the page and its socket, one port to open), /ws upgrades.
+
+Latest-only relay: each client has a slot per avatar holding only the newest encoded frame
+and its own sender task. A client that stops reading blocks only its own `await send()`;
+meanwhile its slots are overwritten (counted as dropped for that client) and every other
+client keeps getting every frame. Frames are encoded once per tick, not once per client.
+The socket's kernel send buffer is kept small so a stalled client holds little stale data.
+
+Security: bound to 127.0.0.1 unless --bind-all; a browser connection must be same-origin
+(Origin host:port = Host), so another web page cannot drive the controls; incoming messages
+are limited to MAX_JSON_BYTES and validated by adapters/control.py.
+"""
+from __future__ import annotations
+
+import asyncio
+import http
+import json
+import logging
+import mimetypes
+import os
+import socket
+from collections import deque
+from typing import Awaitable, Callable
+from urllib.parse import urlsplit
+
+import numpy as np
+from websockets.asyncio.server import ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Request, Response
+
+from model.motion.skeleton import JOINTS, OFFSETS, PARENTS
+
+from .base import Counters, OutFrame, Sink
+from .control import MAX_JSON_BYTES, ControlCommand, ControlError, parse_json_command
+from .vmc_io import check_bind_host
+
+logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
+SNDBUF = 64 * 1024
+
+
+def encode_frame_json(f: OutFrame) -> str:
+    """OutFrame -> the viewer's JSON (numbers rounded to keep it small)."""
+    return json.dumps({
+        "type": "pose", "avatar": f.avatar, "seq": f.seq, "t_src": f.t_src, "t_pub": f.t_pub,
+        "lat_ms": round(f.latency_ms, 3), "fps": round(f.fps, 2), "style": f.style,
+        "strength": f.strength, "stale": f.stale,
+        "rot": np.round(f.rot, 5).reshape(-1).tolist(), "root": np.round(f.root_pos, 3).tolist(),
+        "in_rot": np.round(f.in_rot, 5).reshape(-1).tolist(), "in_root": np.round(f.in_root_pos, 3).tolist(),
+    }, separators=(",", ":"))
+
+
+def skeleton_json() -> str:
+    return json.dumps({"type": "skeleton", "joints": JOINTS, "parents": PARENTS,
+                       "offsets": np.round(OFFSETS, 5).reshape(-1).tolist(), "units": "cm"})
+
+
+class _Client:
+    def __init__(self, ws: ServerConnection) -> None:
+        self.ws = ws
+        self.latest: dict[str, str] = {}  # slot key (avatar or info kind) -> newest message
+        self.replies: deque[str] = deque(maxlen=32)  # acks/errors/hello: never overwritten
+        self.event = asyncio.Event()
+        self.sent = 0
+        self.dropped = 0
+
+    def put(self, key: str, text: str) -> None:
+        if key in self.latest:
+            self.dropped += 1
+        self.latest[key] = text
+        self.event.set()
+
+    def reply(self, text: str) -> None:
+        self.replies.append(text)
+        self.event.set()
+
+
+class WebSocketServer(Sink):
+    kind = "websocket"
+
+    def __init__(self, host: str, port: int, static_dir: str,
+                 on_control: Callable[[ControlCommand], Awaitable[dict]],
+                 hello: Callable[[], dict], bind_all: bool = False, max_clients: int = 32) -> None:
+        super().__init__()
+        self.host, self.port = check_bind_host(host, bind_all, "viewer server"), port
+        self.static_dir = os.path.realpath(static_dir)
+        self.on_control, self.hello = on_control, hello
+        self.max_clients = max_clients
+        self.clients: set[_Client] = set()
+        self.control = Counters()
+        self.server = None
+        self.http_requests = 0
+
+    # -- HTTP ---------------------------------------------------------------------------
+    def _file_response(self, path: str) -> Response:
+        rel = path.lstrip("/") or "index.html"
+        full = os.path.realpath(os.path.join(self.static_dir, rel))
+        if not full.startswith(self.static_dir + os.sep) or not os.path.isfile(full):
+            return self._response(http.HTTPStatus.NOT_FOUND, b"not found\n", "text/plain; charset=utf-8")
+        ctype = mimetypes.guess_type(full)[0] or "application/octet-stream"
+        if full.endswith((".js", ".mjs")):
+            ctype = "text/javascript"
+        with open(full, "rb") as fh:
+            body = fh.read()
+        if ctype.startswith("text/"):
+            ctype += "; charset=utf-8"
+        return self._response(http.HTTPStatus.OK, body, ctype)
+
+    @staticmethod
+    def _response(status: http.HTTPStatus, body: bytes, ctype: str) -> Response:
+        headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))),
+                           ("Cache-Control", "no-cache"), ("Connection", "close"),
+                           ("X-Content-Type-Options", "nosniff")])
+        return Response(status.value, status.phrase, headers, body)
+
+    def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
+        path = urlsplit(request.path).path
+        if path != "/ws":
+            self.http_requests += 1
+            return self._file_response(path)
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.headers.get("Host", ""):
+            return self._response(http.HTTPStatus.FORBIDDEN, b"cross-origin WebSocket refused\n", "text/plain")
+        if len(self.clients) >= self.max_clients:
+            return self._response(http.HTTPStatus.SERVICE_UNAVAILABLE, b"too many viewers\n", "text/plain")
+        return None
+
+    # -- WebSocket ----------------------------------------------------------------------
+    async def start(self) -> None:
+        self.server = await serve(self._handler, self.host, self.port, process_request=self._process_request,
+                                  max_size=MAX_JSON_BYTES, max_queue=4, write_limit=2 ** 15,
+                                  compression=None, ping_interval=20, ping_timeout=20, close_timeout=1)
+        self.port = next(iter(self.server.sockets)).getsockname()[1]
+
+    async def _handler(self, ws: ServerConnection) -> None:
+        sock = ws.transport.get_extra_info("socket")
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF)
+        c = _Client(ws)
+        self.clients.add(c)
+        c.reply(json.dumps({"type": "hello", **self.hello()}))
+        c.reply(skeleton_json())
+        sender = asyncio.create_task(self._sender(c))
+        try:
+            async for message in ws:
+                await self._on_message(c, message)
+        except ConnectionClosed as e:
+            if e.rcvd is not None and e.rcvd.code == 1009:
+                self.control.drop("oversize")
+        finally:
+            self.clients.discard(c)
+            sender.cancel()
+            self.counters.drop("slow_client", c.dropped)
+
+    async def _on_message(self, c: _Client, message: str | bytes) -> None:
+        self.control.received += 1
+        req_id = None
+        try:
+            try:
+                req_id = json.loads(message).get("id") if len(message) <= MAX_JSON_BYTES else None
+            except Exception:
+                req_id = None
+            cmd = parse_json_command(message)
+        except ControlError as e:
+            self.control.drop("invalid")
+            c.reply(json.dumps({"type": "error", "id": req_id if isinstance(req_id, (int, str)) else None,
+                                "error": str(e)}))
+            return
+        res = await self.on_control(cmd)
+        if res.get("ok"):
+            self.control.frames += 1
+        else:
+            self.control.drop("rejected")
+        c.reply(json.dumps({"type": "ack" if res.get("ok") else "error",
+                            "id": req_id if isinstance(req_id, (int, str)) else None, **res}))
+
+    async def _sender(self, c: _Client) -> None:
+        try:
+            while True:
+                await c.event.wait()
+                c.event.clear()
+                while c.replies:
+                    await c.ws.send(c.replies.popleft())
+                pending, c.latest = c.latest, {}
+                for text in pending.values():
+                    await c.ws.send(text)
+                    c.sent += 1
+        except (ConnectionClosed, asyncio.CancelledError):
+            pass
+
+    # -- Sink -----------------------------------------------------------------------------
+    def send(self, frames: list[OutFrame]) -> None:
+        if not self.clients or not frames:
+            return
+        texts = [(f.avatar, encode_frame_json(f)) for f in frames]
+        for c in list(self.clients):
+            for key, text in texts:
+                c.put(key, text)
+        self.counters.frames += len(frames)
+
+    def broadcast(self, key: str, payload: dict) -> None:
+        """Status/avatar-list updates: latest-only too (key names the slot)."""
+        if not self.clients:
+            return
+        text = json.dumps(payload)
+        for c in list(self.clients):
+            c.put("#" + key, text)
+
+    def client_stats(self) -> list[dict]:
+        return [{"sent": c.sent, "dropped": c.dropped} for c in self.clients]
+
+    async def aclose(self) -> None:
+        if self.server is not None:
+            self.server.close()  # closes every connection (close_timeout bounds the wait)
+            await self.server.wait_closed()
+            self.server = None
+
+    def close(self) -> None:
+        if self.server is not None:
+            self.server.close()
+
+    def describe(self) -> str:
+        return f"viewer http://{self.host}:{self.port}/  (WebSocket ws://{self.host}:{self.port}/ws)"

@@ -1,0 +1,196 @@
+"""ZeroMQ drivers: the PUB sink engines subscribe to, and a SUB source of the same schema.
+
+The sink is an XPUB (wire-compatible with PUB for subscribers) so that it sees each new
+subscription and answers it with the skeleton messages at once: a late subscriber gets the
+skeleton immediately instead of waiting for the periodic resend. Sends never block: with a
+small send HWM a slow subscriber loses frames inside ZeroMQ (PUB semantics) and we count
+`zmq.Again` when the whole socket is full. LINGER 0 so closing never waits on peers.
+"""
+from __future__ import annotations
+
+import re
+
+import zmq
+import zmq.asyncio
+
+from runtime.frames import PoseFrames
+
+from .base import OutFrame, Sink, Source, SourceClosed, now
+from .pose_schema import (MAX_MESSAGE_BYTES, SKELETON_PREFIX, SchemaError, decode_pose, encode_pose,
+                          encode_skeleton)
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
+
+
+def check_bind_endpoint(endpoint: str, bind_all: bool) -> str:
+    """Refuse to bind beyond loopback unless the user asked for it (--bind-all)."""
+    m = re.match(r"^(tcp)://(\[[^\]]+\]|[^:/]+):(\d+|\*)$", endpoint)
+    if endpoint.startswith(("ipc://", "inproc://")):
+        return endpoint
+    if not m:
+        raise ValueError(f"ZeroMQ endpoint {endpoint!r}: expected tcp://HOST:PORT (or ipc://PATH)")
+    host = m.group(2)
+    if host not in LOOPBACK and not bind_all:
+        raise ValueError(f"ZeroMQ endpoint {endpoint!r} binds beyond loopback; pass --bind-all to allow it")
+    return endpoint
+
+
+class ZmqPubSink(Sink):
+    kind = "zmq"
+
+    def __init__(self, endpoint: str, bind_all: bool = False, hwm: int = 32, skeleton_every_s: float = 2.0,
+                 ctx: zmq.Context | None = None) -> None:
+        super().__init__()
+        self.endpoint = check_bind_endpoint(endpoint, bind_all)
+        self._own_ctx = ctx is None
+        self.ctx = ctx or zmq.Context()
+        self.sock: zmq.Socket | None = None
+        self.hwm = hwm
+        self.skeleton_every_s = skeleton_every_s
+        self._avatars: dict[str, float] = {}  # avatar -> last skeleton send (runtime clock)
+        self.subscriptions = 0
+
+    async def start(self) -> None:
+        s = self.ctx.socket(zmq.XPUB)
+        s.setsockopt(zmq.LINGER, 0)
+        s.setsockopt(zmq.SNDHWM, self.hwm)
+        s.setsockopt(zmq.XPUB_VERBOSE, 1)  # report repeated subscriptions too (a second late joiner)
+        s.bind(self.endpoint)
+        self.sock = s
+        self.endpoint = s.getsockopt_string(zmq.LAST_ENDPOINT)  # resolves tcp://...:* to the port
+
+    def _poll_subscriptions(self) -> bool:
+        """Drain subscription events; True when someone subscribed to skeletons (or everything)."""
+        want = False
+        while True:
+            try:
+                ev = self.sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return want
+            if ev[:1] == b"\x01":
+                self.subscriptions += 1
+                topic = ev[1:]
+                if SKELETON_PREFIX.startswith(topic) or topic.startswith(SKELETON_PREFIX):
+                    want = True
+
+    def _send(self, parts: list[bytes]) -> None:
+        try:
+            self.sock.send_multipart(parts, zmq.NOBLOCK)
+        except zmq.Again:
+            self.counters.drop("hwm")
+
+    def send(self, frames: list[OutFrame]) -> None:
+        if self.sock is None:
+            return
+        t = now()
+        resend_all = self._poll_subscriptions()
+        for f in frames:
+            last = self._avatars.get(f.avatar)
+            if resend_all or last is None or t - last >= self.skeleton_every_s:
+                self._avatars[f.avatar] = t
+                self._send(encode_skeleton(f.avatar))
+        for f in frames:
+            self._send(encode_pose(f.avatar, f.seq, f.t_src, f.t_pub, f.fps, f.style, f.strength, f.stale,
+                                   f.rot, f.root_pos))
+            self.counters.frames += 1
+
+    def avatar_removed(self, avatar: str) -> None:
+        self._avatars.pop(avatar, None)
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close(linger=0)
+            self.sock = None
+        if self._own_ctx:
+            self.ctx.term()
+
+    def describe(self) -> str:
+        return f"ZeroMQ PUB {self.endpoint} (topics pose.v1.<avatar>, skeleton.v1.<avatar>)"
+
+
+class ZmqSubSource(Source):
+    """Frames of the project's pose schema from a ZeroMQ PUB (an engine or another tool).
+
+    `endpoint` is connected to (the publisher binds). One avatar per source: `avatar` picks
+    one; without it the first avatar seen is followed and others are counted as "foreign".
+    Each frame is stamped with its arrival time on the runtime clock.
+    """
+
+    kind = "zmq"
+
+    def __init__(self, endpoint: str, avatar: str | None = None, max_bytes: int = MAX_MESSAGE_BYTES,
+                 ctx: zmq.asyncio.Context | None = None) -> None:
+        super().__init__()
+        self.endpoint = endpoint
+        self.avatar = avatar
+        self.max_bytes = max_bytes
+        self._own_ctx = ctx is None
+        self.ctx = ctx or zmq.asyncio.Context()
+        self.sock = None
+        self._stopped = False
+        self.last_error = ""
+
+    async def start(self) -> None:
+        s = self.ctx.socket(zmq.SUB)
+        s.setsockopt(zmq.LINGER, 0)
+        s.setsockopt(zmq.RCVHWM, 256)
+        s.setsockopt(zmq.MAXMSGSIZE, 1 << 20)  # memory guard: a peer sending 1 MiB parts is cut off
+        s.setsockopt(zmq.SUBSCRIBE, b"pose.")  # other versions too, so they are counted, not invisible
+        s.connect(self.endpoint)
+        self.sock = s
+
+    def _accept(self, parts: list[bytes]):
+        self.counters.received += 1
+        try:
+            msg = decode_pose(parts, self.max_bytes)
+        except SchemaError as e:
+            self.counters.drop(e.reason)
+            self.last_error = str(e)
+            return None
+        if self.avatar is None:
+            self.avatar = msg.avatar
+        elif msg.avatar != self.avatar:
+            self.counters.drop("foreign")
+            return None
+        self.fps_hint = msg.fps
+        return msg
+
+    async def recv(self) -> PoseFrames:
+        import numpy as np
+
+        while True:
+            if self._stopped or self.sock is None:
+                raise SourceClosed(self.describe())
+            try:
+                parts = await self.sock.recv_multipart()
+            except (zmq.ZMQError, AttributeError):
+                raise SourceClosed(self.describe()) from None
+            t = now()
+            msgs = [m for m in [self._accept(parts)] if m is not None]
+            while True:  # drain what else is waiting into the same batch
+                try:
+                    parts = self.sock.recv_multipart(zmq.NOBLOCK)
+                except zmq.Again:
+                    break
+                m = self._accept(parts)
+                if m is not None:
+                    msgs.append(m)
+            if not msgs:
+                continue
+            self.counters.frames += len(msgs)
+            # frames that arrived together are spread back by the sender's frame interval so the
+            # timeline stays increasing (the stylizer resamples jittery timestamps anyway)
+            dt = 1.0 / max(msgs[-1].fps, 1.0)
+            ts = t - dt * np.arange(len(msgs) - 1, -1, -1)
+            return PoseFrames(ts, np.stack([m.rot for m in msgs]), np.stack([m.root_pos for m in msgs]))
+
+    def stop(self) -> None:
+        self._stopped = True
+        if self.sock is not None:
+            self.sock.close(linger=0)
+            self.sock = None
+        if self._own_ctx:
+            self.ctx.term()
+
+    def describe(self) -> str:
+        return f"zmq SUB {self.endpoint}" + (f" avatar {self.avatar}" if self.avatar else "")

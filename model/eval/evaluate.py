@@ -1,0 +1,252 @@
+"""Evaluate any transfer function on validation transfer pairs (paper 4.2), and `umsd eval`.
+
+A transfer function maps (content (T, 88) raw motion, style (S, 63) raw style positions,
+content ClipInfo, style ClipInfo) -> output (T', 88) raw motion. The model (offline or
+streaming), the identity baseline and the copy-the-style-clip baseline all take that form,
+so they are scored by the same code on the same pairs.
+
+Pairs (`make_pairs`, deterministic): content = a validation clip (cycling through all of
+them); target style = another style with validation clips, uniformly; style example = a
+validation clip of the target style and, where one exists, of another content, so copying
+the style clip cannot score on CRA.
+
+Scoring per pair k, with the style clip's style s_k and the content clip's content c_k:
+  - CRA: content classifier(output) == c_k;  SRA: style classifier(output) == s_k;
+  - FMD / KMD: output features vs a reference set R with R_k a real validation clip of
+    style s_k other than the style example (taken in turn). So FMD is measured against
+    real clips of the TARGET style, with the outputs' style mix. It does not ask for the
+    content (CRA does): the copy baseline outputs real clips of the target style and so
+    sits near the floor, while the identity baseline pays for its wrong style. (A
+    content-matched reference was tried first: the features carry more content than style,
+    so the identity baseline then beat real clips of the target style.)
+  - Diversity over the outputs; foot skate (cm/s) and jerk (m/s^3) on world positions.
+The "real" row scores real validation clips: CRA / SRA there are the classifiers' own
+accuracy on all validation clips; its FMD / KMD compare a second draw of real clips of the
+target styles with R (the sampling floor: where a style has one validation clip both draws
+hold it, so the floor is a lower bound).
+
+All clips are centre-cropped to max_frames (default 240, 8 s) so that one long dance does
+not dominate run time; the classifiers pool over time, so scores do not depend on length.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from . import metrics as M
+from .classifiers import EvalModels
+
+TransferFn = Callable[[np.ndarray, np.ndarray, object, object], np.ndarray]
+FPS = 30.0  # the dataset's (and the model's) rate
+COLUMNS = [("fmd", "FMD", "{:.2f}"), ("kmd", "KMD", "{:.3f}"), ("diversity", "Div", "{:.2f}"),
+           ("cra", "CRA%", "{:.1f}"), ("sra", "SRA%", "{:.1f}"), ("foot_skate", "skate cm/s", "{:.2f}"),
+           ("jerk", "jerk m/s3", "{:.1f}"), ("seam_jerk", "seam", "{:.2f}"), ("sec_per_pair", "s/pair", "{:.2f}")]
+
+
+@dataclass
+class Pair:
+    content: int  # dataset clip index of the content input
+    style: int  # dataset clip index of the style example
+    reference: int  # real validation clip of the target style (not the style example if possible)
+    floor: int  # another real clip of the target style, for the "real" row
+
+    def describe(self, ds) -> dict:
+        c, s = ds.clips[self.content], ds.clips[self.style]
+        name = lambda i: ds.clips[i].path.rsplit("/", 1)[-1]  # noqa: E731
+        return {"content_clip": name(self.content), "style_clip": name(self.style),
+                "reference_clip": name(self.reference), "content": c.content, "source_style": c.style,
+                "target_style": s.style, "style_content": s.content,
+                "reference_matches_content": ds.clips[self.reference].content == c.content}
+
+
+def make_pairs(ds, n: int, seed: int = 0) -> list[Pair]:
+    """n deterministic validation transfer pairs (cycling through the validation clips)."""
+    val = sorted(ds.indices("val"))
+    if len(val) < 2:
+        raise ValueError(f"need at least 2 validation clips for transfer pairs, have {len(val)}")
+    rng = np.random.default_rng(seed)
+    order = [val[i] for i in rng.permutation(len(val))]
+    by_style: dict[str, list[int]] = {}
+    for i in val:
+        by_style.setdefault(ds.clips[i].style, []).append(i)
+    turn: dict[str, int] = {}
+    pairs: list[Pair] = []
+    for k in range(n):
+        c = order[k % len(order)]
+        cc = ds.clips[c]
+        others = sorted(s for s in by_style if s != cc.style)
+        if not others:
+            raise ValueError("validation split holds one style only: no transfer pairs possible")
+        s = others[int(rng.integers(0, len(others)))]
+        pool = [i for i in by_style[s] if ds.clips[i].content != cc.content] or by_style[s]
+        style_clip = pool[int(rng.integers(0, len(pool)))]
+        # reference: real clips of the target style other than the style example (a style
+        # with one validation clip has only the example itself), taken in turn so that all
+        # of that style's clips appear
+        ref_pool = [i for i in by_style[s] if i != style_clip] or [style_clip]
+        ref = ref_pool[turn.get(s, 0) % len(ref_pool)]
+        turn[s] = turn.get(s, 0) + 1
+        floor_pool = [i for i in ref_pool if i != ref] or [ref]
+        floor = floor_pool[int(rng.integers(0, len(floor_pool)))]
+        pairs.append(Pair(c, style_clip, ref, floor))
+    return pairs
+
+
+def centre_crop(x: np.ndarray, max_frames: int) -> np.ndarray:
+    if max_frames <= 0 or x.shape[0] <= max_frames:
+        return x
+    s = (x.shape[0] - max_frames) // 2
+    return x[s:s + max_frames]
+
+
+def identity_transfer(content: np.ndarray, style_pos: np.ndarray, content_info, style_info) -> np.ndarray:
+    """Baseline: the output is the content input (no style at all)."""
+    return content
+
+
+def copy_style_transfer(ds, max_frames: int = 240) -> TransferFn:
+    """Baseline: the output is the style example clip's own motion (all style, wrong content)."""
+    index = {c.path: i for i, c in enumerate(ds.clips)}
+
+    def fn(content, style_pos, content_info, style_info):
+        return centre_crop(ds.features[index[style_info.path]].vector(), max_frames)
+
+    return fn
+
+
+def _physical(motions: list[np.ndarray], fps: float, boundaries: list[int] | None):
+    skate, jerk, seam = [], [], []
+    for x in motions:
+        pos = M.world_positions(x)  # (T, J, 3)
+        skate.append(M.foot_skate(pos, fps))
+        jerk.append(M.mean_jerk(pos, fps))
+        if boundaries is not None:
+            b = [t for t in boundaries if 3 <= t < pos.shape[0]]
+            r = M.seam_jerk_ratio(pos, b, fps) if b else float("nan")
+            if np.isfinite(r):
+                seam.append(r)
+    out = {"foot_skate": float(np.mean(skate)), "jerk": float(np.mean(jerk))}
+    out["seam_jerk"] = float(np.mean(seam)) if seam else None
+    return out
+
+
+def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, models: EvalModels,
+                  ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None) -> dict:
+    """One table row for outputs[k] produced from pairs[k]."""
+    feats = models.features(outputs)
+    pc = models.predict_content(outputs)
+    ps = models.predict_style(outputs)
+    row = {"name": name, "n": len(outputs),
+           "fmd": M.frechet_distance(feats, ref_feats), "kmd": M.kernel_distance(feats, ref_feats),
+           "diversity": M.diversity(feats),
+           "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[p.content].content for p in pairs])),
+           "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[p.style].style for p in pairs]))}
+    row.update(_physical(outputs, fps, boundaries))
+    return row
+
+
+def evaluate_transfer(name: str, fn: TransferFn, pairs: list[Pair], ds, models: EvalModels,
+                      max_frames: int = 240, boundaries: list[int] | None = None, progress: bool = True) -> dict:
+    """Run fn on every pair and score it (one row)."""
+    outputs, t0 = [], time.perf_counter()
+    for p in tqdm(pairs, desc=name, disable=not progress, leave=False):
+        content = centre_crop(ds.features[p.content].vector(), max_frames)
+        style = centre_crop(np.asarray(ds.clip_tensors(p.style)[1], dtype=np.float32), max_frames)
+        out = np.asarray(fn(content, style, ds.clips[p.content], ds.clips[p.style]), dtype=np.float32)
+        if out.ndim != 2 or out.shape[1] != content.shape[1] or out.shape[0] < 1:
+            raise ValueError(f"transfer '{name}' returned shape {out.shape}, expected (T, {content.shape[1]})")
+        if not np.isfinite(out).all():
+            raise ValueError(f"transfer '{name}' returned NaN/inf for content {ds.clips[p.content].path}")
+        outputs.append(out)
+    sec = (time.perf_counter() - t0) / max(len(pairs), 1)
+    refs = [centre_crop(ds.features[p.reference].vector(), max_frames) for p in pairs]
+    row = score_outputs(name, outputs, pairs, ds, models, models.features(refs), boundaries=boundaries)
+    row["sec_per_pair"] = sec
+    return row
+
+
+def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 240) -> dict:
+    """The "real" row: classifier accuracy on all validation clips, the FMD sampling floor."""
+    refs = [centre_crop(ds.features[p.reference].vector(), max_frames) for p in pairs]
+    floor = [centre_crop(ds.features[p.floor].vector(), max_frames) for p in pairs]
+    ref_f, floor_f = models.features(refs), models.features(floor)
+    val = sorted(ds.indices("val"))
+    clips = [centre_crop(ds.features[i].vector(), max_frames) for i in val]
+    pc, ps = models.predict_content(clips), models.predict_style(clips)
+    row = {"name": "real val clips", "n": len(val),
+           "fmd": M.frechet_distance(floor_f, ref_f), "kmd": M.kernel_distance(floor_f, ref_f),
+           "diversity": M.diversity(floor_f),
+           "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[i].content for i in val])),
+           "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[i].style for i in val])),
+           "sec_per_pair": None}
+    row.update(_physical(clips, FPS, None))
+    return row
+
+
+def format_table(rows: list[dict]) -> str:
+    """One fixed-width table, a row per method; None shows as '-'."""
+    cols = [c for c in COLUMNS if any(r.get(c[0]) is not None for r in rows)]
+    w0 = max(len("method"), *(len(r["name"]) for r in rows))
+    head = "method".ljust(w0) + "".join(f"  {h:>10}" for _, h, _ in cols)
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        cells = []
+        for k, _, fmt in cols:
+            v = r.get(k)
+            cells.append(f"  {'-' if v is None else fmt.format(v):>10}")
+        lines.append(r["name"].ljust(w0) + "".join(cells))
+    return "\n".join(lines)
+
+
+def classifier_summary(models: EvalModels) -> str:
+    r = models.report
+    lines = ["classifiers (trained on the train split; accuracy on held-out clips):"]
+    for key, label in (("content_val", "content, val clips"), ("style_val", "style, val clips")):
+        if key in r:
+            s = r[key]
+            lines.append(f"  {label:<34} acc {100 * s['acc']:5.1f}%  balanced {100 * s['balanced_acc']:5.1f}%"
+                         f"  ({s['n']} clips, {s['classes']} classes, chance {100 / s['classes']:.1f}%)")
+    x = r.get("style_cross_content")
+    if x and x.get("n"):
+        chance = np.mean([f["chance"] for f in x["folds"]])
+        lines.append(f"  {'style, held-out contents':<34} acc {100 * x['acc']:5.1f}%  balanced "
+                     f"{100 * x['balanced_acc']:5.1f}%  ({x['n']} clips, {len(x['folds'])} folds, "
+                     f"chance {100 * chance:.1f}%)")
+    return "\n".join(lines)
+
+
+def evaluate(ds, models: EvalModels, transfers: list[tuple[str, TransferFn]], n_pairs: int = 64,
+             seed: int = 0, max_frames: int = 240, boundaries: list[int] | None = None,
+             progress: bool = True) -> dict:
+    """Score the given transfers plus both baselines and the real clips on the same pairs."""
+    pairs = make_pairs(ds, n_pairs, seed)
+    rows = [evaluate_transfer(name, fn, pairs, ds, models, max_frames, boundaries, progress)
+            for name, fn in transfers]
+    rows.append(evaluate_transfer("identity (content)", identity_transfer, pairs, ds, models, max_frames,
+                                  None, progress))
+    rows.append(evaluate_transfer("copy style clip", copy_style_transfer(ds, max_frames), pairs, ds, models,
+                                  max_frames, None, progress))
+    for r in rows[-2:]:
+        r["sec_per_pair"] = None  # baselines cost nothing worth a column
+    rows.append(evaluate_real(pairs, ds, models, max_frames))
+    return {"rows": rows, "classifiers": models.report, "classifier_cache": models.path,
+            "pairs": [p.describe(ds) for p in pairs], "n_pairs": n_pairs, "seed": seed,
+            "max_frames": max_frames, "fps": FPS,
+            "units": {"fmd": "squared feature distance", "kmd": "unbiased MMD^2, cubic kernel",
+                      "diversity": "feature distance", "cra": "%", "sra": "%", "foot_skate": "cm/s",
+                      "jerk": "m/s^3", "seam_jerk": "jerk at window boundaries / elsewhere"}}
+
+
+def write_json(result: dict, path: str) -> None:
+    with open(path, "w") as f:
+        json.dump(result, f, indent=1, default=lambda o: asdict(o) if hasattr(o, "__dataclass_fields__") else str(o))
+
+
+__all__ = ["TransferFn", "Pair", "make_pairs", "centre_crop", "identity_transfer", "copy_style_transfer",
+           "score_outputs", "evaluate_transfer", "evaluate_real", "format_table", "classifier_summary",
+           "evaluate", "write_json", "FPS"]

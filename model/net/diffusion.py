@@ -1,0 +1,132 @@
+"""Diffusion process (paper eq. 1, T = 1000) and samplers behind one scheduler interface.
+
+Decisions:
+- Schedule: cosine (Nichol & Dhariwal 2021), as MDM uses for motion. A linear beta schedule
+  destroys the signal early (alpha_bar is ~0 for the last ~third of the steps), so those
+  steps teach nothing and few-step DDIM lands on poorly trained noise levels; the cosine
+  one spreads the noise levels evenly in log-SNR. "linear" stays selectable.
+- The network predicts x0 directly (paper 3.4, Ramesh et al.), so both samplers take the
+  predicted x0 as `model_output_x0`.
+- Interface (diffusers style): `set_timesteps(n)` or `set_timesteps(timesteps=[...])`, then
+  for i, t in enumerate(sched.timesteps): x = sched.step(x0_hat, i, x, noise).prev_sample.
+  The scheduler keeps no step counter: the caller passes the index. Few-step sampling (and
+  the distilled student later) is the same interface with a short explicit timestep list.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import torch
+
+
+def make_alpha_bar(steps: int = 1000, schedule: str = "cosine") -> torch.Tensor:
+    """alpha_bar_t for t = 0..steps-1 (float64, decreasing from ~1)."""
+    if schedule == "cosine":
+        s = 0.008
+        f = lambda t: math.cos((t / steps + s) / (1 + s) * math.pi / 2) ** 2  # noqa: E731
+        betas = torch.tensor([min(1 - f(i + 1) / f(i), 0.999) for i in range(steps)], dtype=torch.float64)
+    elif schedule == "linear":
+        scale = 1000 / steps
+        betas = torch.linspace(scale * 1e-4, scale * 0.02, steps, dtype=torch.float64)
+    else:
+        raise ValueError(f"unknown noise schedule {schedule!r} (cosine | linear)")
+    return torch.cumprod(1 - betas, 0)
+
+
+class NoiseSchedule:
+    """The forward process q(x_t | x_0) = N(sqrt(ab_t) x0, (1 - ab_t) I)."""
+
+    def __init__(self, steps: int = 1000, schedule: str = "cosine"):
+        self.num_train_timesteps = steps
+        self.alpha_bar = make_alpha_bar(steps, schedule)  # (T,) float64
+
+    def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """x0 (B, ..., D), t (B,) long, noise like x0 -> x_t."""
+        ab = self.alpha_bar.to(x0.device)[t].to(x0.dtype).view(-1, *([1] * (x0.dim() - 1)))
+        return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
+
+
+@dataclass
+class StepOutput:
+    prev_sample: torch.Tensor  # x_{t_prev}
+    pred_x0: torch.Tensor
+
+
+class _Scheduler:
+    def __init__(self, schedule: NoiseSchedule):
+        self.schedule = schedule
+        self.timesteps = torch.empty(0, dtype=torch.long)
+
+    def set_timesteps(self, num_inference_steps: int | None = None, timesteps: Sequence[int] | None = None):
+        """Evenly spaced descending steps (t_0 = T-1 ... ), or an explicit descending list."""
+        T = self.schedule.num_train_timesteps
+        if timesteps is not None:
+            ts = [int(t) for t in timesteps]
+            if not ts or any(not 0 <= t < T for t in ts) or any(a <= b for a, b in zip(ts, ts[1:])):
+                raise ValueError(f"timesteps must be strictly decreasing integers in [0, {T}), got {ts}")
+        else:
+            n = int(num_inference_steps or 0)
+            if not 1 <= n <= T:
+                raise ValueError(f"num_inference_steps must be in 1..{T}, got {num_inference_steps}")
+            ts = torch.linspace(T - 1, 0, n).round().long().tolist()
+        self.timesteps = torch.tensor(ts, dtype=torch.long)
+        return self
+
+    def _abs(self, i: int, dtype, device):
+        ab = self.schedule.alpha_bar
+        t = int(self.timesteps[i])
+        prev = int(self.timesteps[i + 1]) if i + 1 < len(self.timesteps) else -1
+        a_t = ab[t]
+        a_p = ab[prev] if prev >= 0 else torch.tensor(1.0, dtype=torch.float64)
+        return a_t.to(dtype=dtype, device=device), a_p.to(dtype=dtype, device=device)
+
+
+class DDPMScheduler(_Scheduler):
+    """Ancestral sampling (Ho et al. 2020, eq. 6-7), respaced to the chosen timesteps."""
+
+    def step(self, model_output_x0: torch.Tensor, t_index: int, sample: torch.Tensor,
+             noise: torch.Tensor | None = None) -> StepOutput:
+        a_t, a_p = self._abs(t_index, sample.dtype, sample.device)
+        beta = 1 - a_t / a_p  # respaced beta between t and t_prev
+        x0 = model_output_x0
+        # posterior mean of q(x_{t_prev} | x_t, x0)
+        mean = (a_p.sqrt() * beta / (1 - a_t)) * x0 + ((1 - beta).sqrt() * (1 - a_p) / (1 - a_t)) * sample
+        if t_index + 1 >= len(self.timesteps):
+            return StepOutput(x0, x0)  # last step: the posterior collapses to x0
+        var = beta * (1 - a_p) / (1 - a_t)
+        if noise is None:
+            raise ValueError("DDPM step needs noise (pass a tensor shaped like the sample)")
+        return StepOutput(mean + var.sqrt() * noise, x0)
+
+
+class DDIMScheduler(_Scheduler):
+    """DDIM (Song et al. 2021, eq. 12); eta = 0 is deterministic and ignores `noise`."""
+
+    def __init__(self, schedule: NoiseSchedule, eta: float = 0.0):
+        super().__init__(schedule)
+        self.eta = eta
+
+    def step(self, model_output_x0: torch.Tensor, t_index: int, sample: torch.Tensor,
+             noise: torch.Tensor | None = None) -> StepOutput:
+        a_t, a_p = self._abs(t_index, sample.dtype, sample.device)
+        x0 = model_output_x0
+        if t_index + 1 >= len(self.timesteps):
+            return StepOutput(x0, x0)
+        eps = (sample - a_t.sqrt() * x0) / (1 - a_t).sqrt()
+        sigma = self.eta * ((1 - a_p) / (1 - a_t) * (1 - a_t / a_p)).sqrt()
+        prev = a_p.sqrt() * x0 + (1 - a_p - sigma ** 2).clamp_min(0).sqrt() * eps
+        if self.eta > 0:
+            if noise is None:
+                raise ValueError("DDIM with eta > 0 needs noise")
+            prev = prev + sigma * noise
+        return StepOutput(prev, x0)
+
+
+def make_scheduler(kind: str, schedule: NoiseSchedule, **kw) -> _Scheduler:
+    if kind == "ddpm":
+        return DDPMScheduler(schedule)
+    if kind == "ddim":
+        return DDIMScheduler(schedule, **kw)
+    raise ValueError(f"unknown sampler {kind!r} (ddpm | ddim)")

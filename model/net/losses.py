@@ -1,0 +1,134 @@
+"""Training objectives (paper eqs. 10-12): L_dcc, L_dsc, L_pos, L_vel, L_foot, each logged separately.
+
+Decisions:
+- A batch mixes two kinds of pairs (PairBatch.kind: 0 = dcc, 1 = dsc). Both condition on
+  C = U(content_clean, style_pos_clean):
+    dcc (eq. 10): content and style clip share the style; the denoised sequence is the
+      content clip, target = content;
+    dsc (eq. 11): content and style clip share the content, styles differ; the denoised
+      sequence is the style clip's motion (cut to the same window W, so it aligns frame by
+      frame with the content tokens), target = style_motion.
+  L_dcc / L_dsc are L1 on the normalised 88-vector (quats + root track) over each kind's rows.
+- L_pos, L_vel, L_foot are on positions from differentiable FK of the de-normalised output
+  with unit-normalised quaternions (model.motion.features.local_positions), against the FK of
+  the target, for all rows. Units, so that the weights of eq. 12 (all 1) mean something:
+  positions in decimetres (a 1 cm error costs 0.1), velocities in m/s.
+- L_foot: the speed (m/s) of the foot joints in the world (the root track integrated over
+  the window, so a planted foot must stay still while the body travels), on frames where the
+  data's contact label (model.motion.contacts) says the joint is planted.
+- Padding frames (masks) count nowhere.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from model.motion.features import from_vector, integrate_root, local_positions
+from model.motion.quat import quat_rotate
+from model.motion.skeleton import FOOT_JOINTS, yaw_quat
+
+from .diffusion import NoiseSchedule
+
+MODEL_FPS = 30.0
+
+
+@dataclass
+class Normalizer:
+    """Dataset mean/std as tensors (saved in the checkpoint as plain lists)."""
+
+    motion_mean: torch.Tensor  # (88,)
+    motion_std: torch.Tensor
+    style_mean: torch.Tensor  # (63,)
+    style_std: torch.Tensor
+
+    @staticmethod
+    def from_dict(d: dict) -> "Normalizer":
+        try:
+            return Normalizer(*(torch.tensor(d[k], dtype=torch.float32) for k in
+                                ("motion_mean", "motion_std", "style_mean", "style_std")))
+        except KeyError as e:
+            raise ValueError(f"normalisation stats lack {e}") from None
+
+    def to_dict(self) -> dict:
+        return {k: [float(v) for v in getattr(self, k)] for k in ("motion_mean", "motion_std", "style_mean", "style_std")}
+
+    def norm_motion(self, x):
+        return (x - self.motion_mean.to(x)) / self.motion_std.to(x)
+
+    def denorm_motion(self, x):
+        return x * self.motion_std.to(x) + self.motion_mean.to(x)
+
+    def norm_style(self, x):
+        return (x - self.style_mean.to(x)) / self.style_std.to(x)
+
+    # the names model.motion.dataset.NormStats uses, so either object can be passed around
+    normalize_motion, denormalize_motion, normalize_style = norm_motion, denorm_motion, norm_style
+
+
+@dataclass
+class LossOutput:
+    total: torch.Tensor
+    terms: dict[str, float]  # dcc, dsc, pos, vel, foot, total (python floats for the log)
+
+
+def _masked_mean(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """x (B, T, ...) weighted by w (B, T): mean over weighted entries (0 when none)."""
+    w = w.to(x.dtype).view(*w.shape, *([1] * (x.dim() - w.dim())))
+    n = (w * torch.ones_like(x)).sum()
+    return (x * w).sum() / n.clamp_min(1.0)
+
+
+def motion_positions(x_raw: torch.Tensor):
+    """Raw (de-normalised) vectors (B, T, 88) -> root-relative positions (B, T, J, 3) cm, root track (B, T, 4)."""
+    rot, root = from_vector(x_raw)
+    return local_positions(rot, root[..., 3]), root
+
+
+def world_feet(pos: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
+    """Root-relative positions (B, T, J, 3), root track (B, T, 4) -> foot joints in the window's world (B, T, 4, 3)."""
+    yaw, hips = integrate_root(root)  # (B, T), (B, T, 3)
+    feet = quat_rotate(yaw_quat(yaw)[..., None, :], pos[..., FOOT_JOINTS, :])
+    ground = torch.stack((hips[..., 0], torch.zeros_like(hips[..., 0]), hips[..., 2]), -1)
+    return feet + ground[..., None, :]
+
+
+def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int | None, lookahead: int,
+              weights: dict[str, float] | None = None, generator: torch.Generator | None = None) -> LossOutput:
+    """One training loss (eq. 12) on a PairBatch; hop/lookahead pick the streaming structure."""
+    w = {"dcc": 1.0, "dsc": 1.0, "pos": 1.0, "vel": 1.0, "foot": 1.0, **(weights or {})}
+    is_dsc = batch.kind.bool()  # (B,)
+    sel = is_dsc[:, None, None]
+    target = torch.where(sel, batch.style_motion, batch.content).float()  # (B, W, 88) raw
+    mask = torch.where(is_dsc[:, None], batch.style_mask, batch.content_mask).bool()  # (B, W)
+    B = target.shape[0]
+    x0 = norm.norm_motion(target)
+    t = torch.randint(0, schedule.num_train_timesteps, (B,), generator=generator)
+    noise = torch.randn(x0.shape, generator=generator)
+    x_t = schedule.q_sample(x0, t, noise)
+    content = norm.norm_motion(batch.content.float())
+    style = norm.norm_style(batch.style_pos.float())
+    pred = model(x_t, t, content, style, hop=hop, lookahead=lookahead, style_mask=batch.style_mask.bool())
+
+    err = (pred - x0).abs()  # (B, W, 88)
+    l_dcc = _masked_mean(err, mask & ~is_dsc[:, None])  # eq. 10
+    l_dsc = _masked_mean(err, mask & is_dsc[:, None])  # eq. 11
+
+    pos_p, root_p = motion_positions(norm.denorm_motion(pred))
+    with torch.no_grad():
+        pos_t, _ = motion_positions(target)
+    l_pos = _masked_mean((pos_p - pos_t).abs() / 10.0, mask)  # decimetres
+    vel_scale = MODEL_FPS / 100.0  # cm/frame -> m/s
+    m2 = mask[:, 1:] & mask[:, :-1]
+    vel_p = (pos_p[:, 1:] - pos_p[:, :-1]) * vel_scale
+    vel_t = (pos_t[:, 1:] - pos_t[:, :-1]) * vel_scale
+    l_vel = _masked_mean((vel_p - vel_t).abs(), m2)
+    feet = world_feet(pos_p, root_p)  # (B, W, 4, 3)
+    speed = ((feet[:, 1:] - feet[:, :-1]).pow(2).sum(-1) + 1e-8).sqrt() * vel_scale  # (B, W-1, 4), safe at 0
+    contact = batch.contacts[:, :-1].bool() & m2[..., None]
+    l_foot = (speed * contact).sum() / contact.sum().clamp_min(1)
+
+    total = w["dcc"] * l_dcc + w["dsc"] * l_dsc + w["pos"] * l_pos + w["vel"] * l_vel + w["foot"] * l_foot
+    terms = {"total": total.item(), "dcc": l_dcc.item(), "dsc": l_dsc.item(), "pos": l_pos.item(),
+             "vel": l_vel.item(), "foot": l_foot.item()}
+    return LossOutput(total, terms)

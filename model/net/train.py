@@ -1,0 +1,247 @@
+"""`umsd train`: train the UMSD network on the shared data (AdamW, eq. 12), with resume.
+
+    umsd train [--config F] [--steps N] [--out DIR] [--resume] [--seed S] [--threads N]
+               [--device cpu|cuda] [--batch-size B] [--data ROOT] [--export PATH]
+
+Writes into --out (default runs/default): last.pt (training checkpoint: weights, AdamW state,
+step, every RNG state; every `ckpt_every_s` seconds and at the end), log.jsonl (one JSON
+object per logged step, plus {"val": ...} rows), curve.png, config.json and command.txt.
+--resume continues from last.pt exactly where it stopped (same batches, same noise), and
+refuses a checkpoint whose network config differs, naming the keys. --export PATH writes the
+float16 model-only checkpoint (and PATH.json with config, command and log summary) at the end.
+
+Streaming regime (decision): each batch is run with one structure drawn from the config:
+offline (hop=None, bidirectional over the window) with probability p_offline (0.25), else
+hop H from hops (8, 16, 30) and lookahead L from lookaheads (0, 4, 8), uniformly. One set of
+weights thus serves the offline transfer and every streaming (H, L) the runtime uses.
+LR: linear warmup, then cosine decay to 10 %.
+"""
+from __future__ import annotations
+
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .checkpoint import CheckpointError, arch_mismatch, config_of, export_half, load_state, read_checkpoint, save_checkpoint
+from .config import UMSDConfig
+from .denoiser import UMSDNet
+from .diffusion import NoiseSchedule
+from .losses import Normalizer, umsd_loss
+
+TERMS = ("total", "dcc", "dsc", "pos", "vel", "foot")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--config", help="TOML or JSON file of UMSDConfig fields (configs/default.toml)")
+    p.add_argument("--steps", type=int, help="total optimiser steps (overrides the config)")
+    p.add_argument("--batch-size", type=int, help="windows per batch (overrides the config)")
+    p.add_argument("--out", default="runs/default", help="run folder (default runs/default)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
+    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data)")
+    p.add_argument("--export", help="after training, write the float16 default checkpoint here")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def lr_at(step: int, c: UMSDConfig) -> float:
+    if step < c.warmup:
+        return c.lr * (step + 1) / c.warmup
+    p = min(1.0, (step - c.warmup) / max(1, c.steps - c.warmup))
+    return c.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * p)))
+
+
+def plot_curve(log_path: Path, png: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(x) for x in log_path.read_text().splitlines() if x.strip()]
+    tr = [r for r in rows if "val" not in r]
+    va = [r for r in rows if "val" in r]
+    if not tr:
+        return
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    st = np.array([r["step"] for r in tr])
+    for k in TERMS:
+        y = np.array([r[k] for r in tr])
+        n = max(1, len(y) // 50)  # moving average: single batches are noisy
+        ys = np.convolve(y, np.ones(n) / n, mode="valid")
+        ax[0].plot(st[len(st) - len(ys):], ys, label=k)
+    ax[0].set_yscale("log"), ax[0].set_xlabel("step"), ax[0].set_title("train loss terms (moving avg)")
+    ax[0].legend()
+    for key in ("offline", "stream"):
+        pts = [(r["step"], r["val"][key]["total"]) for r in va if key in r["val"]]
+        if pts:
+            ax[1].plot(*zip(*pts), marker="o", label=f"val {key}")
+    ax[1].set_xlabel("step"), ax[1].set_title("validation total (fixed batch, fixed noise)"), ax[1].legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
+def _val_loss(model, batch, norm, sched, device) -> dict:
+    out = {}
+    model.eval()
+    with torch.no_grad():
+        for key, (h, la) in {"offline": (None, 0), "stream": (16, 4)}.items():
+            g = torch.Generator().manual_seed(1234)
+            out[key] = umsd_loss(model, batch, norm, sched, h, la, generator=g).terms
+    model.train()
+    return out
+
+
+def summarize(log_path: Path) -> dict:
+    rows = [json.loads(x) for x in log_path.read_text().splitlines() if x.strip()]
+    tr = [r for r in rows if "val" not in r]
+    va = [r for r in rows if "val" in r]
+    if not tr:
+        return {}
+    first = {k: float(np.mean([r[k] for r in tr[:10]])) for k in TERMS}
+    last = {k: float(np.mean([r[k] for r in tr[-10:]])) for k in TERMS}
+    sps = [r["s_per_step"] for r in tr if "s_per_step" in r]
+    return {"steps": tr[-1]["step"] + 1, "train_first10": first, "train_last10": last,
+            "val_first": va[0]["val"] if va else None, "val_last": va[-1]["val"] if va else None,
+            "median_s_per_step": float(np.median(sps)) if sps else None}
+
+
+def run(args) -> int:
+    c = UMSDConfig.load(args.config) if args.config else UMSDConfig()
+    if args.steps is not None:
+        c.steps = args.steps
+    if args.batch_size is not None:
+        c.batch_size = args.batch_size
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("umsd train: --device cuda but no CUDA device is available", file=sys.stderr)
+        return 2
+    dev = torch.device(args.device)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path, log_path = out / "last.pt", out / "log.jsonl"
+
+    from model.motion.dataset import load_dataset
+    from model.motion.sampler import PairSampler
+
+    ds = load_dataset(args.data)
+    stats = ds.stats.to_dict()
+    norm = Normalizer.from_dict(stats)
+    sampler = PairSampler(ds, "train", c.window, seed=args.seed)
+    val_batch = PairSampler(ds, "val", c.window, seed=999).sample(c.batch_size).to(dev)
+    torch.manual_seed(args.seed)
+    model = UMSDNet(c).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=c.lr, weight_decay=c.weight_decay)
+    sched = NoiseSchedule(c.diffusion_steps, c.schedule)
+    gen = torch.Generator().manual_seed(args.seed + 1)  # timesteps + noise
+    rng = np.random.default_rng(args.seed + 2)  # (hop, lookahead) draws
+    step, elapsed = 0, 0.0
+
+    if args.resume and ckpt_path.is_file():
+        obj = read_checkpoint(ckpt_path)
+        diff = arch_mismatch(config_of(obj, ckpt_path), c)
+        if diff:
+            raise CheckpointError(f"{ckpt_path}: cannot resume, network config differs: {'; '.join(diff)}")
+        load_state(model, obj["model"], ckpt_path)
+        opt.load_state_dict(obj["optimizer"])
+        step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
+        r = obj["rng"]
+        torch.set_rng_state(r["torch"])
+        gen.set_state(r["gen"])
+        sampler.rng.bit_generator.state = r["sampler"]
+        rng.bit_generator.state = r["hop"]
+        print(f"umsd train: resumed {ckpt_path} at step {step}", file=sys.stderr)
+        if log_path.is_file():  # drop log rows written after that checkpoint
+            rows = [x for x in log_path.read_text().splitlines() if x.strip() and json.loads(x)["step"] < step]
+            log_path.write_text("".join(r + "\n" for r in rows))
+    elif ckpt_path.is_file() and not args.resume:
+        print(f"umsd train: {ckpt_path} exists; pass --resume to continue it or choose another --out", file=sys.stderr)
+        return 2
+    else:
+        log_path.write_text("")
+    (out / "config.json").write_text(json.dumps(c.to_dict(), indent=1))
+    (out / "command.txt").write_text("umsd train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
+    n_params = sum(p.numel() for p in model.parameters())
+    print(f"umsd train: {n_params} parameters, {len(sampler.idx)} training clips, batch {c.batch_size} x {c.window} "
+          f"frames, steps {step}..{c.steps}, threads {torch.get_num_threads()}", file=sys.stderr)
+
+    weights = {k: getattr(c, f"w_{k}") for k in ("dcc", "dsc", "pos", "vel", "foot")}
+
+    def save():
+        rs = {"torch": torch.get_rng_state(), "gen": gen.get_state(), "sampler": sampler.rng.bit_generator.state,
+              "hop": rng.bit_generator.state}
+        save_checkpoint(ckpt_path, model, c, stats, step, optimizer=opt.state_dict(), rng=rs,
+                        elapsed_s=elapsed, n_params=n_params)
+        plot_curve(log_path, out / "curve.png")
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=c.steps, initial=step, disable=args.no_progress, unit="step", dynamic_ncols=True)
+    last_save = time.perf_counter()
+    logf = log_path.open("a")
+    model.train()
+    try:
+        while step < c.steps:
+            t0 = time.perf_counter()
+            batch = sampler.sample(c.batch_size).to(dev)
+            if rng.random() < c.p_offline:
+                hop, la = None, 0
+            else:
+                hop, la = int(rng.choice(c.hops)), int(rng.choice(c.lookaheads))
+            for g in opt.param_groups:
+                g["lr"] = lr_at(step, c)
+            res = umsd_loss(model, batch, norm, sched, hop, la, weights, generator=gen)
+            opt.zero_grad(set_to_none=True)
+            res.total.backward()
+            gn = torch.nn.utils.clip_grad_norm_(model.parameters(), c.grad_clip)
+            opt.step()
+            dt = time.perf_counter() - t0
+            elapsed += dt
+            if step % c.log_every == 0:
+                row = {"step": step, **res.terms, "lr": lr_at(step, c), "hop": hop, "lookahead": la,
+                       "grad_norm": float(gn), "s_per_step": dt, "elapsed_s": elapsed}
+                logf.write(json.dumps(row) + "\n")
+                logf.flush()
+            if step % 250 == 0 or step == c.steps - 1:
+                logf.write(json.dumps({"step": step, "val": _val_loss(model, val_batch, norm, sched, dev)}) + "\n")
+                logf.flush()
+            bar.set_postfix(loss=f"{res.terms['total']:.3f}", dcc=f"{res.terms['dcc']:.3f}",
+                            dsc=f"{res.terms['dsc']:.3f}", it_s=f"{1 / dt:.2f}")
+            bar.update(1)
+            step += 1
+            if time.perf_counter() - last_save > c.ckpt_every_s:
+                save()
+                last_save = time.perf_counter()
+    except KeyboardInterrupt:
+        print("\numsd train: interrupted, saving", file=sys.stderr)
+        save()
+        return 130
+    finally:
+        bar.close()
+        logf.close()
+    save()
+    summary = summarize(log_path)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print(json.dumps({"steps": step, "elapsed_s": round(elapsed, 1), "n_params": n_params, **summary}))
+    if args.export:
+        obj = read_checkpoint(ckpt_path)
+        obj_summary = {"command": (out / "command.txt").read_text().strip(), "summary": summary,
+                       "elapsed_s": elapsed, "n_params": n_params}
+        save_checkpoint(ckpt_path, model, c, stats, step, optimizer=obj["optimizer"], rng=obj["rng"],
+                        elapsed_s=elapsed, n_params=n_params, train_summary=obj_summary)
+        info = export_half(ckpt_path, args.export)
+        exp = Path(args.export)
+        exp.with_suffix(".json").write_text(json.dumps({"config": c.to_dict(), **obj_summary,
+                                                        "bytes": info["bytes"]}, indent=1))
+        import shutil
+        if (out / "curve.png").is_file():
+            shutil.copy(out / "curve.png", exp.with_name(exp.stem + "_curve.png"))
+        print(f"umsd train: exported {exp} ({info['bytes']} bytes)", file=sys.stderr)
+    return 0

@@ -1,0 +1,216 @@
+"""`umsd live`: restyle live pose streams and publish them (ZeroMQ, VMC/OSC, WebSocket viewer).
+
+    umsd live                                   # built-in demo walk (a test signal), viewer on :8765
+    umsd live --input bvh:clip.bvh --input vmc:127.0.0.1:39541 --style old
+    umsd live --config live.toml --duration 30
+
+Inputs (one avatar each): `demo[:FPS]`, `bvh:PATH`, `vmc:HOST:PORT` (listen for a mocap app),
+`zmq:ENDPOINT[#AVATAR]` (subscribe to pose.v1 frames). Everything binds 127.0.0.1 unless
+--bind-all. Settings come from flags or a TOML file (flags win); see docs/LIVE.md.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import signal
+import sys
+import tomllib
+
+from adapters.base import NullSink, Source
+from adapters.demo import DemoSource
+from adapters.replay import BvhRecorderSink, BvhReplaySource
+from adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
+from adapters.ws_io import WebSocketServer
+from adapters.zmq_io import ZmqPubSink, ZmqSubSource
+
+from .passthrough import PassThroughStylizer
+from .server import LiveConfig, LiveServer
+
+TOML_KEYS = {"inputs", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
+             "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
+             "replay_speed", "loop_replay", "checkpoint", "passthrough"}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--input", action="append", metavar="SPEC",
+                   help="demo[:FPS] | bvh:PATH | vmc:HOST:PORT | zmq:ENDPOINT[#AVATAR]; repeat for more avatars "
+                        "(default: demo)")
+    p.add_argument("--style", metavar="NAME|PATH", help="style name from the model's style bank, or a .bvh example clip")
+    p.add_argument("--zmq-pub", metavar="ENDPOINT", help="ZeroMQ PUB endpoint (default tcp://127.0.0.1:5557; 'off')")
+    p.add_argument("--vmc-out", metavar="HOST:PORT", help="VMC/OSC Marionette to drive (default 127.0.0.1:39539; 'off')")
+    p.add_argument("--vmc-avatar", metavar="NAME", help="which avatar drives the VMC output (default: the first)")
+    p.add_argument("--http-port", type=int, metavar="N",
+                   help="viewer port: page over HTTP and WebSocket at /ws (default 8765; 0 = off)")
+    p.add_argument("--osc-control-port", type=int, metavar="N", help="OSC control port (default 39570; 0 = off)")
+    p.add_argument("--duration", type=float, metavar="SECONDS", help="run this long, then shut down cleanly")
+    p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
+    p.add_argument("--bind-all", action="store_true", default=None,
+                   help="allow binding beyond 127.0.0.1 (viewer, control, VMC input, ZeroMQ)")
+    p.add_argument("--no-bundle", action="store_true", default=None, help="VMC: one OSC message per datagram")
+    p.add_argument("--checkpoint", metavar="PATH", help="model checkpoint (default: the packaged one)")
+    p.add_argument("--passthrough", action="store_true", default=None,
+                   help="no model: output = input (measures the plumbing alone)")
+    p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
+    p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
+    p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
+                   help="print per-stream stats this often (default 2; 0 = never)")
+
+
+def parse_hostport(text: str, what: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise ValueError(f"{what} {text!r}: expected HOST:PORT")
+    return host.strip("[]"), int(port)
+
+
+def make_source(inp: dict, cfg: LiveConfig) -> Source:
+    spec = str(inp["spec"])
+    kind, _, rest = spec.partition(":")
+    if kind == "demo":
+        return DemoSource(fps=float(rest) if rest else 60.0)
+    if kind == "bvh":
+        if not rest:
+            raise ValueError("bvh input needs a path: bvh:PATH")
+        if not os.path.isfile(rest):
+            raise FileNotFoundError(f"bvh input {rest}: no such file")
+        return BvhReplaySource(rest, speed=float(inp.get("speed", cfg.replay_speed)),
+                               loop=bool(inp.get("loop", cfg.loop_replay)))
+    if kind == "vmc":
+        host, port = parse_hostport(rest, "vmc input")
+        return VmcReceiverSource(host, port, bind_all=cfg.bind_all)
+    if kind == "zmq":
+        endpoint, _, avatar = rest.partition("#")
+        if not endpoint.startswith(("tcp://", "ipc://", "inproc://")):
+            raise ValueError(f"zmq input {rest!r}: expected zmq:tcp://HOST:PORT[#AVATAR]")
+        return ZmqSubSource(endpoint, avatar or None)
+    raise ValueError(f"input {spec!r}: expected demo, bvh:PATH, vmc:HOST:PORT or zmq:ENDPOINT")
+
+
+def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
+    """TOML file, then flags on top -> (LiveConfig, extra {checkpoint, passthrough})."""
+    d: dict = {}
+    if args.config:
+        try:
+            with open(args.config, "rb") as f:
+                d = tomllib.load(f)
+        except OSError as e:
+            raise ValueError(f"--config {args.config}: {e.strerror}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"--config {args.config}: {e}") from None
+        unknown = set(d) - TOML_KEYS
+        if unknown:
+            raise ValueError(f"--config {args.config}: unknown key(s) {', '.join(sorted(unknown))}; "
+                             f"known: {', '.join(sorted(TOML_KEYS))}")
+    for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
+                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s"):
+        v = getattr(args, key, None)
+        if v is not None:
+            d[key] = v
+    if args.input:
+        d["inputs"] = args.input
+    inputs = d.pop("inputs", None) or ["demo"]
+    d["inputs"] = [x if isinstance(x, dict) else {"spec": str(x)} for x in inputs]
+    for x in d["inputs"]:
+        if "spec" not in x:
+            raise ValueError(f"input {x}: needs a 'spec'")
+    for key in ("zmq_pub", "vmc_out"):
+        if str(d.get(key, "")).lower() in ("off", "none", ""):
+            d[key] = None if key in d else LiveConfig.__dataclass_fields__[key].default
+    for key in ("http_port", "osc_control_port"):
+        if d.get(key) == 0:
+            d[key] = None
+    extra = {"checkpoint": d.pop("checkpoint", None), "passthrough": bool(d.pop("passthrough", False))}
+    return LiveConfig(**d), extra
+
+
+def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool):
+    """The real streaming Stylizer when it is importable and a checkpoint exists, else the
+    pass-through. -> (stylizer, one-line reason)."""
+    if passthrough:
+        return PassThroughStylizer(style=style), "pass-through (--passthrough): output = input"
+    try:
+        from runtime.stream import Stylizer  # issue 4
+    except ImportError as e:
+        return PassThroughStylizer(style=style), f"pass-through: the streaming model is not installed ({e})"
+    try:
+        st = Stylizer.from_checkpoint(path=checkpoint, style=style)
+    except FileNotFoundError as e:
+        if checkpoint:
+            raise
+        return PassThroughStylizer(style=style), f"pass-through: no default checkpoint ({e})"
+    return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
+
+
+def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
+    """Server with the sinks the config asks for (VMC output is skipped with a warning when
+    the VRM retargeting module is not there)."""
+    from .server_stream import AvatarStream  # noqa: F401  (import errors surface here, not mid-run)
+
+    sinks = []
+    if cfg.zmq_pub:
+        sinks.append(ZmqPubSink(cfg.zmq_pub, bind_all=cfg.bind_all))
+    if cfg.vmc_out:
+        host, port = parse_hostport(cfg.vmc_out, "--vmc-out")
+        try:
+            sinks.append(VmcSenderSink(host, port, avatar=cfg.vmc_avatar, bundle=not cfg.no_bundle))
+        except RuntimeError as e:
+            log(f"  output VMC off: {e}")
+    if cfg.record_dir:
+        sinks.append(BvhRecorderSink(cfg.record_dir))
+    if not sinks:
+        sinks.append(NullSink())
+    server = LiveServer(cfg, stylizer, make_source, sinks, log=log)
+    if cfg.http_port is not None:
+        server.ws = WebSocketServer(cfg.host, cfg.http_port, cfg.web_dir, server.control, server.hello,
+                                    bind_all=cfg.bind_all)
+    if cfg.osc_control_port is not None:
+        server.osc_control = OscControlServer(cfg.host, cfg.osc_control_port, server.control, bind_all=cfg.bind_all)
+    return server
+
+
+async def _main(cfg: LiveConfig, extra: dict) -> int:
+    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
+    print(f"umsd live: stylizer = {why}")
+    print(f"  styles: {', '.join(stylizer.styles)}")
+    server = build_server(cfg, stylizer)
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, server.request_stop)
+        except (NotImplementedError, RuntimeError):
+            pass
+    try:
+        await server.start()
+    except Exception:
+        await server.shutdown()
+        raise
+    for s in server.sinks:
+        if s.kind != "null":
+            print(f"  output {s.describe()}")
+    if server.ws is not None:
+        host = "127.0.0.1" if cfg.host in ("0.0.0.0", "::") else cfg.host
+        print(f"  viewer: open http://{host}:{server.ws.port}/  (WebSocket ws://{host}:{server.ws.port}/ws)")
+    if server.osc_control is not None:
+        print(f"  control {server.osc_control.describe()}")
+    if any(a.source.test_signal for a in server.avatars.values()):
+        print("  NOTE: the demo input is a procedural TEST SIGNAL, not captured motion")
+    print(f"  running{f' for {cfg.duration:g} s' if cfg.duration else ''}; Ctrl-C to stop", flush=True)
+    try:
+        await server.serve()
+    finally:
+        await server.shutdown()
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        cfg, extra = load_settings(args)
+    except (ValueError, TypeError) as e:
+        print(f"umsd live: {e}", file=sys.stderr)
+        return 2
+    try:
+        return asyncio.run(_main(cfg, extra))
+    except (ValueError, FileNotFoundError, OSError, KeyError) as e:
+        print(f"umsd live: {e}", file=sys.stderr)
+        return 2

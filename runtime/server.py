@@ -1,0 +1,351 @@
+"""The live server: sources -> per-avatar streams -> one (batched) stylizer call -> sinks.
+
+One asyncio loop owns everything. Each source has a reader task that pushes frames into
+its avatar's inbox and wakes the processing loop, which takes every avatar's waiting input,
+calls the stylizer once for all of them (`step_many` when the stylizer has it, else one
+`step` per avatar), and hands the published frames to every sink. Frames that arrive while
+a step is running are batched into the next one, so batching grows with load by itself.
+A stylizer that is not `runs_inline` steps on one worker thread so sockets stay serviced.
+
+Control commands (WebSocket, OSC) are validated by adapters/control.py, then checked here
+against the avatars and styles, and applied between steps, never while a step holds the
+states. Adding or removing avatars works the same way.
+"""
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import os
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from adapters.base import Sink, Source, SourceClosed, now
+from adapters.control import ControlCommand, MAX_SPEC
+from adapters.pose_schema import AVATAR_RE
+
+from .server_stream import AvatarStream
+
+MAX_AVATARS = 16
+WEB_VIEWER_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "web_viewer")
+
+
+@dataclass
+class LiveConfig:
+    inputs: list[dict] = field(default_factory=lambda: [{"spec": "demo"}])  # {spec, name?, speed?, loop?}
+    style: str | None = None
+    zmq_pub: str | None = "tcp://127.0.0.1:5557"
+    vmc_out: str | None = "127.0.0.1:39539"
+    vmc_avatar: str | None = None
+    http_port: int | None = 8765
+    osc_control_port: int | None = 39570
+    host: str = "127.0.0.1"
+    bind_all: bool = False
+    no_bundle: bool = False
+    duration: float | None = None
+    stale_after_s: float = 0.5
+    resume_s: float = 0.2
+    hold_hz: float = 10.0
+    stats_every_s: float = 2.0
+    record_dir: str | None = None
+    replay_speed: float = 1.0
+    loop_replay: bool = True
+    web_dir: str = WEB_VIEWER_DIR
+
+    def __post_init__(self) -> None:
+        if self.bind_all and self.host == "127.0.0.1":
+            self.host = "0.0.0.0"
+
+
+class LiveServer:
+    def __init__(self, cfg: LiveConfig, stylizer, make_source: Callable[[dict, LiveConfig], Source],
+                 sinks: list[Sink] | None = None, log: Callable[[str], None] = print) -> None:
+        self.cfg, self.stylizer, self.make_source, self.log = cfg, stylizer, make_source, log
+        self.sinks: list[Sink] = list(sinks or [])
+        self.ws = None  # the WebSocketServer sink, when the viewer is on
+        self.osc_control = None
+        self.avatars: dict[str, AvatarStream] = {}
+        self._wake = asyncio.Event()
+        self._stop = asyncio.Event()
+        self._controls: list[tuple[ControlCommand, asyncio.Future]] = []
+        self._executor = None if getattr(stylizer, "runs_inline", False) else \
+            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer")
+        self._next_id = 0
+        self.ticks = 0
+        self.step_ms: list[float] = []
+        self.started = False
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+
+    async def start(self) -> None:
+        for s in self.sinks:
+            await s.start()
+        if self.ws is not None:
+            await self.ws.start()
+        if self.osc_control is not None:
+            await self.osc_control.start()
+        for inp in self.cfg.inputs:
+            await self.add_avatar(inp)
+        self.started = True
+
+    async def serve(self) -> None:
+        """Process until request_stop() or --duration."""
+        await self._loop(None if self.cfg.duration is None else now() + self.cfg.duration)
+
+    async def run(self) -> None:
+        await self.start()
+        try:
+            await self.serve()
+        finally:
+            await self.shutdown()
+
+    async def shutdown(self) -> None:
+        for name in list(self.avatars):
+            await self._remove(name, quiet=True)
+        for s in self.sinks:
+            try:
+                await s.aclose()
+            except Exception as e:  # keep closing the others
+                self.log(f"  closing {s.kind}: {e}")
+        if self.osc_control is not None:
+            self.osc_control.close()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+        self.log("umsd live: stopped, every socket closed")
+
+    @property
+    def all_sinks(self) -> list[Sink]:
+        return self.sinks + ([self.ws] if self.ws is not None else [])
+
+    # -- avatars ------------------------------------------------------------------------------
+    async def add_avatar(self, inp: dict) -> str:
+        if len(self.avatars) >= MAX_AVATARS:
+            raise ValueError(f"at most {MAX_AVATARS} avatars")
+        name = inp.get("name") or ""
+        if not name:
+            while f"a{self._next_id}" in self.avatars:
+                self._next_id += 1
+            name = f"a{self._next_id}"
+            self._next_id += 1
+        if not AVATAR_RE.match(name) or name in self.avatars:
+            raise ValueError(f"avatar name {name!r} is taken or invalid (1-32 of A-Z a-z 0-9 _ . -)")
+        src = self.make_source(inp, self.cfg)
+        await src.start()
+        state = self.stylizer.init_state()
+        style = self.cfg.style or getattr(self.stylizer, "default_style", None) or self.stylizer.styles[0]
+        if self.cfg.style:
+            state = _apply(self.stylizer.set_style, state, self.cfg.style, 0.0)
+        a = AvatarStream(name, src, inp["spec"], state, _label(style), stale_after_s=self.cfg.stale_after_s,
+                         resume_s=self.cfg.resume_s)
+        a.task = asyncio.get_running_loop().create_task(self._read(a), name=f"source-{name}")
+        self.avatars[name] = a
+        self.log(f"  input  [{name}] {src.describe()}")
+        self._announce()
+        return name
+
+    async def _remove(self, name: str, quiet: bool = False) -> None:
+        a = self.avatars.pop(name)
+        a.closed = True
+        a.source.stop()
+        if a.task is not None:
+            a.task.cancel()
+            try:
+                await a.task
+            except (asyncio.CancelledError, Exception):
+                pass
+        for s in self.all_sinks:
+            s.avatar_removed(name)
+        if not quiet:
+            self.log(f"  removed [{name}]")
+            self._announce()
+
+    async def _read(self, a: AvatarStream) -> None:
+        while True:
+            try:
+                fr = await a.source.recv()
+            except SourceClosed as e:
+                self.log(f"  input  [{a.name}] ended: {e}")
+                return
+            except asyncio.CancelledError:
+                raise
+            except Exception as e:  # a source bug: stop that stream only, keep the server up
+                self.log(f"  input  [{a.name}] failed: {type(e).__name__}: {e}")
+                return
+            a.push(fr)
+            self._wake.set()
+
+    # -- control ------------------------------------------------------------------------------
+    async def control(self, cmd: ControlCommand) -> dict:
+        """Validated command -> applied between steps; returns {"ok": bool, ...}."""
+        fut = asyncio.get_running_loop().create_future()
+        self._controls.append((cmd, fut))
+        self._wake.set()
+        return await fut
+
+    def _targets(self, avatar: str) -> list[AvatarStream]:
+        if avatar == "*":
+            return list(self.avatars.values())
+        if avatar not in self.avatars:
+            raise ValueError(f"no avatar {avatar!r} (avatars: {', '.join(self.avatars) or 'none'})")
+        return [self.avatars[avatar]]
+
+    def _check_style(self, s: str) -> None:
+        if s in self.stylizer.styles:
+            return
+        if s.lower().endswith(".bvh") and os.path.isfile(s):
+            return
+        raise ValueError(f"unknown style {s[:60]!r}; styles: {', '.join(self.stylizer.styles)} or a .bvh clip path")
+
+    async def _apply_controls(self) -> None:
+        todo, self._controls = self._controls, []
+        for cmd, fut in todo:
+            try:
+                res = await self._apply_one(cmd)
+                res = {"ok": True, "op": cmd.op, **res}
+            except Exception as e:  # validation against live state: report, never raise
+                res = {"ok": False, "op": cmd.op, "error": str(e)}
+            if not fut.done():
+                fut.set_result(res)
+
+    async def _apply_one(self, cmd: ControlCommand) -> dict:
+        st = self.stylizer
+        if cmd.op == "style":
+            self._check_style(cmd.style)
+            for a in self._targets(cmd.avatar):
+                a.state = _apply(st.set_style, a.state, cmd.style, cmd.crossfade)
+                a.style = _label(cmd.style)
+            return {"style": cmd.style}
+        if cmd.op == "strength":
+            for a in self._targets(cmd.avatar):
+                a.state = _apply(st.set_strength, a.state, cmd.value)
+                a.strength = cmd.value
+            return {"value": cmd.value}
+        if cmd.op == "blend":
+            self._check_style(cmd.a)
+            self._check_style(cmd.b)
+            for a in self._targets(cmd.avatar):
+                a.state = _apply(st.blend, a.state, cmd.a, cmd.b, cmd.w)
+                a.style = f"{_label(cmd.a)}*{1 - cmd.w:.2f}+{_label(cmd.b)}*{cmd.w:.2f}"
+            return {"a": cmd.a, "b": cmd.b, "w": cmd.w}
+        if cmd.op == "add_avatar":
+            if len(cmd.spec) > MAX_SPEC:
+                raise ValueError("spec too long")
+            name = await self.add_avatar({"spec": cmd.spec, "name": cmd.name, "speed": self.cfg.replay_speed,
+                                          "loop": self.cfg.loop_replay})
+            return {"avatar": name}
+        if cmd.op == "remove_avatar":
+            self._targets(cmd.avatar)
+            await self._remove(cmd.avatar)
+            return {"avatar": cmd.avatar}
+        raise ValueError(f"unknown op {cmd.op}")
+
+    # -- processing -----------------------------------------------------------------------------
+    async def _loop(self, t_end: float | None) -> None:
+        t_stats = now()
+        check = 0.02  # staleness / hold / stats checks run at least this often
+        while not self._stop.is_set():
+            timeout = check if t_end is None else max(0.0, min(check, t_end - now()))
+            try:
+                await asyncio.wait_for(self._wake.wait(), timeout)
+            except asyncio.TimeoutError:
+                pass
+            self._wake.clear()
+            if self._controls:
+                await self._apply_controls()
+            await self._tick()
+            t = now()
+            if self.cfg.stats_every_s and t - t_stats >= self.cfg.stats_every_s:
+                self._print_stats(t - t_stats)
+                t_stats = t
+            if t_end is not None and t >= t_end:
+                break
+        if self._controls:  # answer anything still waiting so no caller hangs
+            for _, fut in self._controls:
+                if not fut.done():
+                    fut.set_result({"ok": False, "error": "server stopping"})
+            self._controls = []
+
+    async def _tick(self) -> None:
+        batch = [(a, a.take()) for a in list(self.avatars.values()) if a.inbox]
+        batch = [(a, fr) for a, fr in batch if fr is not None]
+        out = []
+        if batch:
+            t0 = time.perf_counter()
+            pairs = [(fr, a.state) for a, fr in batch]
+            if self._executor is None:
+                results = self._step(pairs)
+            else:
+                results = await asyncio.get_running_loop().run_in_executor(self._executor, self._step, pairs)
+            self.step_ms.append((time.perf_counter() - t0) * 1e3)
+            if len(self.step_ms) > 10000:
+                del self.step_ms[:5000]
+            t_pub = now()
+            for (a, _), (styled, state) in zip(batch, results):
+                if a.closed:
+                    continue
+                a.state = state
+                out.extend(a.finish(styled, t_pub))
+            self.ticks += 1
+        t = now()
+        for a in self.avatars.values():
+            held = a.check_stale(t, self.cfg.hold_hz)
+            if held is not None:
+                out.append(held)
+        if out:
+            for s in self.all_sinks:
+                try:
+                    s.send(out)
+                except Exception as e:  # one sink's failure must not stop the others
+                    s.counters.drop("error")
+                    self.log(f"  sink {s.kind} error: {type(e).__name__}: {e}")
+
+    def _step(self, pairs):
+        many = getattr(self.stylizer, "step_many", None)
+        if many is not None:
+            return many(pairs)
+        return [self.stylizer.step(fr, st) for fr, st in pairs]
+
+    # -- reporting ------------------------------------------------------------------------------
+    def hello(self) -> dict:
+        return {"version": 1, "stylizer": getattr(self.stylizer, "name", type(self.stylizer).__name__),
+                "styles": list(self.stylizer.styles), "avatars": self.avatar_list()}
+
+    def avatar_list(self) -> list[dict]:
+        return [{"avatar": a.name, "source": a.source.describe(), "test_signal": a.source.test_signal,
+                 "style": a.style, "strength": a.strength} for a in self.avatars.values()]
+
+    def _announce(self) -> None:
+        if self.ws is not None:
+            self.ws.broadcast("avatars", {"type": "avatars", "avatars": self.avatar_list()})
+
+    def _print_stats(self, period: float) -> None:
+        for a in self.avatars.values():
+            self.log(a.stats_line(period))
+        drops = {s.kind: s.counters.dropped for s in self.all_sinks if s.counters.dropped}
+        if drops:
+            self.log("  sink drops: " + ", ".join(f"{k} {v}" for k, v in drops.items()))
+        if self.ws is not None:
+            self.ws.broadcast("stats", {"type": "stats", "streams": [a.stats_dict() for a in self.avatars.values()],
+                                        "viewers": self.ws.client_stats()})
+
+    def stats(self) -> dict:
+        return {"avatars": {n: a.stats_dict() for n, a in self.avatars.items()},
+                "sinks": {s.kind: s.counters.as_dict() for s in self.all_sinks},
+                "control": None if self.ws is None else self.ws.control.as_dict(),
+                "osc_control": None if self.osc_control is None else self.osc_control.counters.as_dict(),
+                "ticks": self.ticks}
+
+
+def _apply(fn, state, *args):
+    """Stylizer setters return the new state (explicit-state style); tolerate in-place ones."""
+    new = fn(state, *args)
+    return state if new is None else new
+
+
+def _label(style: str) -> str:
+    base = os.path.basename(style)
+    return re.sub(r"\.bvh$", "", base, flags=re.I) if style.lower().endswith(".bvh") else style

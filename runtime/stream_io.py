@@ -1,0 +1,181 @@
+"""Stateful pieces around the model in a live stream, each with an explicit state object.
+
+- `GridResampler`: input frames at any rate or with jittery timestamps -> frames on the
+  model's fixed grid (slerp rotations, lerp positions). A regular input whose rate is a
+  multiple of the model rate lands exactly on grid points, so it adds no waiting.
+- `FeatureEncoder`: canonical frames -> the model's per-frame feature vector (features.py),
+  frame by frame: heading-free Hips, continuous quaternion signs, backward-difference root
+  track. Identical to `features.encode` for every frame but the first (which has no
+  predecessor, so its velocity and yaw rate are 0 instead of copied from frame 1).
+- `OffsetUpsampler`: styled grid frames -> output at the input's timestamps. The style is
+  carried as a per-joint rotation offset (styled = offset * input) interpolated between grid
+  frames and applied to every input frame, so the input's own detail between grid points
+  survives and output leaves at the input's rate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from model.motion.features import D_MOTION
+from model.motion.quat import quat_conj, quat_mul, quat_rotate, quat_slerp
+from model.motion.skeleton import NUM_JOINTS, heading_angle, yaw_quat
+
+from .frames import PoseFrames
+
+ON_GRID_TOL = 1e-3  # s; an input frame this close to a grid time is taken as on the grid
+
+
+@dataclass
+class ResampleState:
+    prev_t: float | None = None
+    prev_rot: np.ndarray | None = None  # (J, 4)
+    prev_root: np.ndarray | None = None  # (3,)
+    next_t: float | None = None  # next grid time to emit
+    dropped: int = 0  # non-increasing timestamps dropped
+    resyncs: int = 0  # gaps after which the grid restarted
+
+
+class GridResampler:
+    """Input timestamps -> the model grid of period 1/fps (stateless object; state passed in)."""
+
+    def __init__(self, fps: float, max_gap_s: float = 0.5):
+        self.period = 1.0 / fps
+        self.max_gap_s = max_gap_s  # longer silences restart the grid instead of interpolating
+
+    def step(self, frames: PoseFrames, st: ResampleState) -> tuple[PoseFrames, ResampleState]:
+        out_t, out_r, out_p = [], [], []
+        for i in range(len(frames)):
+            t = float(frames.t[i])
+            r = frames.rot[i].astype(np.float64)
+            p = frames.root_pos[i].astype(np.float64)
+            if st.prev_t is not None and t <= st.prev_t:
+                st.dropped += 1
+                continue
+            if st.prev_t is None or t - st.prev_t > self.max_gap_s:
+                if st.prev_t is not None:
+                    st.resyncs += 1
+                st.next_t = t
+                st.prev_t, st.prev_rot, st.prev_root = t, r, p
+            while st.next_t <= t + ON_GRID_TOL:
+                g = st.next_t
+                if abs(g - t) <= ON_GRID_TOL:
+                    gr, gp = r, p
+                else:
+                    a = (g - st.prev_t) / (t - st.prev_t)
+                    gr = quat_slerp(torch.from_numpy(st.prev_rot), torch.from_numpy(r),
+                                    torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                    gp = (1 - a) * st.prev_root + a * p
+                out_t.append(g)
+                out_r.append(gr)
+                out_p.append(gp)
+                st.next_t = g + self.period
+            st.prev_t, st.prev_rot, st.prev_root = t, r, p
+        if not out_t:
+            return PoseFrames.empty(), st
+        return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
+                          np.stack(out_p).astype(np.float32)), st
+
+
+@dataclass
+class EncoderState:
+    prev_rot: np.ndarray | None = None  # (J, 4) last encoded heading-free rotations (sign reference)
+    prev_yaw: float | None = None
+    prev_pos: np.ndarray | None = None  # (3,)
+
+
+def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.ndarray, EncoderState]:
+    """Grid frames (N) -> features (N, D_MOTION) float32 and world yaw (N,) float64."""
+    n = len(frames)
+    feats = np.zeros((n, D_MOTION), np.float32)
+    yaws = np.zeros(n)
+    rot = torch.from_numpy(frames.rot.astype(np.float64))
+    yaw_all = heading_angle(rot[:, 0])  # (N,)
+    hips = quat_mul(quat_conj(yaw_quat(yaw_all)), rot[:, 0])
+    rot = rot.clone()
+    rot[:, 0] = hips
+    for i in range(n):
+        r = rot[i].numpy()
+        if st.prev_rot is not None:
+            flip = (r * st.prev_rot).sum(-1) < 0
+            r = np.where(flip[:, None], -r, r)
+        yaw = float(yaw_all[i])
+        pos = frames.root_pos[i].astype(np.float64)
+        vel = np.zeros(3)
+        rate = 0.0
+        if st.prev_yaw is not None:
+            d = pos - st.prev_pos
+            d[1] = 0.0
+            vel = quat_rotate(quat_conj(yaw_quat(torch.tensor(st.prev_yaw, dtype=torch.float64))),
+                              torch.from_numpy(d)).numpy()
+            rate = (yaw - st.prev_yaw + np.pi) % (2 * np.pi) - np.pi
+        feats[i, : 4 * NUM_JOINTS] = r.reshape(-1)
+        feats[i, 4 * NUM_JOINTS:] = (vel[0], vel[2], rate, pos[1])
+        yaws[i] = yaw
+        st.prev_rot, st.prev_yaw, st.prev_pos = r, yaw, pos
+    return feats, yaws, st
+
+
+@dataclass
+class UpsampleState:
+    pending: list = field(default_factory=list)  # input frames waiting: (t, rot (J,4), root (3,))
+    grid: list = field(default_factory=list)  # styled grid frames kept: (t, offset (J,4), dh)
+
+
+def styled_offsets(inp_rot: np.ndarray, out_rot: np.ndarray) -> np.ndarray:
+    """Per-joint offset o with out = o * inp: (N, J, 4) x 2 -> (N, J, 4) float64."""
+    o = quat_mul(torch.from_numpy(out_rot.astype(np.float64)),
+                 quat_conj(torch.from_numpy(inp_rot.astype(np.float64))))
+    return o.numpy()
+
+
+class OffsetUpsampler:
+    """Styled grid frames back to the input's own timestamps.
+
+    Input frames are queued; each is released once the styled grid frames around it exist
+    (the one at or before it and the one after), with the offset slerped between them.
+    `hold=True` releases each frame as soon as one styled grid frame at or before it exists
+    (lower latency; the style lags by up to one grid step).
+    """
+
+    def __init__(self, hold: bool = False):
+        self.hold = hold
+
+    def step(self, inputs: PoseFrames, grid_t: np.ndarray, grid_off: np.ndarray, grid_dh: np.ndarray,
+             st: UpsampleState) -> tuple[PoseFrames, UpsampleState]:
+        for i in range(len(inputs)):
+            st.pending.append((float(inputs.t[i]), inputs.rot[i], inputs.root_pos[i]))
+        for k in range(len(grid_t)):
+            st.grid.append((float(grid_t[k]), np.asarray(grid_off[k], np.float64), float(grid_dh[k])))
+        out_t, out_r, out_p = [], [], []
+        while st.pending and st.grid:
+            t, r, p = st.pending[0]
+            before = [g for g in st.grid if g[0] <= t + ON_GRID_TOL]
+            after = [g for g in st.grid if g[0] > t + ON_GRID_TOL]
+            if before and (abs(before[-1][0] - t) <= ON_GRID_TOL or self.hold):
+                off, dh = before[-1][1], before[-1][2]
+            elif before and after:
+                g0, g1 = before[-1], after[0]
+                a = (t - g0[0]) / (g1[0] - g0[0])
+                off = quat_slerp(torch.from_numpy(g0[1]), torch.from_numpy(g1[1]),
+                                 torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                dh = (1 - a) * g0[2] + a * g1[2]
+            elif not before and after:
+                off, dh = after[0][1], after[0][2]  # input older than any styled frame
+            else:
+                break  # wait for the next styled grid frame
+            rr = quat_mul(torch.from_numpy(off), torch.from_numpy(r.astype(np.float64))).numpy()
+            pp = p.astype(np.float64).copy()
+            pp[1] += dh
+            out_t.append(t)
+            out_r.append(rr)
+            out_p.append(pp)
+            st.pending.pop(0)
+            if before:  # grid frames older than the left end are no longer needed
+                st.grid = [g for g in st.grid if g[0] >= before[-1][0]]
+        if not out_t:
+            return PoseFrames.empty(), st
+        return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
+                          np.stack(out_p).astype(np.float32)), st

@@ -1,0 +1,57 @@
+"""Shared fixtures: the real motion data (../shared/data or $UMSD_DATA) and the loaded dataset.
+
+Tests that need data skip only when the data directory is absent (a fresh clone without the
+shared folder); in CI it is present, so they run. The dataset is converted once per test
+session into a temporary cache directory (never the user's ~/.cache).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+torch.set_num_threads(1)  # 2 shared cores: tests must not fight each other for threads
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _data_dir() -> Path:
+    return Path(os.environ.get("UMSD_DATA") or REPO.parent / "shared" / "data")
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    d = _data_dir()
+    if not d.is_dir():
+        pytest.skip(f"motion data not found at {d} (set UMSD_DATA)")
+    return d
+
+
+@pytest.fixture(scope="session")
+def bandai_d1(data_dir) -> Path:
+    return data_dir / "bandai" / "dataset-1"
+
+
+@pytest.fixture(scope="session")
+def bandai_d2(data_dir) -> Path:
+    return data_dir / "bandai" / "dataset-2"
+
+
+@pytest.fixture(scope="session")
+def other_skeletons(data_dir) -> Path:
+    return data_dir / "other-skeletons"
+
+
+@pytest.fixture(scope="session")
+def dataset_cache_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("umsd_cache")
+
+
+@pytest.fixture(scope="session")
+def motion_dataset(data_dir, dataset_cache_dir):
+    """The whole shared dataset, built (cold) once per session into a temporary cache."""
+    from model.motion.dataset import load_dataset
+
+    return load_dataset(data_dir, cache_dir=dataset_cache_dir, use_cache=True, progress=False)

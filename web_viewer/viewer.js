@@ -1,0 +1,251 @@
+// UMSD Live viewer: input and styled skeletons side by side, live from the server's /ws.
+// Wire format (JSON): hello {styles, stylizer, avatars}, skeleton {joints, parents, offsets (cm)},
+// pose {avatar, seq, lat_ms, fps, style, stale, rot (J*4, w x y z), root (cm), in_rot, in_root},
+// avatars, stats, ack, error. Controls go back as {op: "style"|"strength"|..., ...}.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { BVHLoader } from 'three/addons/loaders/BVHLoader.js';
+
+const $ = (id) => document.getElementById(id);
+const SIDE_CM = 70; // each skeleton this far left/right of the centre
+
+const ui = {
+  skeleton: null, avatar: null, avatars: [], styles: [], stylizer: '', latest: {}, drawnSeq: -1,
+  arrivals: [], received: 0, lastLatency: null, errors: [], bvh: null, connected: false, connects: 0,
+};
+window.addEventListener('error', (e) => ui.errors.push(String(e.message || e)));
+window.addEventListener('unhandledrejection', (e) => ui.errors.push(String(e.reason)));
+
+// ---- scene ------------------------------------------------------------------------------
+const canvas = $('view');
+let renderer = null;
+try {
+  renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+} catch (e) {
+  ui.errors.push('WebGL unavailable: ' + e.message);
+  $('msg').textContent = 'WebGL is not available in this browser: ' + e.message;
+}
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x14171c);
+const camera = new THREE.PerspectiveCamera(40, 1, 1, 10000);
+camera.position.set(0, 140, 430);
+const controls = renderer ? new OrbitControls(camera, canvas) : null;
+if (controls) { controls.target.set(0, 85, 0); controls.update(); }
+const grid = new THREE.GridHelper(800, 16, 0x3a4350, 0x262c35);
+scene.add(grid);
+
+class SkeletonView {
+  constructor(color, x) {
+    this.x = x;
+    this.color = color;
+    this.group = new THREE.Group();
+    scene.add(this.group);
+    this.positions = null; // (J, 3) world, cm, after the display offset
+  }
+  build(parents) {
+    this.parents = parents;
+    const J = parents.length;
+    this.lineGeo = new THREE.BufferGeometry();
+    this.lineGeo.setAttribute('position', new THREE.BufferAttribute(new Float32Array((J - 1) * 6), 3));
+    this.lines = new THREE.LineSegments(this.lineGeo, new THREE.LineBasicMaterial({ color: this.color }));
+    this.joints = new THREE.InstancedMesh(new THREE.SphereGeometry(2.4, 10, 8),
+      new THREE.MeshBasicMaterial({ color: this.color }), J);
+    this.group.clear();
+    this.group.add(this.lines, this.joints);
+  }
+  // rot: flat J*4 (w, x, y, z) local, joint 0 world; root: Hips position (cm)
+  update(skel, rot, root, inPlace) {
+    const J = skel.parents.length;
+    const wq = new Array(J), wp = new Array(J);
+    const off = new THREE.Vector3();
+    for (let j = 0; j < J; j++) {
+      const q = new THREE.Quaternion(rot[4 * j + 1], rot[4 * j + 2], rot[4 * j + 3], rot[4 * j]);
+      const p = skel.parents[j];
+      if (p < 0) {
+        wq[j] = q;
+        wp[j] = new THREE.Vector3(root[0], root[1], root[2]);
+      } else {
+        wq[j] = wq[p].clone().multiply(q);
+        off.set(skel.offsets[3 * j], skel.offsets[3 * j + 1], skel.offsets[3 * j + 2]).applyQuaternion(wq[p]);
+        wp[j] = wp[p].clone().add(off);
+      }
+    }
+    const dx = this.x - (inPlace ? root[0] : 0), dz = inPlace ? -root[2] : 0;
+    const pos = this.lineGeo.attributes.position.array;
+    const m = new THREE.Matrix4();
+    this.positions = wp.map((v) => [v.x + dx, v.y, v.z + dz]);
+    let k = 0;
+    for (let j = 0; j < J; j++) {
+      const [x, y, z] = this.positions[j];
+      m.makeTranslation(x, y, z);
+      this.joints.setMatrixAt(j, m);
+      const p = skel.parents[j];
+      if (p < 0) continue;
+      pos.set(this.positions[p], 6 * k);
+      pos.set(this.positions[j], 6 * k + 3);
+      k++;
+    }
+    this.lineGeo.attributes.position.needsUpdate = true;
+    this.joints.instanceMatrix.needsUpdate = true;
+    this.lineGeo.computeBoundingSphere();
+  }
+}
+const inputView = new SkeletonView(0x6fa8dc, -SIDE_CM);
+const styledView = new SkeletonView(0xf6a04d, SIDE_CM);
+
+// ---- BVH files (written by the project, or any BVH three.js reads) ------------------------
+const bvhGroup = new THREE.Group();
+bvhGroup.position.set(0, 0, -160);
+scene.add(bvhGroup);
+let mixer = null;
+function loadBvhText(text, name) {
+  try {
+    const result = new BVHLoader().parse(text);
+    bvhGroup.clear();
+    const root = result.skeleton.bones[0];
+    bvhGroup.add(root);
+    const helper = new THREE.SkeletonHelper(root);
+    helper.material.color = new THREE.Color(0x7ed491);
+    helper.material.linewidth = 2;
+    bvhGroup.add(helper);
+    mixer = new THREE.AnimationMixer(root);
+    mixer.clipAction(result.clip).play();
+    ui.bvh = { name, bones: result.skeleton.bones.length, duration: result.clip.duration,
+      tracks: result.clip.tracks.length, error: null };
+    $('bvh-legend').hidden = false;
+    $('bvh-name').textContent = `${name} (${result.clip.duration.toFixed(1)} s)`;
+  } catch (e) {
+    ui.bvh = { name, error: String(e.message || e) };
+    ui.errors.push('BVH: ' + ui.bvh.error);
+    $('msg').textContent = `could not load ${name}: ${ui.bvh.error}`;
+  }
+}
+$('bvh-file').addEventListener('change', async (ev) => {
+  const f = ev.target.files[0];
+  if (f) loadBvhText(await f.text(), f.name);
+});
+
+// ---- connection -----------------------------------------------------------------------------
+let ws = null, retryMs = 500;
+function connect() {
+  ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`);
+  ws.onopen = () => { ui.connected = true; ui.connects++; retryMs = 500; setConn(true); };
+  ws.onclose = () => {
+    ui.connected = false;
+    setConn(false);
+    setTimeout(connect, retryMs); // reconnect after a server restart
+    retryMs = Math.min(5000, retryMs * 1.5);
+  };
+  ws.onmessage = (ev) => {
+    let msg;
+    try { msg = JSON.parse(ev.data); } catch (e) { return; }
+    handle(msg);
+  };
+}
+function setConn(on) {
+  $('conn').textContent = on ? 'connected' : 'reconnecting…';
+  $('conn').className = 'badge ' + (on ? 'on' : 'off');
+}
+function send(obj) { if (ws && ws.readyState === 1) ws.send(JSON.stringify(obj)); }
+
+function handle(msg) {
+  switch (msg.type) {
+    case 'hello':
+      ui.styles = msg.styles; ui.stylizer = msg.stylizer;
+      fillSelect($('style'), msg.styles);
+      $('stylizer').textContent = msg.stylizer === 'passthrough'
+        ? 'stylizer: pass-through (no model loaded: output = input)' : `stylizer: ${msg.stylizer}`;
+      setAvatars(msg.avatars);
+      break;
+    case 'skeleton':
+      ui.skeleton = msg;
+      inputView.build(msg.parents);
+      styledView.build(msg.parents);
+      break;
+    case 'avatars': setAvatars(msg.avatars); break;
+    case 'pose':
+      ui.latest[msg.avatar] = msg;
+      if (!ui.avatar) { ui.avatar = msg.avatar; }
+      if (msg.avatar === ui.avatar) {
+        ui.received++;
+        ui.arrivals.push(performance.now());
+        ui.lastLatency = msg.lat_ms;
+      }
+      break;
+    case 'error': $('msg').textContent = 'server: ' + msg.error; break;
+    case 'ack': $('msg').textContent = ''; break;
+    default: break;
+  }
+}
+function fillSelect(sel, values, current) {
+  const keep = current ?? sel.value;
+  sel.innerHTML = '';
+  for (const v of values) { const o = document.createElement('option'); o.value = o.textContent = v; sel.appendChild(o); }
+  if (values.includes(keep)) sel.value = keep;
+}
+function setAvatars(list) {
+  ui.avatars = list;
+  const names = list.map((a) => a.avatar);
+  if (!names.includes(ui.avatar)) ui.avatar = names[0] || null;
+  fillSelect($('avatar'), names, ui.avatar);
+  syncAvatarUi();
+}
+function syncAvatarUi() {
+  const a = ui.avatars.find((x) => x.avatar === ui.avatar);
+  $('test-signal').hidden = !(a && a.test_signal);
+  if (a) {
+    if (ui.styles.includes(a.style)) $('style').value = a.style;
+    $('strength').value = a.strength;
+    $('strength-val').textContent = Number(a.strength).toFixed(2);
+  }
+}
+$('avatar').addEventListener('change', (e) => { ui.avatar = e.target.value; ui.arrivals = []; syncAvatarUi(); });
+$('style').addEventListener('change', (e) => send({ op: 'style', avatar: ui.avatar || '*', style: e.target.value, crossfade: 0.5 }));
+let strengthTimer = null;
+$('strength').addEventListener('input', (e) => {
+  $('strength-val').textContent = Number(e.target.value).toFixed(2);
+  clearTimeout(strengthTimer); // at most one control message per 50 ms while dragging
+  strengthTimer = setTimeout(() => send({ op: 'strength', avatar: ui.avatar || '*', value: Number(e.target.value) }), 50);
+});
+
+// ---- render loop ----------------------------------------------------------------------------
+const clock = new THREE.Clock();
+function resize() {
+  const w = window.innerWidth, h = window.innerHeight;
+  if (renderer) renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+resize();
+
+function frame() {
+  requestAnimationFrame(frame);
+  const dt = clock.getDelta();
+  if (mixer) mixer.update(dt);
+  const msg = ui.avatar ? ui.latest[ui.avatar] : null;
+  if (msg && ui.skeleton && msg.seq !== ui.drawnSeq) {
+    const inPlace = $('in-place').checked;
+    inputView.update(ui.skeleton, msg.in_rot, msg.in_root, inPlace);
+    styledView.update(ui.skeleton, msg.rot, msg.root, inPlace);
+    ui.drawnSeq = msg.seq;
+    $('stale').hidden = !msg.stale;
+    $('style-name').textContent = `(${msg.style}, strength ${Number(msg.strength).toFixed(2)})`;
+  }
+  const t = performance.now();
+  while (ui.arrivals.length && ui.arrivals[0] < t - 1000) ui.arrivals.shift();
+  $('fps').textContent = ui.arrivals.length ? String(ui.arrivals.length) : '–';
+  $('latency').textContent = ui.lastLatency == null ? '–' : ui.lastLatency.toFixed(2);
+  if (renderer) renderer.render(scene, camera);
+}
+frame();
+connect();
+
+// for tests and the curious: window.__umsd.jointPositions() etc.
+window.__umsd = {
+  ui,
+  jointPositions: () => ({ input: inputView.positions, styled: styledView.positions }),
+  loadBvhText,
+  webgl: !!renderer,
+};
