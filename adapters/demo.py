@@ -69,8 +69,8 @@ class DemoWalk:
             shin = hip - knee
             ang[f"UpperLeg_{side}"] = (pelvis, -hip)
             ang[f"LowerLeg_{side}"] = (pelvis, -shin)
-            ang[f"Foot_{side}"] = (pelvis, 0.3 * shin)  # toes up at heel strike
-            ang[f"Toes_{side}"] = (pelvis, 0.3 * shin)
+            ang[f"Foot_{side}"] = (pelvis, -0.4 * shin)  # the foot follows the shin partly (ankle range ~35 deg)
+            ang[f"Toes_{side}"] = (pelvis, -0.4 * shin)
             arm = -d(14.0) * math.sin(ph)  # opposite to the same side's leg
             elbow = d(12.0) + d(8.0) * max(0.0, -math.sin(ph))
             ang[f"UpperArm_{side}"] = (chest, -arm)

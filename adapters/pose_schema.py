@@ -129,7 +129,7 @@ def decode_pose(parts: list[bytes], max_bytes: int = MAX_MESSAGE_BYTES) -> PoseM
             raise SchemaError("version", f"topic {topic[:40]!r}: this build reads pose.v{VERSION}")
         raise SchemaError("topic", f"unexpected topic {topic[:40]!r}")
     try:
-        d = msgpack.unpackb(payload, raw=False, strict_map_key=True, max_buffer_size=max_bytes)
+        d = msgpack.unpackb(payload, raw=False, strict_map_key=True)
     except Exception as e:  # msgpack raises several types on truncated/garbage input
         raise SchemaError("msgpack", f"{type(e).__name__}: {e}") from None
     if not isinstance(d, dict):

@@ -12,8 +12,11 @@ import sys
 # name -> (module, one-line help); modules are added by the issues that build them
 COMMANDS: dict[str, tuple[str, str]] = {
     "data": ("model.motion.datacheck", "load the dataset, print counts, hours and skipped files"),
+    "retarget": ("model.retarget.cli", "retarget a BVH between humanoid rigs (canonical, cmu31, mt19, vrm)"),
     "live": ("runtime.live", "restyle live pose streams; publish to ZeroMQ, VMC/OSC and the browser viewer"),
     "train": ("model.net.train", "train the UMSD network (AdamW, checkpoints, --resume, curve PNG)"),
+    "eval": ("model.eval.evaluate", "score a checkpoint on validation transfer pairs (FMD, KMD, Diversity, CRA, SRA, skate, jerk)"),
+    "transfer": ("model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
 }
 
 

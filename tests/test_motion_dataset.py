@@ -260,6 +260,7 @@ def test_data_check_lists_bad_files(tmp_path, capsys, bandai_d1, bandai_d2, othe
     os.utime(p, ns=(p.stat().st_atime_ns, p.stat().st_mtime_ns + 10**9))
     assert umsd(["data", "check", "--data", str(d), "--json", "--cache-dir", str(tmp_path / "c")]) == 0
     assert json.loads(capsys.readouterr().out)["cache"] == "miss"
+    assert len(list((tmp_path / "c").glob("*.npz"))) == 1  # the stale cache of this root was pruned
     # the human-readable report and --no-cache
     assert umsd(["data", "check", "--data", str(d), "--no-cache"]) == 0
     text = capsys.readouterr().out

@@ -29,7 +29,7 @@ try {
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x14171c);
 const camera = new THREE.PerspectiveCamera(40, 1, 1, 10000);
-camera.position.set(0, 140, 430);
+camera.position.set(0, 130, 380);
 const controls = renderer ? new OrbitControls(camera, canvas) : null;
 if (controls) { controls.target.set(0, 85, 0); controls.update(); }
 const grid = new THREE.GridHelper(800, 16, 0x3a4350, 0x262c35);
@@ -96,15 +96,16 @@ const styledView = new SkeletonView(0xf6a04d, SIDE_CM);
 
 // ---- BVH files (written by the project, or any BVH three.js reads) ------------------------
 const bvhGroup = new THREE.Group();
-bvhGroup.position.set(0, 0, -160);
+bvhGroup.position.set(0, 0, 0); // between the live pair; 'in place' applies to it too
 scene.add(bvhGroup);
-let mixer = null;
+let mixer = null, bvhRoot = null;
 function loadBvhText(text, name) {
   try {
     const result = new BVHLoader().parse(text);
     bvhGroup.clear();
     const root = result.skeleton.bones[0];
     bvhGroup.add(root);
+    bvhRoot = root;
     const helper = new THREE.SkeletonHelper(root);
     helper.material.color = new THREE.Color(0x7ed491);
     helper.material.linewidth = 2;
@@ -223,7 +224,10 @@ resize();
 function frame() {
   requestAnimationFrame(frame);
   const dt = clock.getDelta();
-  if (mixer) mixer.update(dt);
+  if (mixer) {
+    mixer.update(dt);
+    if ($('in-place').checked && bvhRoot) { bvhRoot.position.x = 0; bvhRoot.position.z = 0; }
+  }
   const msg = ui.avatar ? ui.latest[ui.avatar] : null;
   if (msg && ui.skeleton && msg.seq !== ui.drawnSeq) {
     const inPlace = $('in-place').checked;

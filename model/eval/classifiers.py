@@ -66,6 +66,26 @@ def clip_channels(x: np.ndarray | torch.Tensor) -> np.ndarray:
     return torch.cat((pos, vel, root), -1).numpy()
 
 
+def _mirror_perm() -> np.ndarray:
+    from model.motion.skeleton import JOINTS
+
+    swap = {n: n[:-2] + ("_R" if n.endswith("_L") else "_L") for n in JOINTS if n[-2:] in ("_L", "_R")}
+    return np.array([JOINTS.index(swap.get(n, n)) for n in JOINTS])
+
+
+_MIRROR = _mirror_perm()
+
+
+def mirror_channels(c: np.ndarray) -> np.ndarray:
+    """Left-right mirror of classifier input (T, C_IN): swap _L/_R joints, negate lateral x,
+    ground velocity x and yaw rate (the heading-free frame faces +Z, so x is lateral)."""
+    T = c.shape[0]
+    pos = c[:, :63].reshape(T, -1, 3)[:, _MIRROR] * np.array([-1.0, 1.0, 1.0], np.float32)
+    vel = c[:, 63:126].reshape(T, -1, 3)[:, _MIRROR] * np.array([-1.0, 1.0, 1.0], np.float32)
+    root = c[:, 126:] * np.array([-1.0, 1.0, -1.0, 1.0], np.float32)
+    return np.concatenate((pos.reshape(T, -1), vel.reshape(T, -1), root), -1)
+
+
 @dataclass
 class ClassifierConfig:
     width: int = 64
@@ -78,6 +98,7 @@ class ClassifierConfig:
     weight_decay: float = 1e-3
     dropout: float = 0.2
     seed: int = 0
+    mirror: bool = False  # random left-right mirroring (style only: contents have left / right)
 
 
 class MotionEncoder(nn.Module):
@@ -157,7 +178,8 @@ def train_encoder(chans: list[np.ndarray], targets: list[np.ndarray], head_label
         for i in idx:
             c = chans[i]
             s = int(rng.integers(0, c.shape[0] - cfg.crop + 1)) if c.shape[0] > cfg.crop else 0
-            crops.append(c[s:s + cfg.crop])
+            c = c[s:s + cfg.crop]
+            crops.append(mirror_channels(c) if cfg.mirror and rng.random() < 0.5 else c)
         x, mask = _batch(crops, mean, std)
         x = x + 0.05 * torch.randn(x.shape, generator=g)  # small jitter: features, not pixels, to memorise
         logits = net(x, mask)
@@ -375,8 +397,11 @@ def train_eval_models(ds, cfg: ClassifierConfig | None = None, progress: bool = 
     m_content = train_encoder(sub(tr), [y_c[tr]], [contents], mean, std,
                               ClassifierConfig(**{**asdict(cfg), "seed": cfg.seed + 1}),
                               desc="content classifier", progress=progress)
+    # style is left-right symmetric, so the style classifiers see mirrored crops too: on
+    # the held-out-contents check that took accuracy from 75% to 84% (issue note)
+    style_cfg = ClassifierConfig(**{**asdict(cfg), "mirror": True})
     m_style = train_encoder(sub(tr), [y_s[tr]], [styles], mean, std,
-                            ClassifierConfig(**{**asdict(cfg), "seed": cfg.seed + 2}),
+                            ClassifierConfig(**{**asdict(style_cfg), "seed": cfg.seed + 2}),
                             desc="style classifier", progress=progress)
     m_feat = train_encoder(sub(tr), [y_c[tr], y_s[tr]], [contents, styles], mean, std,
                            ClassifierConfig(**{**asdict(cfg), "seed": cfg.seed + 3}), balance=1,
@@ -389,11 +414,15 @@ def train_eval_models(ds, cfg: ClassifierConfig | None = None, progress: bool = 
     report["style_val"] = _score(ps, y_s[va])
     report["extractor_val"] = {"content": _score(lf[0].argmax(1), y_c[va]),
                                "style": _score(lf[1].argmax(1), y_s[va])}
+    # dataset-2's val clips are unseen takes of seen (content, style) pairs, dataset-1's are
+    # unseen (content, style) pairs: report them apart, they measure different things
+    dsets = np.array([ds.clips[i].dataset for i in va])
+    report["style_val_by_dataset"] = {d: _score(ps[dsets == d], y_s[va][dsets == d]) for d in sorted(set(dsets))}
     report["style_val_recall"] = {styles[c]: float((ps[y_s[va] == c] == c).mean())
                                   for c in np.unique(y_s[va])}
     if check_folds > 1:
         report["style_cross_content"] = cross_content_check(
-            chans, y_s, [c.content for c in ds.clips], train, styles, mean, std, cfg, check_folds, progress)
+            chans, y_s, [c.content for c in ds.clips], train, styles, mean, std, style_cfg, check_folds, progress)
     ftr = encode_clips(m_feat.net, sub(tr), mean, std)[0]  # (N_train, D)
     return EvalModels(m_content, m_style, m_feat, mean, std, cfg, ftr.mean(0),
                       np.maximum(ftr.std(0), 1e-4), report)

@@ -170,7 +170,8 @@ def evaluate_transfer(name: str, fn: TransferFn, pairs: list[Pair], ds, models: 
     return row
 
 
-def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 240) -> dict:
+def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 240,
+                  boundaries: list[int] | None = None) -> dict:
     """The "real" row: classifier accuracy on all validation clips, the FMD sampling floor."""
     refs = [centre_crop(ds.features[p.reference].vector(), max_frames) for p in pairs]
     floor = [centre_crop(ds.features[p.floor].vector(), max_frames) for p in pairs]
@@ -184,7 +185,7 @@ def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 2
            "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[i].content for i in val])),
            "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[i].style for i in val])),
            "sec_per_pair": None}
-    row.update(_physical(clips, FPS, None))
+    row.update(_physical(clips, FPS, boundaries))
     return row
 
 
@@ -211,6 +212,9 @@ def classifier_summary(models: EvalModels) -> str:
             s = r[key]
             lines.append(f"  {label:<34} acc {100 * s['acc']:5.1f}%  balanced {100 * s['balanced_acc']:5.1f}%"
                          f"  ({s['n']} clips, {s['classes']} classes, chance {100 / s['classes']:.1f}%)")
+    for d, s in r.get("style_val_by_dataset", {}).items():
+        lines.append(f"  {'style, val clips of ' + d:<34} acc {100 * s['acc']:5.1f}%  balanced "
+                     f"{100 * s['balanced_acc']:5.1f}%  ({s['n']} clips, {s['classes']} classes)")
     x = r.get("style_cross_content")
     if x and x.get("n"):
         chance = np.mean([f["chance"] for f in x["folds"]])
@@ -228,12 +232,12 @@ def evaluate(ds, models: EvalModels, transfers: list[tuple[str, TransferFn]], n_
     rows = [evaluate_transfer(name, fn, pairs, ds, models, max_frames, boundaries, progress)
             for name, fn in transfers]
     rows.append(evaluate_transfer("identity (content)", identity_transfer, pairs, ds, models, max_frames,
-                                  None, progress))
+                                  boundaries, progress))
     rows.append(evaluate_transfer("copy style clip", copy_style_transfer(ds, max_frames), pairs, ds, models,
-                                  max_frames, None, progress))
+                                  max_frames, boundaries, progress))
     for r in rows[-2:]:
         r["sec_per_pair"] = None  # baselines cost nothing worth a column
-    rows.append(evaluate_real(pairs, ds, models, max_frames))
+    rows.append(evaluate_real(pairs, ds, models, max_frames, boundaries))
     return {"rows": rows, "classifiers": models.report, "classifier_cache": models.path,
             "pairs": [p.describe(ds) for p in pairs], "n_pairs": n_pairs, "seed": seed,
             "max_frames": max_frames, "fps": FPS,
@@ -247,6 +251,86 @@ def write_json(result: dict, path: str) -> None:
         json.dump(result, f, indent=1, default=lambda o: asdict(o) if hasattr(o, "__dataclass_fields__") else str(o))
 
 
+# --------------------------------------------------------------------------------------- CLI
+
+def add_arguments(p) -> None:
+    from .transfer import DEFAULT_STEPS, ROOT_MODES
+
+    p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
+    p.add_argument("--json", help="write the full result (rows, pairs, classifier report) here")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
+    p.add_argument("--pairs", type=int, default=64, help="validation transfer pairs (default 64)")
+    p.add_argument("--seed", type=int, default=0, help="pair selection and sampler noise seed")
+    p.add_argument("--mode", choices=("offline", "stream"), default="offline",
+                   help="offline: one bidirectional span per clip; stream: the block-causal computation "
+                        "of the streaming runtime (windows of --hop frames, --lookahead frames ahead)")
+    p.add_argument("--hop", type=int, default=16, help="stream mode: window hop H (frames)")
+    p.add_argument("--lookahead", type=int, default=4, help="stream mode: lookahead L (frames)")
+    p.add_argument("--root", choices=(*ROOT_MODES, "both"), default="content",
+                   help="model rows: content trajectory (as `umsd transfer`), the model's root track, or both rows")
+    p.add_argument("--max-frames", type=int, default=240, help="centre-crop every clip to this many frames")
+    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data)")
+    p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
+    p.add_argument("--retrain-classifiers", action="store_true", help="ignore the classifier cache")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    import sys
+
+    import torch
+
+    from model.motion.dataset import load_dataset
+
+    from .classifiers import load_or_train
+    from .transfer import ModelTransfer, TransferError, load_model
+
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    progress = not args.no_progress
+    if args.pairs < 2:
+        print("umsd eval: --pairs must be >= 2 (FMD needs a covariance)", file=sys.stderr)
+        return 2
+    transfers, boundaries, ckpt = [], None, None
+    if not args.no_model:
+        try:
+            model, cfg, stats = load_model(args.checkpoint)
+        except TransferError as e:
+            print(f"umsd eval: {e}", file=sys.stderr)
+            return 2
+        from model.net.checkpoint import default_checkpoint_path
+
+        ckpt = str(args.checkpoint or default_checkpoint_path())
+        hop = args.hop if args.mode == "stream" else None
+        la = args.lookahead if args.mode == "stream" else 0
+        if args.mode == "stream":
+            boundaries = list(range(args.hop, args.max_frames + 10 * args.hop, args.hop))
+            label = f"UMSD stream H={args.hop} L={la}, {args.steps} steps"
+        else:
+            label = f"UMSD offline, {args.steps} DDIM steps"
+        roots = ("content", "model") if args.root == "both" else (args.root,)
+        fn = ModelTransfer(model, stats, args.steps, args.seed, roots[0], hop, la)
+        for r in roots:
+            transfers.append((f"{label}, {r} root", fn if r == roots[0] else fn.with_root(r)))
+    try:
+        ds = load_dataset(args.data, progress=progress)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"umsd eval: {e}", file=sys.stderr)
+        return 2
+    models = load_or_train(ds, force=args.retrain_classifiers, progress=progress)
+    result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress)
+    result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "root": args.root,
+                   "hop": args.hop if args.mode == "stream" else None,
+                   "lookahead": args.lookahead if args.mode == "stream" else None})
+    print(format_table(result["rows"]))
+    print(classifier_summary(models))
+    if args.json:
+        write_json(result, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
 __all__ = ["TransferFn", "Pair", "make_pairs", "centre_crop", "identity_transfer", "copy_style_transfer",
            "score_outputs", "evaluate_transfer", "evaluate_real", "format_table", "classifier_summary",
-           "evaluate", "write_json", "FPS"]
+           "evaluate", "write_json", "FPS", "add_arguments", "run"]

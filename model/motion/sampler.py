@@ -66,7 +66,7 @@ class WindowBatch:
 
 
 class _Base:
-    def __init__(self, ds, split: str, window: int, seed: int):
+    def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0):
         if window < 1:
             raise ValueError(f"window must be >= 1 frame, got {window}")
         self.ds, self.split, self.window = ds, split, int(window)

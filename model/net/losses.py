@@ -103,8 +103,9 @@ def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int 
     mask = torch.where(is_dsc[:, None], batch.style_mask, batch.content_mask).bool()  # (B, W)
     B = target.shape[0]
     x0 = norm.norm_motion(target)
-    t = torch.randint(0, schedule.num_train_timesteps, (B,), generator=generator)
-    noise = torch.randn(x0.shape, generator=generator)
+    # drawn on the CPU generator (the same numbers on any device), then moved
+    t = torch.randint(0, schedule.num_train_timesteps, (B,), generator=generator).to(x0.device)
+    noise = torch.randn(x0.shape, generator=generator).to(x0.device)
     x_t = schedule.q_sample(x0, t, noise)
     content = norm.norm_motion(batch.content.float())
     style = norm.norm_style(batch.style_pos.float())

@@ -18,6 +18,13 @@ LR: linear warmup, then cosine decay to 10 %.
 """
 from __future__ import annotations
 
+import os
+
+# On a shared CPU, OpenMP's default busy-waiting makes 2 threads 5-8x slower whenever another
+# process holds a core (measured: 7.4 s vs 0.9 s per step); passive waiting fixes it. It only
+# takes effect if torch is not imported yet (the `umsd` CLI imports it lazily, after this).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 import json
 import math
 import shlex
@@ -106,10 +113,42 @@ def summarize(log_path: Path) -> dict:
         return {}
     first = {k: float(np.mean([r[k] for r in tr[:10]])) for k in TERMS}
     last = {k: float(np.mean([r[k] for r in tr[-10:]])) for k in TERMS}
-    sps = [r["s_per_step"] for r in tr if "s_per_step" in r]
+    sps = [r["s_per_step"] for r in tr[1:] if "s_per_step" in r]  # step 0 pays one-off allocations
+    regimes: dict[str, list[float]] = {}
+    for r in tr[1:]:
+        key = "offline" if r["hop"] is None else f"H{r['hop']}_L{r['lookahead']}"
+        regimes.setdefault(key, []).append(r["s_per_step"])
     return {"steps": tr[-1]["step"] + 1, "train_first10": first, "train_last10": last,
             "val_first": va[0]["val"] if va else None, "val_last": va[-1]["val"] if va else None,
-            "median_s_per_step": float(np.median(sps)) if sps else None}
+            "median_s_per_step": float(np.median(sps)) if sps else None,
+            "median_s_per_step_by_regime": {k: float(np.median(v)) for k, v in sorted(regimes.items())}}
+
+
+def model_card(exp: Path, c: UMSDConfig, meta: dict, nbytes: int) -> str:
+    """Markdown beside the exported checkpoint: what it is, how it was made, how training went."""
+    s = meta["summary"]
+    fmt = lambda d: ", ".join(f"{k} {v:.4f}" for k, v in d.items())  # noqa: E731
+    lines = [f"# {exp.name}: the default UMSD model", "",
+             "Trained by the project's own code on the Bandai Namco Research Motion Dataset "
+             "(CC BY-NC 4.0, github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset): "
+             "non-commercial use only.", "",
+             f"- command: `{meta['command']}`",
+             f"- parameters: {meta['n_params']}; file: {nbytes} bytes (float16 weights)",
+             f"- steps: {s.get('steps')} x batch {c.batch_size} windows of {c.window} frames (30 fps); "
+             f"training time {meta['elapsed_s'] / 60:.1f} min; median {s.get('median_s_per_step') or 0:.3f} s/step",
+             f"- network: d_model {c.d_model}, d_state {c.d_state}, {c.n_msm} MSM iterations, {c.n_heads} heads, "
+             f"norm {c.norm}; diffusion {c.diffusion_steps} steps, {c.schedule} schedule, x0 prediction",
+             f"- streaming regime in training: offline with p={c.p_offline}, else hop in {list(c.hops)}, "
+             f"lookahead in {list(c.lookaheads)}", "",
+             "## Training log summary", "",
+             f"- first 10 logged steps: {fmt(s['train_first10'])}",
+             f"- last 10 logged steps: {fmt(s['train_last10'])}"]
+    for key in ("val_first", "val_last"):
+        if s.get(key):
+            for mode, terms in s[key].items():
+                lines.append(f"- {key} ({mode}): {fmt(terms)}")
+    lines += ["", f"![training curve]({exp.stem}_curve.png)", ""]
+    return "\n".join(lines)
 
 
 def run(args) -> int:
@@ -243,5 +282,6 @@ def run(args) -> int:
         import shutil
         if (out / "curve.png").is_file():
             shutil.copy(out / "curve.png", exp.with_name(exp.stem + "_curve.png"))
+        exp.with_suffix(".md").write_text(model_card(exp, c, obj_summary, info["bytes"]))
         print(f"umsd train: exported {exp} ({info['bytes']} bytes)", file=sys.stderr)
     return 0

@@ -3,8 +3,9 @@
 Each rig is first posed in one shared *T-pose reference* (profiles.STANDARD_DIR): starting
 from its zero pose (or its profile's rest axes, or a chosen frame), every role's bone, read
 off the offsets, is swung onto its T-pose direction, parents first; the Hips and Chest also
-turn about the vertical so that their left-minus-right limb pair points to +X. That gives per
-joint a reference world rotation R (J, 4) and reference positions.
+turn about the vertical so that their left-minus-right limb pair points to +X. Feet and toes
+instead keep their starting world frame (flat on the ground), turned only by the Hips' change
+of heading. That gives per joint a reference world rotation R (J, 4) and reference positions.
 
 Retargeting then carries each mapped joint's world rotation *relative to the reference*:
 
@@ -18,9 +19,13 @@ swing per frame (2) turns each target bone onto the source's actual bone directi
 unmapped source joint bends the chain in between. Joints the target has in addition keep
 their reference pose relative to their parent (the identity for an identity-rest rig).
 Root motion is scaled by the ratio of leg lengths (Hips to ankle, T-pose), so strides and
-hip height fit the target and the feet stay on the ground.
+hip height fit the target; where proportions differ (a longer pelvis, shorter shins), a bent
+knee lowers the two rigs' hips by different amounts, so each frame the root is also shifted
+vertically by the difference of the lowest foot/toe joint (3), a no-op for rigs of the same
+proportions (and exactly undone on the way back).
 
     G_t[j] <- swing(G_t[j] R_t[j]^-1 d_t[j] -> x_s[child] - x_s[src(j)]) * G_t[j]     (2)
+    y_root <- y_root + k min_feet y_s - min_feet y_t        (k = leg length ratio)       (3)
 
 Shapes: T frames, J joints; quaternions (w, x, y, z) float64 torch inside, numpy outside.
 """
@@ -33,11 +38,12 @@ import torch
 
 from model.motion.fk import forward_kinematics
 from model.motion.quat import (matrix_to_quat, quat_conj, quat_continuous, quat_mul,
-                               quat_normalize, quat_rotate)
+                               quat_normalize, quat_rotate, quat_yaw)
 
-from .profiles import CHAIN_NEXT, END_SITE_ROLES, ROLES, SECONDARY, STANDARD_DIR, Profile
+from .profiles import CHAIN_NEXT, END_SITE_ROLES, FLAT_ROLES, ROLES, SECONDARY, STANDARD_DIR, Profile
 
 _T = torch.float64
+FOOT_ROLES = ("Foot_L", "Toes_L", "Foot_R", "Toes_R")
 
 
 def _q(x) -> torch.Tensor:
@@ -167,11 +173,20 @@ def build_rig(name: str, names: list[str], parents: list[int], offsets: np.ndarr
     eps = 1e-6 * scale
     rig = Rig(name, list(names), list(parents), offsets, dict(roles), np.zeros((J, 4)), np.zeros((J, 4)),
               np.zeros((J, 3)), 0.0, channels, dict(end_sites or {}), units)
+    _, world0 = _fk_rest(local, offsets, parents)
+    heading = torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=_T)  # the Hips' turn about +Y
     for role in ROLES:
         j = roles.get(role)
         if j is None:
             continue
         pos, world = _fk_rest(local, offsets, parents)
+        p = parents[j]
+        if role in FLAT_ROLES:
+            gw = quat_mul(heading, _q(world0[j]))
+            dot = abs(float((gw * _q(world[j])).sum()))
+            rig.corrections[role] = float(np.degrees(2 * np.arccos(min(1.0, dot))))
+            local[j] = quat_mul(quat_conj(_q(world[p])), gw) if p >= 0 else gw
+            continue
         end = rig.bone_end(role, pos, world, eps)
         if end is None:
             continue  # no bone to read (zero-length leaf): keeps its parent's alignment
@@ -187,7 +202,8 @@ def build_rig(name: str, names: list[str], parents: list[int], offsets: np.ndarr
                     break
         s = matrix_to_quat(_q(rot)) if rot is not None else swing(_q(v), _q(d))
         rig.corrections[role] = float(np.degrees(2 * np.arccos(min(1.0, abs(float(s[0]))))))
-        p = parents[j]
+        if role == "Hips":
+            heading = quat_yaw(s)
         gw = quat_mul(s, _q(world[j]))
         local[j] = quat_mul(quat_conj(_q(world[p])), gw) if p >= 0 else gw
     pos, world = _fk_rest(local, offsets, parents)
@@ -228,6 +244,8 @@ def initial_misalignment(names, parents, offsets, roles, init_local=None) -> flo
     probe = Rig("probe", list(names), list(parents), np.asarray(offsets), dict(roles), None, None, None, 0.0)
     angles = []
     for role, j in roles.items():
+        if role in FLAT_ROLES:
+            continue
         end = probe.bone_end(role, pos, world, 1e-9)
         if end is not None:
             angles.append(_angle_deg(end - pos[j], STANDARD_DIR[role]))
@@ -256,12 +274,13 @@ class RetargetPlan:
     fix: list[tuple[int, int, torch.Tensor] | None]
     scale: float
     root_shift: np.ndarray  # target reference Hips minus target root (0 when the root is the Hips)
+    feet: tuple[list[int], list[int]] = ([], [])  # source / target joints of the foot roles both map
 
     def mapped_roles(self) -> list[str]:
         return [r for r in ROLES if r in self.src.roles and r in self.tgt.roles]
 
     def apply(self, rot: np.ndarray | torch.Tensor, trans: np.ndarray | torch.Tensor,
-              fix_directions: bool = True) -> tuple[np.ndarray, np.ndarray]:
+              fix_directions: bool = True, ground: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Source local rotations (T, Js, 4) and local translations (T, Js, 3) (BvhMotion's
         rotations / positions) -> target local rotations (T, Jt, 4) (root's = world) and the
         target root position (T, 3)."""
@@ -292,6 +311,10 @@ class RetargetPlan:
         local = quat_continuous(quat_normalize(local), dim=0)
         hips = pos_s[:, self.src.roles["Hips"]] * self.scale  # (T, 3)
         root = hips - _q(self.root_shift)
+        fs, ft = self.feet
+        if ground and fs:
+            pos_t = forward_kinematics(local, _q(tgt.offsets), tgt.parents, root)[0]
+            root[:, 1] += self.scale * pos_s[:, fs, 1].amin(-1) - pos_t[:, ft, 1].amin(-1)  # eq. (3)
         return local.numpy(), root.numpy()
 
 
@@ -315,20 +338,23 @@ def make_plan(src: Rig, tgt: Rig) -> RetargetPlan:
         sj = src.roles[role]
         src_joint[tj] = sj
         post[tj] = quat_mul(quat_conj(Rs[sj]), Rt[tj])
-        for nxt in CHAIN_NEXT[role]:
-            if nxt in src.roles and nxt in tgt.roles:
-                sc, tc = src.roles[nxt], tgt.roles[nxt]
-                ds = src.ref_pos[sc] - src.ref_pos[sj]
-                dt = tgt.ref_pos[tc] - tgt.ref_pos[tj]
-                if np.linalg.norm(ds) > eps_s and np.linalg.norm(dt) > eps_t:
-                    fix[tj] = (sj, sc, quat_rotate(quat_conj(Rt[tj]), _q(dt)))
-                    break
+        # the swing (2) aims at the next role both rigs map; past it, that role's own
+        # rotation moves the chain, so a zero-length bone on either side means no swing
+        nxt = next((n for n in CHAIN_NEXT[role] if n in src.roles and n in tgt.roles), None)
+        if nxt is not None:
+            sc, tc = src.roles[nxt], tgt.roles[nxt]
+            ds = src.ref_pos[sc] - src.ref_pos[sj]
+            dt = tgt.ref_pos[tc] - tgt.ref_pos[tj]
+            if np.linalg.norm(ds) > eps_s and np.linalg.norm(dt) > eps_t:
+                fix[tj] = (sj, sc, quat_rotate(quat_conj(Rt[tj]), _q(dt)))
     if src.leg_length <= 0 or tgt.leg_length <= 0:
         raise ValueError(f"leg length of {src.name} ({src.leg_length:g}) or {tgt.name} "
                          f"({tgt.leg_length:g}) is not positive: are the legs mapped?")
     hips_t = tgt.roles["Hips"]
     shift = tgt.ref_pos[hips_t] - tgt.ref_pos[0]
-    return RetargetPlan(src, tgt, src_joint, post, fix, tgt.leg_length / src.leg_length, shift)
+    feet = [r for r in FOOT_ROLES if r in src.roles and r in tgt.roles]
+    return RetargetPlan(src, tgt, src_joint, post, fix, tgt.leg_length / src.leg_length, shift,
+                        ([src.roles[r] for r in feet], [tgt.roles[r] for r in feet]))
 
 
 def rig_positions(rig: Rig, rot: np.ndarray, root: np.ndarray) -> np.ndarray:

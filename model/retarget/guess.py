@@ -236,15 +236,15 @@ def guess_roles(skel: BvhSkeleton) -> dict[str, int]:
     J = skel.num_joints
     tol = 1e-3 * max(float(np.linalg.norm(skel.offsets, axis=1).max()), 1e-9)
     # Hips: the torso and a mirror pair of legs branch here (a name alone is not enough)
+    # (or, for a rig without legs, a joint named like one)
     forks = [j for j in range(J) if len(t.kids[j]) >= 3 and len(t.branches(j)) >= 2]
-    if not forks:
+    named = [j for j in range(J) if name_score(skel.names[j], "Hips") >= 0.9]
+    if not forks and not named:
         return {}
-    hips = max(forks, key=lambda j: (name_score(skel.names[j], "Hips"), -j))
+    hips = max(forks, key=lambda j: (name_score(skel.names[j], "Hips"), -j)) if forks else named[0]
     roles: dict[str, int] = {"Hips": hips}
-    legs = _mirror_pair(t, t.branches(hips))
-    if legs is None:
-        return roles
-    for s, b in _sides(t, legs, hips).items():
+    legs = _mirror_pair(t, t.branches(hips)) if len(t.branches(hips)) >= 3 else ()
+    for s, b in (_sides(t, legs, hips).items() if legs else ()):
         chain = t.path(b)
         d = t.distinct(chain, tol)
         prior = {(j, f"{r}_{s}"): 1.0 for j, r in zip(d, ("UpperLeg", "LowerLeg", "Foot", "Toes"))}

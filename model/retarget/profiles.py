@@ -10,10 +10,15 @@ matches roles, never names, so every rig in and out of the model is described by
                                          the T-pose reference (world, right-handed, Y up,
                                          facing +Z, the character's left at +X).
 
-The T-pose reference every rig is aligned to (model.retarget.align): spine, neck and head up
-(+Y), arms out along +-X (left at +X), legs down (-Y), feet and toes forward (+Z). Rigs with an
-identity T-pose rest (CMU, the 19-joint captures, VRM/Unity) need no `rest_axes`; alignment
-only straightens what their offsets say is off (the CMU legs are splayed by 20 degrees).
+The T-pose reference every rig is aligned to (model.retarget.align) is a standing T-pose:
+spine, neck and head up (+Y), arms out along +-X (left at +X), legs down (-Y), feet forward
+(+Z) and *flat on the ground*. A foot is flat in its rig's rest, whatever its bone's pitch
+(a real VRM avatar's Foot -> Toes bone points forward and down to the ball of the foot; the
+CMU one 10 degrees down, the 19-joint ankle-to-tip 16): feet keep their rest frame, turned
+only with the body's heading, so a flat source foot lands flat on the target and an avatar
+standing still does not point its toes. Rigs with an identity T-pose rest (CMU, the 19-joint
+captures, VRM/Unity) need no `rest_axes`; alignment only straightens what their offsets say
+is off (the CMU legs are splayed by 20 degrees).
 
 The canonical (Bandai) rig is different: its bones all lie along local +-X, so the zero pose is
 a heap of bones, and its joint frames carry large rest rotations (frame 0 of any Bandai file
@@ -22,6 +27,9 @@ of the Bandai data (dataset-1 bow, dataset-2 walk: every joint frame within abou
 these signed permutations, the upper-arm twist within 30) and are checked against the data in
 tests/test_retarget_profiles.py. They put the twist where the data has it (the Spine, not the
 Chest, carries the 90 degree turn from the Hips' frame), so a VRM avatar's spine is not wrung.
+Feet and toes are pitched down as they stand flat in the data: over the first (standing) frames
+of 38 bow / guide / raise-up clips the Foot -> Toes bone points 39.6 degrees (sd 2.3) below the
+horizontal and the Toes frame's X axis 22.9 (sd 1.5).
 """
 from __future__ import annotations
 
@@ -58,6 +66,8 @@ for _s in ("L", "R"):
         f"UpperLeg_{_s}": [f"LowerLeg_{_s}", f"Foot_{_s}", f"Toes_{_s}"],
         f"LowerLeg_{_s}": [f"Foot_{_s}", f"Toes_{_s}"], f"Foot_{_s}": [f"Toes_{_s}"], f"Toes_{_s}": [],
     })
+# feet keep their rest frame (flat on the ground) instead of being aimed at STANDARD_DIR
+FLAT_ROLES = {"Foot_L", "Foot_R", "Toes_L", "Toes_R"}
 # leaf roles whose End Site may give the bone direction (a wrist End Site is often a stub
 # pointing anywhere, so hands never use theirs)
 END_SITE_ROLES = {"Head", "Foot_L", "Foot_R", "Toes_L", "Toes_R"}
@@ -117,15 +127,25 @@ _ARM_L = _axes("+X", "+Y", "+Z")
 _ARM_R = _axes("+X", "-Y", "-Z")  # bones along local -X
 _LEG_L = _axes("-Y", "+X", "+Z")
 _LEG_R = _axes("+Y", "+X", "-Z")  # bones along local -X
-_FOOT_L = _axes("+Z", "+X", "+Y")
-_FOOT_R = _axes("-Z", "+X", "-Y")
+def _pitch_down(deg: float) -> np.ndarray:
+    """Rotation about +X turning +Z (forward) down by `deg`."""
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+BANDAI_FOOT_PITCH_DEG = 39.6  # flat foot: Foot -> Toes below the horizontal (standing frames)
+BANDAI_TOES_PITCH_DEG = 22.9  # flat foot: the Toes frame's X axis below the horizontal
+_FOOT_L = _pitch_down(BANDAI_FOOT_PITCH_DEG) @ _axes("+Z", "+X", "+Y")
+_FOOT_R = _pitch_down(BANDAI_FOOT_PITCH_DEG) @ _axes("-Z", "+X", "-Y")
+_TOES_L = _pitch_down(BANDAI_TOES_PITCH_DEG) @ _axes("+Z", "+X", "+Y")
+_TOES_R = _pitch_down(BANDAI_TOES_PITCH_DEG) @ _axes("-Z", "+X", "-Y")
 BANDAI_REST_AXES: dict[str, np.ndarray] = {
     "Hips": _axes("+Y", "-X", "+Z"),
     "Spine": _SPINE, "Chest": _SPINE, "Neck": _SPINE, "Head": _SPINE,
     "Shoulder_L": _ARM_L, "UpperArm_L": _ARM_L, "LowerArm_L": _ARM_L, "Hand_L": _ARM_L,
     "Shoulder_R": _ARM_R, "UpperArm_R": _ARM_R, "LowerArm_R": _ARM_R, "Hand_R": _ARM_R,
-    "UpperLeg_L": _LEG_L, "LowerLeg_L": _LEG_L, "Foot_L": _FOOT_L, "Toes_L": _FOOT_L,
-    "UpperLeg_R": _LEG_R, "LowerLeg_R": _LEG_R, "Foot_R": _FOOT_R, "Toes_R": _FOOT_R,
+    "UpperLeg_L": _LEG_L, "LowerLeg_L": _LEG_L, "Foot_L": _FOOT_L, "Toes_L": _TOES_L,
+    "UpperLeg_R": _LEG_R, "LowerLeg_R": _LEG_R, "Foot_R": _FOOT_R, "Toes_R": _TOES_R,
 }
 
 _ZXY = ["Zrotation", "Xrotation", "Yrotation"]
@@ -214,8 +234,9 @@ def _mt19() -> Profile:
 
 def _vrm() -> Profile:
     """Unity HumanBodyBones in the VRM T-pose: identity rest, bones exactly along the T-pose
-    directions, the canonical bone lengths (cm, right-handed here; model.retarget.vrm gives
-    the Unity-coordinate metres VMC wants)."""
+    directions (feet forward and down to the ball, flat on the ground, as the canonical rig
+    stands), the canonical bone lengths (cm, right-handed here; model.retarget.vrm gives the
+    Unity-coordinate metres VMC wants)."""
     from .align import rig_from_profile  # the offsets come from aligning the canonical rig
 
     can = rig_from_profile(get_profile("canonical"))

@@ -1,0 +1,237 @@
+"""Offline style transfer of BVH files with a trained UMSD checkpoint: `umsd transfer`.
+
+    umsd transfer --content C.bvh --style S.bvh --out O.bvh [--steps N] [--checkpoint P] [--png F]
+
+Pipeline: BVH -> canonical skeleton (canonical_from_bvh; other humanoid rigs through
+model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
+model.net.sample.sample_clip (DDIM, the whole clip as one bidirectional span) -> decode
+from the content's start pose -> back to the content file's rate -> BVH (canonical rig).
+
+Decisions:
+- Root motion: by default (`--root content`) the output travels exactly along the
+  content's path: its ground velocity and yaw rate are the content's, and only the Hips
+  height comes from the model (a style that crouches must lower the hips, or the feet
+  would sink into the floor). `--root model` keeps the network's whole root track (a
+  style may then change the walking speed, at the price of drifting off the user's path).
+- Short inputs are padded, not refused: a content clip shorter than the checkpoint's
+  training window is padded to the window by repeating its last frame (as training pads
+  short clips) and the output is cut back to the clip's length; a style clip shorter than
+  MIN_STYLE_FRAMES (a one-frame pose included) is repeated to that length, i.e. a held pose.
+- Default steps (DEFAULT_STEPS): the DDIM count measured to finish a 10 s clip within 30 s
+  on the 2-core CPU (issue note has the numbers).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model.motion.bvh import BvhError, read_bvh, write_bvh
+from model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
+from model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
+from model.motion.skeleton import Motion, SkeletonError, canonical_from_bvh, canonical_to_bvh
+
+DEFAULT_STEPS = 20
+MIN_STYLE_FRAMES = 16
+ROOT_MODES = ("content", "model")
+
+
+class TransferError(ValueError):
+    """Bad input to a transfer: the message names the file and what is wrong."""
+
+
+# --------------------------------------------------------------------------------------- input
+
+def read_canonical(path: str | Path) -> Motion:
+    """Any BVH -> a canonical clip; rigs that are not the canonical one go through retargeting."""
+    path = str(path)
+    if not Path(path).is_file():
+        raise TransferError(f"BVH file not found: {path}")
+    try:
+        bvh = read_bvh(path)
+    except BvhError as e:
+        raise TransferError(f"cannot read BVH: {e}") from None
+    if bvh.num_frames < 1:
+        raise TransferError(f"{path}: BVH has no frames")
+    try:
+        return canonical_from_bvh(bvh)
+    except SkeletonError as first:
+        try:
+            from model.retarget import retarget_to_canonical
+        except ImportError:
+            raise TransferError(str(first)) from None
+        try:
+            return retarget_to_canonical(bvh)
+        except (SkeletonError, ValueError) as e:
+            raise TransferError(f"{path}: not on the canonical skeleton, and retargeting it failed: {e}") from None
+
+
+def to_model_rate(m: Motion) -> Motion:
+    src = nominal_fps(m.fps)
+    if abs(src - MODEL_FPS) < 1e-9:
+        return replace(m, fps=MODEL_FPS)
+    return resample_motion(m, MODEL_FPS)
+
+
+def pad_frames(x: np.ndarray, length: int) -> np.ndarray:
+    """(T, D) -> (max(T, length), D), padded by repeating the last frame."""
+    if x.shape[0] >= length:
+        return x
+    return np.concatenate([x, np.repeat(x[-1:], length - x.shape[0], 0)], 0)
+
+
+# --------------------------------------------------------------------------------------- model
+
+def load_model(path: str | Path | None = None):
+    """(model, config, stats) from a checkpoint, default model/checkpoints/default.pt.
+
+    Every failure (missing, corrupt, foreign, another config) is a TransferError naming the file.
+    """
+    from model.net.checkpoint import CheckpointError, default_checkpoint_path, load_checkpoint
+
+    path = Path(path) if path is not None else default_checkpoint_path()
+    try:
+        return load_checkpoint(path)
+    except CheckpointError as e:
+        raise TransferError(str(e)) from None
+    except Exception as e:  # noqa: BLE001 - anything else from deep inside torch: say which file
+        raise TransferError(f"{path}: cannot load checkpoint ({type(e).__name__}: {e})") from None
+
+
+def apply_root(out: np.ndarray, content: np.ndarray, mode: str) -> np.ndarray:
+    """Output (T, 88) raw with its root track per `mode` (module docstring)."""
+    if mode == "model":
+        return out
+    if mode != "content":
+        raise ValueError(f"root mode must be one of {ROOT_MODES}, got {mode!r}")
+    out = out.copy()
+    out[:, D_ROT:D_ROT + 3] = content[:out.shape[0], D_ROT:D_ROT + 3]  # vx, vz, yaw rate
+    return out
+
+
+def sample_features(model, stats, content: np.ndarray, style_pos: np.ndarray, steps: int, seed: int = 0,
+                    hop: int | None = None, lookahead: int = 0, sampler: str = "ddim") -> np.ndarray:
+    """content (T, 88) raw motion, style_pos (S, 63) raw -> stylised (T, 88) raw, root as the model made it.
+
+    Applies the padding rules of the module docstring around model.net.sample.sample_clip.
+    """
+    from model.net.sample import sample_clip
+
+    content = np.asarray(content, np.float32)
+    style_pos = np.asarray(style_pos, np.float32).reshape(len(style_pos), -1)
+    if content.ndim != 2 or content.shape[1] != D_MOTION or content.shape[0] < 1:
+        raise TransferError(f"content must be (T >= 1, {D_MOTION}) motion features, got {content.shape}")
+    if style_pos.shape[1] != D_STYLE or style_pos.shape[0] < 1:
+        raise TransferError(f"style must be (S >= 1, {D_STYLE}) style positions, got {style_pos.shape}")
+    if not (np.isfinite(content).all() and np.isfinite(style_pos).all()):
+        raise TransferError("content or style features hold NaN/inf")
+    if steps < 1:
+        raise TransferError(f"--steps must be >= 1, got {steps}")
+    T = content.shape[0]
+    window = int(getattr(model.config, "window", 1))
+    c = pad_frames(content, window)
+    s = pad_frames(style_pos, MIN_STYLE_FRAMES)
+    g = torch.Generator().manual_seed(int(seed))
+    out = sample_clip(model, stats, torch.from_numpy(c)[None], torch.from_numpy(s)[None], steps=steps,
+                      sampler=sampler, hop=hop, lookahead=lookahead, generator=g)
+    return out[0, :T].numpy().astype(np.float32)
+
+
+class ModelTransfer:
+    """The model as an evaluation transfer function (model/eval/evaluate.py TransferFn).
+
+    Keeps the network's raw outputs by (content path, style path) so that a second row with
+    another root mode (`with_root`) costs no second sampling run.
+    """
+
+    def __init__(self, model, stats, steps: int = DEFAULT_STEPS, seed: int = 0, root: str = "content",
+                 hop: int | None = None, lookahead: int = 0, sampler: str = "ddim"):
+        if root not in ROOT_MODES:
+            raise ValueError(f"root mode must be one of {ROOT_MODES}, got {root!r}")
+        self.model, self.stats, self.steps, self.seed = model, stats, steps, seed
+        self.root, self.hop, self.lookahead, self.sampler = root, hop, lookahead, sampler
+        self.raw: dict[tuple[str, str], np.ndarray] = {}
+
+    def __call__(self, content, style_pos, content_info, style_info) -> np.ndarray:
+        key = (getattr(content_info, "path", ""), getattr(style_info, "path", ""))
+        if key not in self.raw or self.raw[key].shape[0] != len(content):
+            self.raw[key] = sample_features(self.model, self.stats, content, style_pos, self.steps, self.seed,
+                                            self.hop, self.lookahead, self.sampler)
+        return apply_root(self.raw[key], np.asarray(content, np.float32), self.root)
+
+    def with_root(self, root: str) -> "ModelTransfer":
+        other = ModelTransfer(self.model, self.stats, self.steps, self.seed, root, self.hop, self.lookahead,
+                              self.sampler)
+        other.raw = self.raw  # shared on purpose: same samples, other root handling
+        return other
+
+
+def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = DEFAULT_STEPS, seed: int = 0,
+                    root: str = "content", out_fps: float | None = None) -> Motion:
+    """Canonical content + style clips (any rate) -> the stylised clip at out_fps (default: content's rate)."""
+    c30, s30 = to_model_rate(content), to_model_rate(style)
+    cf, sf = encode(c30), encode(s30)
+    sp = style_positions(sf).reshape(s30.num_frames, D_STYLE)
+    raw = sample_features(model, stats, cf.vector(), sp, steps, seed)
+    x = apply_root(raw, cf.vector(), root)
+    T = x.shape[0]
+    feats = MotionFeatures(x[:, :D_ROT].reshape(T, -1, 4).astype(np.float64), x[:, D_ROT:].astype(np.float64),
+                           cf.init_yaw, np.asarray(cf.init_xz, np.float64), MODEL_FPS)
+    rot = torch.from_numpy(feats.rot)
+    feats.rot = (rot / rot.norm(dim=-1, keepdim=True).clamp_min(1e-8)).numpy()
+    out = decode(feats, name=f"{Path(content.name).stem}+{Path(style.name).stem}")
+    fps = nominal_fps(content.fps) if out_fps is None else float(out_fps)
+    return out if abs(fps - MODEL_FPS) < 1e-9 else resample_motion(out, fps)
+
+
+# --------------------------------------------------------------------------------------- CLI
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--content", required=True, help="content BVH (what to do)")
+    p.add_argument("--style", required=True, help="style example BVH (how to do it)")
+    p.add_argument("--out", required=True, help="output BVH (canonical 21-joint rig)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS,
+                   help=f"DDIM steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
+    p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
+    p.add_argument("--png", help="also draw content, style example and result side by side into this PNG")
+    p.add_argument("--root", choices=ROOT_MODES, default="content",
+                   help="trajectory: the content's path (default) or the model's own root track")
+    p.add_argument("--seed", type=int, default=0, help="sampler noise seed")
+    p.add_argument("--fps", type=float, help="output frame rate (default: the content file's)")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    try:
+        content = read_canonical(args.content)
+        style = read_canonical(args.style)
+        model, cfg, stats = load_model(args.checkpoint)
+        t0 = time.perf_counter()
+        out = transfer_motion(model, stats, content, style, args.steps, args.seed, args.root, args.fps)
+        dt = time.perf_counter() - t0
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        write_bvh(args.out, canonical_to_bvh(out))
+    except (TransferError, OSError) as e:
+        print(f"umsd transfer: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps "
+          f"({content.num_frames / content.fps:.1f} s content, {args.steps} DDIM steps, {dt:.1f} s)")
+    if args.png:
+        from .viz import plot_transfer
+
+        plot_transfer(content, style, out, args.png,
+                      title=f"{Path(args.content).name}  +  style of {Path(args.style).name}")
+        print(f"wrote {args.png}")
+    return 0
+
+
+__all__ = ["DEFAULT_STEPS", "MIN_STYLE_FRAMES", "ROOT_MODES", "TransferError", "read_canonical", "to_model_rate",
+           "pad_frames", "load_model", "apply_root", "sample_features", "ModelTransfer", "transfer_motion",
+           "add_arguments", "run"]

@@ -1,0 +1,183 @@
+"""The window engine: few-step diffusion sampling over a stream of model-rate frames.
+
+A stream's normalised content features arrive a few frames at a time. Every `hop` frames
+(plus `lookahead` frames of look-ahead content) the engine denoises one window with K
+sampling steps. Each step index k keeps its own forward-SSM state per style slot
+(`DenoiserState`), carried from window to window: the step-k computation of window w needs
+only the step-k inputs of windows <= w, so carrying per-step states reproduces running the
+whole clip through the block-causal network K times (`reference_clip`, the golden twin).
+
+Style slots: a stream holds one or more style conditionings (a crossfade or a blend keeps
+two). All slots of a stream share one sample x; their x0 predictions are mixed per frame by
+the slots' weights before each DDIM step (mixing in x0 space keeps one trajectory, so
+switching style never makes the output jump).
+
+Glossary: B rows (stream x slot), h frames in this window's hop, l lookahead frames present,
+D = 88 feature width, K steps.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from model.net.attention import StyleCache
+from model.net.denoiser import DenoiserState, UMSDNet
+from model.net.diffusion import DDIMScheduler, NoiseSchedule
+from model.net.ssm import SSMState
+
+NOISE_SALT = 1_000_003
+
+
+def default_timesteps(k: int, T: int = 1000) -> list[int]:
+    """K evenly spaced noise levels from T-1 down, without the useless t = 0 step."""
+    return [int(round((T - 1) * (1 - i / k))) for i in range(k)]
+
+
+def frame_noise(seed: int, f0: int, n: int, d: int) -> torch.Tensor:
+    """Initial noise for model frames f0..f0+n-1: (n, d), a pure function of (seed, frame),
+    so any windowing of a clip sees the same noise."""
+    out = torch.empty(n, d)
+    for i in range(n):
+        g = torch.Generator().manual_seed(seed * NOISE_SALT + f0 + i)
+        out[i] = torch.randn(d, generator=g)
+    return out
+
+
+@dataclass
+class StyleSlot:
+    name: str
+    cache: StyleCache  # (1, S, D)
+    den: list[DenoiserState]  # per step index k, batch 1
+    weight: float = 1.0  # current weight
+    target: float = 1.0  # weight it ramps to
+    rate: float = 0.0  # weight change per model frame (0 = fixed)
+
+    def weights(self, h: int) -> torch.Tensor:
+        """(h,) per-frame weights of the next h frames, then advance the ramp."""
+        if self.rate == 0.0:
+            return torch.full((h,), self.weight)
+        sign = 1.0 if self.target > self.weight else -1.0
+        w = self.weight + sign * self.rate * torch.arange(1, h + 1, dtype=torch.float32)
+        w = w.clamp(max=self.target) if sign > 0 else w.clamp(min=self.target)
+        self.weight = float(w[-1])
+        if self.weight == self.target:
+            self.rate = 0.0
+        return w
+
+
+@dataclass
+class EngineState:
+    """Per-stream state of the window engine (explicit; passed in and returned)."""
+
+    seed: int
+    slots: list[StyleSlot]
+    buf: torch.Tensor = field(default_factory=lambda: torch.zeros(0, 88))  # (n, D) not yet output
+    frames_done: int = 0  # model frames already output
+
+
+def _cat_states(states: list[DenoiserState]) -> DenoiserState:
+    n = len(states[0].ssm)
+    return DenoiserState(tuple(SSMState(torch.cat([s.ssm[i].h for s in states]),
+                                        torch.cat([s.ssm[i].conv for s in states])) for i in range(n)))
+
+
+def _split_state(state: DenoiserState, n: int) -> list[DenoiserState]:
+    return [DenoiserState(tuple(SSMState(s.h[r:r + 1], s.conv[r:r + 1]) for s in state.ssm)) for r in range(n)]
+
+
+def _cat_caches(caches: list[StyleCache]) -> StyleCache:
+    S = max(c.z.shape[1] for c in caches)
+    z = torch.cat([torch.nn.functional.pad(c.z, (0, 0, 0, S - c.z.shape[1])) for c in caches])
+    m = torch.cat([torch.nn.functional.pad(c.mask, (0, S - c.mask.shape[1])) for c in caches])
+    return StyleCache(z, m)
+
+
+class WindowEngine:
+    """Stateless driver of one model; all per-stream data lives in EngineState."""
+
+    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int):
+        if hop < 1 or lookahead < 0:
+            raise ValueError(f"hop must be >= 1 and lookahead >= 0, got hop={hop}, lookahead={lookahead}")
+        self.model = model
+        self.hop, self.lookahead = hop, lookahead
+        self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
+        self.sched.set_timesteps(timesteps=timesteps)
+        self.K = len(timesteps)
+
+    def new_slot(self, name: str, cache: StyleCache, weight: float = 1.0) -> StyleSlot:
+        return StyleSlot(name, cache, [self.model.zero_state(1) for _ in range(self.K)], weight, weight)
+
+    def push(self, st: EngineState, feats: torch.Tensor) -> EngineState:
+        st.buf = torch.cat((st.buf, feats.to(st.buf.dtype)))
+        return st
+
+    def ready(self, st: EngineState, final: bool = False) -> tuple[int, int] | None:
+        """(h, l) of the next window, or None when not enough frames have arrived."""
+        n = st.buf.shape[0]
+        if n >= self.hop + self.lookahead:
+            return self.hop, self.lookahead
+        if final and n > 0:
+            h = min(self.hop, n)
+            return h, min(self.lookahead, n - h)
+        return None
+
+    @torch.no_grad()
+    def run(self, states: list[EngineState], final: bool = False) -> list[torch.Tensor]:
+        """Denoise every ready window of every stream, batching streams whose windows have the
+        same shape. Returns per stream the x0 of all frames completed now, (n_i, D) normalised."""
+        outs: list[list[torch.Tensor]] = [[] for _ in states]
+        while True:
+            groups: dict[tuple[int, int], list[int]] = {}
+            for i, st in enumerate(states):
+                hl = self.ready(st, final)
+                if hl is not None:
+                    groups.setdefault(hl, []).append(i)
+            if not groups:
+                break
+            for (h, l), idx in groups.items():
+                for i, x0 in zip(idx, self._window([states[i] for i in idx], h, l)):
+                    outs[i].append(x0)
+        return [torch.cat(o) if o else torch.zeros(0, 88) for o in outs]
+
+    def _window(self, sts: list[EngineState], h: int, l: int) -> list[torch.Tensor]:
+        rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
+        R = len(rows)
+        cw = torch.stack([sts[si].buf[: h + l] for si, _ in rows])  # (R, h+l, D)
+        cache = _cat_caches([slot.cache for _, slot in rows])
+        w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h)
+        x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
+        row_stream = torch.tensor([si for si, _ in rows])
+        wsum = torch.zeros(len(sts), h).index_add_(0, row_stream, w).clamp_min(1e-8)
+        x0 = x
+        for k in range(self.K):
+            t = torch.full((R,), int(self.sched.timesteps[k]), dtype=torch.long)
+            den = _cat_states([slot.den[k] for _, slot in rows])
+            x0_rows, den_new = self.model.step_window(x[row_stream], t, cw, cache, den)  # (R, h, D)
+            for (_, slot), s in zip(rows, _split_state(den_new, R)):
+                slot.den[k] = s
+            # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
+            x0 = torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None]
+            x = self.sched.step(x0, k, x).prev_sample
+        for st in sts:
+            st.buf = st.buf[h:]
+            st.frames_done += h
+            st.slots = [s for s in st.slots if not (s.rate == 0.0 and s.weight == 0.0)] or st.slots[:1]
+        return list(x0)
+
+
+@torch.no_grad()
+def reference_clip(model: UMSDNet, content: torch.Tensor, style: StyleCache, timesteps: list[int],
+                   hop: int, lookahead: int, seed: int) -> torch.Tensor:
+    """Golden twin: the same K-step sampling over a whole clip at once with the block-causal
+    forward (hop, lookahead). content (T, D) normalised -> x0 (T, D)."""
+    sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
+    sched.set_timesteps(timesteps=timesteps)
+    T, D = content.shape
+    x = frame_noise(seed, 0, T, D)[None]
+    x0 = x
+    for k in range(len(timesteps)):
+        t = torch.full((1,), int(sched.timesteps[k]), dtype=torch.long)
+        x0 = model(x, t, content[None], style, hop=hop, lookahead=lookahead)
+        x = sched.step(x0, k, x).prev_sample
+    return x0[0]

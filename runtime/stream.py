@@ -1,0 +1,306 @@
+"""The streaming stylizer: live canonical pose frames in, restyled frames out.
+
+    frames (any rate) -> GridResampler -> FeatureEncoder -> normalise -> WindowEngine
+      (hop + lookahead windows, recurrent forward-SSM state per sampling step, K-step DDIM)
+    -> decode -> per-joint style offsets -> OffsetUpsampler -> frames at the input's timestamps
+
+Decisions:
+- Root trajectory and heading pass through from the input (a live avatar must stay where
+  the performer is; integrating the model's root velocities would drift). The model supplies
+  the heading-free body pose (Hips tilt and every joint) and the Hips height.
+- Style strength scales the per-joint offset `styled * input^-1` along its geodesic
+  (slerp from identity): 0 returns the input exactly, 1 the model output, >1 exaggerates.
+- Style changes crossfade in x0 space (see engine.py); a blend of two styles is two slots
+  with fixed weights.
+- All per-stream data lives in `StreamState`; a `Stylizer` holds only the model and
+  settings, so one Stylizer serves any number of avatars (`step_many` batches them).
+"""
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model.motion.features import D_STYLE, encode, style_positions
+from model.motion.quat import quat_identity, quat_mul, quat_normalize, quat_slerp
+from model.motion.skeleton import NUM_JOINTS, yaw_quat
+from model.net.attention import StyleCache
+from model.net.checkpoint import default_checkpoint_path, load_checkpoint, read_checkpoint
+from model.net.denoiser import UMSDNet
+
+from .engine import EngineState, WindowEngine, default_timesteps
+from .frames import PoseFrames
+from .stream_io import (EncoderState, GridResampler, OffsetUpsampler, ResampleState, UpsampleState,
+                        encode_frames, styled_offsets)
+
+MODEL_FPS = 30.0
+MAX_STRENGTH = 3.0
+
+
+class StreamInputError(ValueError):
+    """Bad frames for one stream; the message names the stream and what was wrong."""
+
+
+def student_checkpoint_path() -> Path:
+    """The distilled streaming student, committed beside the default checkpoint."""
+    env = os.environ.get("UMSD_STUDENT")
+    return Path(env) if env else default_checkpoint_path().with_name("student.pt")
+
+
+@dataclass
+class StreamSettings:
+    hop: int = 2  # model frames per window (30 fps)
+    lookahead: int = 1  # look-ahead model frames (0 = fully causal)
+    steps: int = 2  # K sampling steps
+    hold: bool = False  # release off-grid input frames with the last style offset (no waiting)
+    crossfade_s: float = 0.5
+
+
+@dataclass
+class StreamState:
+    """Everything one avatar's stream carries from call to call."""
+
+    engine: EngineState
+    resample: ResampleState = field(default_factory=ResampleState)
+    encoder: EncoderState = field(default_factory=EncoderState)
+    upsample: UpsampleState = field(default_factory=UpsampleState)
+    grid_in: list = field(default_factory=list)  # grid frames awaiting output: (t, rot (J,4), root (3,), yaw)
+    strength: float = 1.0
+    last_t: float | None = None  # last accepted input timestamp
+    frames_in: int = 0
+    frames_out: int = 0
+    rejected: int = 0
+
+
+class Stylizer:
+    def __init__(self, model: UMSDNet, stats, style_bank: dict[str, torch.Tensor] | None = None,
+                 timesteps: list[int] | None = None, settings: StreamSettings | None = None):
+        self.model = model.eval()
+        self.stats = stats
+        self.settings = settings or StreamSettings()
+        self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
+        self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead)
+        self.resampler = GridResampler(MODEL_FPS)
+        self.upsampler = OffsetUpsampler(hold=self.settings.hold)
+        self.style_bank = dict(style_bank or {})
+        self._caches: dict[str, StyleCache] = {}
+        self.default_style = next(iter(self.style_bank), None)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_checkpoint(cls, path: str | Path | None = None, style: str | None = None,
+                        settings: StreamSettings | None = None) -> "Stylizer":
+        """The distilled student when it exists (student.pt), else the default checkpoint."""
+        settings = settings or StreamSettings()
+        if path is None:
+            path = student_checkpoint_path()
+            if not Path(path).is_file():
+                path = default_checkpoint_path()
+        model, cfg, stats = load_checkpoint(path)
+        obj = read_checkpoint(path)
+        bank = {k: v.float() for k, v in (obj.get("style_bank") or {}).items()}
+        sched = obj.get("student_timesteps") or {}
+        ts = sched.get(str(settings.steps)) if isinstance(sched, dict) else None
+        st = cls(model, stats, bank, list(ts) if ts else None, settings)
+        st.checkpoint_path = str(path)
+        st.distilled = bool(ts)
+        if style is not None:
+            st.default_style = style
+            st.style_cache(style)  # fail early on a bad style
+        return st
+
+    @property
+    def styles(self) -> list[str]:
+        return sorted(self.style_bank)
+
+    # ------------------------------------------------------------------ styles
+    def style_cache(self, style: str) -> StyleCache:
+        """A style name from the bank, or a BVH path of an example clip -> cached style tokens."""
+        if style in self._caches:
+            return self._caches[style]
+        if style in self.style_bank:
+            pos = self.style_bank[style]  # (S, 63) raw root-relative positions
+        elif style.lower().endswith(".bvh") or os.path.sep in style:
+            pos = torch.from_numpy(style_clip_positions(style))
+        else:
+            raise ValueError(f"unknown style {style!r}: not in the style bank ({', '.join(self.styles) or 'empty'}) "
+                             f"and not a .bvh path")
+        if pos.dim() != 2 or pos.shape[1] != D_STYLE or pos.shape[0] < 1:
+            raise ValueError(f"style {style!r}: expected (S, {D_STYLE}) positions, got {tuple(pos.shape)}")
+        with torch.no_grad():
+            cache = self.model.encode_style(self.stats.normalize_style(pos.float())[None])
+        self._caches[style] = cache
+        return cache
+
+    def init_state(self, style: str | None = None, seed: int = 0, strength: float = 1.0) -> StreamState:
+        name = style or self.default_style
+        if name is None:
+            raise ValueError("no style given and the checkpoint carries no style bank")
+        slot = self.engine.new_slot(name, self.style_cache(name))
+        return StreamState(EngineState(seed, [slot]), strength=self._check_strength(strength))
+
+    def set_style(self, st: StreamState, style: str, crossfade_s: float | None = None) -> StreamState:
+        """Crossfade to `style` over crossfade_s seconds (0 = switch at the next window)."""
+        cache = self.style_cache(style)
+        cf = self.settings.crossfade_s if crossfade_s is None else float(crossfade_s)
+        if not np.isfinite(cf) or cf < 0 or cf > 30:
+            raise ValueError(f"crossfade_s must be in [0, 30], got {crossfade_s}")
+        rate = 1.0 / max(cf * MODEL_FPS, 1.0)
+        base = max(st.engine.slots, key=lambda s: s.weight)
+        new = copy.copy(base)
+        new.name, new.cache, new.den = style, cache, list(base.den)  # warm start from the current state
+        new.weight, new.target, new.rate = 0.0, 1.0, rate
+        for s in st.engine.slots:
+            s.target, s.rate = 0.0, rate
+        st.engine.slots = [s for s in st.engine.slots if s.weight > 0] + [new]
+        return st
+
+    def blend(self, st: StreamState, a: str, b: str, w: float) -> StreamState:
+        """A fixed blend (1 - w) * a + w * b of two styles."""
+        if not (isinstance(w, (int, float)) and 0.0 <= w <= 1.0):
+            raise ValueError(f"blend weight must be in [0, 1], got {w!r}")
+        base = max(st.engine.slots, key=lambda s: s.weight)
+        slots = []
+        for name, wt in ((a, 1.0 - w), (b, w)):
+            s = copy.copy(base)
+            s.name, s.cache, s.den = name, self.style_cache(name), list(base.den)
+            s.weight = s.target = float(wt)
+            s.rate = 0.0
+            slots.append(s)
+        st.engine.slots = slots
+        return st
+
+    def set_strength(self, st: StreamState, x: float) -> StreamState:
+        st.strength = self._check_strength(x)
+        return st
+
+    @staticmethod
+    def _check_strength(x) -> float:
+        if not isinstance(x, (int, float)) or not np.isfinite(x) or not 0.0 <= x <= MAX_STRENGTH:
+            raise ValueError(f"strength must be a number in [0, {MAX_STRENGTH}], got {x!r}")
+        return float(x)
+
+    # ------------------------------------------------------------------ streaming
+    def step(self, frames: PoseFrames, st: StreamState) -> tuple[PoseFrames, StreamState]:
+        return self.step_many([(frames, st)])[0]
+
+    def flush(self, st: StreamState) -> tuple[PoseFrames, StreamState]:
+        """End of stream: denoise the remaining frames with whatever lookahead exists."""
+        return self._finish([st], [self.engine.run([st.engine], final=True)[0]], final=True)[0]
+
+    def step_many(self, items: list[tuple[PoseFrames, StreamState]]) -> list:
+        """Several streams in one batched pass. A stream with bad input gets a StreamInputError
+        in its slot of the result (its state untouched); the others are processed normally."""
+        results: list = [None] * len(items)
+        live: list[int] = []
+        for i, (frames, st) in enumerate(items):
+            try:
+                frames = self._validate(frames, st, i)
+            except StreamInputError as e:
+                st.rejected += 1
+                results[i] = e
+                continue
+            self._ingest(frames, st)
+            live.append(i)
+        x0s = self.engine.run([items[i][1].engine for i in live])
+        for i, out in zip(live, self._finish([items[i][1] for i in live], x0s)):
+            results[i] = out
+        return results
+
+    def _validate(self, frames: PoseFrames, st: StreamState, i: int) -> PoseFrames:
+        if not isinstance(frames, PoseFrames):
+            raise StreamInputError(f"stream {i}: expected PoseFrames, got {type(frames).__name__}")
+        n = len(frames)
+        if frames.rot.shape != (n, NUM_JOINTS, 4) or frames.root_pos.shape != (n, 3):
+            raise StreamInputError(f"stream {i}: bad shapes rot {frames.rot.shape}, root_pos {frames.root_pos.shape}")
+        for name, a in (("t", frames.t), ("rot", frames.rot), ("root_pos", frames.root_pos)):
+            if n and not np.isfinite(a).all():
+                bad = int(np.argwhere(~np.isfinite(a.reshape(n, -1)))[0][0])
+                raise StreamInputError(f"stream {i}: frame {bad} has NaN/inf in {name}")
+        norms = np.linalg.norm(frames.rot, axis=-1)
+        if n and (norms < 0.5).any():
+            bad = int(np.argwhere(norms < 0.5)[0][0])
+            raise StreamInputError(f"stream {i}: frame {bad} has a zero-length rotation quaternion")
+        # drop frames that do not move time forward (late or duplicated packets)
+        keep = np.ones(n, bool)
+        last = st.last_t
+        for k in range(n):
+            if last is not None and frames.t[k] <= last:
+                keep[k] = False
+            else:
+                last = float(frames.t[k])
+        if not keep.all():
+            frames = PoseFrames(frames.t[keep], frames.rot[keep], frames.root_pos[keep])
+        return frames
+
+    def _ingest(self, frames: PoseFrames, st: StreamState) -> None:
+        if len(frames):
+            st.last_t = float(frames.t[-1])
+            st.frames_in += len(frames)
+            st.upsample.pending.extend((float(frames.t[k]), frames.rot[k], frames.root_pos[k])
+                                       for k in range(len(frames)))
+        grid, st.resample = self.resampler.step(frames, st.resample)
+        if not len(grid):
+            return
+        feats, yaws, st.encoder = encode_frames(grid, st.encoder)
+        for k in range(len(grid)):
+            st.grid_in.append((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k])))
+        self.engine.push(st.engine, self.stats.normalize_motion(torch.from_numpy(feats)))
+
+    def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], final: bool = False) -> list:
+        out = []
+        for st, x0 in zip(sts, x0s):
+            n = x0.shape[0]
+            g_t = np.zeros(n)
+            g_off = np.zeros((n, NUM_JOINTS, 4))
+            g_dh = np.zeros(n)
+            if n:
+                done, st.grid_in = st.grid_in[:n], st.grid_in[n:]
+                feat = self.stats.denormalize_motion(x0.double())
+                rot = quat_normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
+                yaw = torch.tensor([d[3] for d in done], dtype=torch.float64)
+                rot[:, 0] = quat_mul(yaw_quat(yaw), rot[:, 0])
+                inp = np.stack([d[1] for d in done])
+                off = torch.from_numpy(styled_offsets(inp, rot.numpy()))
+                s = st.strength
+                if s != 1.0:
+                    ident = quat_identity(off.shape[:-1], torch.float64)
+                    off = quat_slerp(ident, off, torch.full((*off.shape[:-1], 1), s, dtype=torch.float64))
+                g_t = np.array([d[0] for d in done])
+                g_off = off.numpy()
+                g_dh = s * (feat[:, -1].numpy() - np.array([d[2][1] for d in done]))
+            frames, st.upsample = self.upsampler.step(PoseFrames.empty(), g_t, g_off, g_dh, st.upsample)
+            if final and st.upsample.pending and st.upsample.grid:
+                # end of stream: frames after the last grid frame keep its offset
+                self.upsampler.hold, saved = True, self.upsampler.hold
+                rest, st.upsample = self.upsampler.step(PoseFrames.empty(), np.zeros(0), g_off[:0], g_dh[:0],
+                                                        st.upsample)
+                self.upsampler.hold = saved
+                frames = PoseFrames.concat([frames, rest])
+            st.frames_out += len(frames)
+            out.append((frames, st))
+        return out
+
+
+def style_clip_positions(path: str) -> np.ndarray:
+    """An example clip (any rig the project reads) -> (S, 63) float32 root-relative positions."""
+    from model.motion.bvh import read_bvh
+    from model.motion.skeleton import SkeletonError, canonical_from_bvh
+
+    m = read_bvh(path)
+    try:
+        mo = canonical_from_bvh(m)
+    except SkeletonError:
+        try:
+            from model.retarget import retarget_to_canonical
+        except ImportError:
+            raise
+        mo = retarget_to_canonical(m)
+    if abs(mo.fps - MODEL_FPS) > 0.5:
+        from model.motion.resample import resample_motion
+        mo = resample_motion(mo, MODEL_FPS)
+    return style_positions(encode(mo))

@@ -1,0 +1,89 @@
+"""Noise schedule and the DDPM / DDIM samplers behind one interface."""
+import pytest
+import torch
+
+from model.net.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule, make_alpha_bar, make_scheduler
+
+
+@pytest.mark.parametrize("kind", ["cosine", "linear"])
+def test_alpha_bar_decreasing_in_unit_interval(kind):
+    ab = make_alpha_bar(1000, kind)
+    assert ab.shape == (1000,) and ab.dtype == torch.float64
+    assert (ab[1:] < ab[:-1]).all() and ab[0] < 1 and ab[0] > 0.99 and ab[-1] > 0
+    assert ab[-1] < 1e-3  # the last step is (almost) pure noise
+
+
+def test_cosine_keeps_signal_longer_than_linear():
+    cos, lin = make_alpha_bar(1000, "cosine"), make_alpha_bar(1000, "linear")
+    assert cos[500] > 2 * lin[500]  # why cosine: mid-range steps keep signal to learn from
+
+
+def test_q_sample_statistics():
+    s = NoiseSchedule()
+    x0 = torch.full((20000, 1), 2.0)
+    t = torch.full((20000,), 300)
+    xt = s.q_sample(x0, t, torch.randn(20000, 1, generator=torch.Generator().manual_seed(0)))
+    ab = s.alpha_bar[300].item()
+    assert abs(xt.mean().item() - 2 * ab ** 0.5) < 0.03
+    assert abs(xt.var().item() - (1 - ab)) < 0.03
+
+
+@pytest.mark.parametrize("kind", ["ddpm", "ddim"])
+@pytest.mark.parametrize("n", [1, 4, 50])
+def test_oracle_x0_is_recovered(kind, n):
+    """With a perfect x0 predictor every sampler must land exactly on x0."""
+    sched = make_scheduler(kind, NoiseSchedule()).set_timesteps(n)
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.randn(3, 7, 5, generator=g)
+    x = torch.randn(3, 7, 5, generator=g)
+    for i, t in enumerate(sched.timesteps):
+        out = sched.step(x0, i, x, torch.randn(x.shape, generator=g))
+        x = out.prev_sample
+        assert torch.equal(out.pred_x0, x0)
+    assert (x - x0).abs().max() < 1e-6
+    assert len(sched.timesteps) == n and sched.timesteps[0] == 999 and (n == 1 or sched.timesteps[-1] == 0)
+
+
+def test_ddpm_full_chain_matches_ho_posterior():
+    s = NoiseSchedule()
+    sched = DDPMScheduler(s).set_timesteps(1000)
+    ab = s.alpha_bar.float()
+    i = 1000 - 1 - 500  # index of t = 500
+    assert int(sched.timesteps[i]) == 500
+    x0, xt, z = torch.ones(4), torch.zeros(4), torch.zeros(4)
+    beta = 1 - ab[500] / ab[499]
+    mean = ab[499].sqrt() * beta / (1 - ab[500]) * x0
+    assert torch.allclose(sched.step(x0, i, xt, z).prev_sample, mean, atol=1e-6)
+    # the noise enters with the posterior std sqrt(beta~_t)
+    var = beta * (1 - ab[499]) / (1 - ab[500])
+    got = sched.step(x0, i, xt, torch.ones(4)).prev_sample - mean
+    assert torch.allclose(got, var.sqrt().expand(4), atol=1e-6)
+
+
+def test_ddim_eta0_deterministic_and_eta1_matches_ddpm_std():
+    s = NoiseSchedule()
+    x0, xt = torch.randn(6), torch.randn(6)
+    d0 = DDIMScheduler(s).set_timesteps(10)
+    a = d0.step(x0, 3, xt, torch.randn(6)).prev_sample
+    b = d0.step(x0, 3, xt, None).prev_sample
+    assert torch.equal(a, b)
+    d1 = DDIMScheduler(s, eta=1.0).set_timesteps(10)
+    p = DDPMScheduler(s).set_timesteps(10)
+    n1, n2 = torch.zeros(6), torch.ones(6)
+    sd_ddim = d1.step(x0, 3, xt, n2).prev_sample - d1.step(x0, 3, xt, n1).prev_sample
+    sd_ddpm = p.step(x0, 3, xt, n2).prev_sample - p.step(x0, 3, xt, n1).prev_sample
+    assert torch.allclose(sd_ddim, sd_ddpm, atol=1e-6)
+
+
+def test_explicit_few_step_list_and_bad_lists():
+    sched = DDIMScheduler(NoiseSchedule()).set_timesteps(timesteps=[999, 600, 200])
+    assert sched.timesteps.tolist() == [999, 600, 200]
+    for bad in ([], [10, 20], [1000], [5, 5]):
+        with pytest.raises(ValueError, match="timesteps"):
+            sched.set_timesteps(timesteps=bad)
+    with pytest.raises(ValueError, match="num_inference_steps"):
+        sched.set_timesteps(0)
+    with pytest.raises(ValueError, match="noise"):
+        DDPMScheduler(NoiseSchedule()).set_timesteps(4).step(torch.zeros(2), 0, torch.zeros(2), None)
+    with pytest.raises(ValueError, match="sampler"):
+        make_scheduler("euler", NoiseSchedule())

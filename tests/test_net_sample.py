@@ -1,0 +1,38 @@
+"""Whole-clip sampling loop: shapes, unit quaternions, determinism, and streaming == offline structure choice."""
+import pytest
+import torch
+
+from model.net.config import UMSDConfig
+from model.net.denoiser import UMSDNet
+from model.net.losses import Normalizer
+from model.net.sample import sample_clip
+
+torch.set_num_threads(1)
+
+
+def _setup():
+    torch.manual_seed(0)
+    m = UMSDNet(UMSDConfig(d_model=16, d_state=4, n_heads=2, d_time=8)).eval()
+    st = Normalizer(torch.zeros(88), torch.ones(88), torch.zeros(63), torch.ones(63))
+    g = torch.Generator().manual_seed(1)
+    return m, st, torch.randn(2, 20, 88, generator=g), torch.randn(2, 9, 63, generator=g)
+
+
+@pytest.mark.parametrize("sampler,hop,la", [("ddim", None, 0), ("ddpm", 8, 4)])
+def test_sample_clip(sampler, hop, la):
+    m, st, c, s = _setup()
+    a = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(5))
+    b = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(5))
+    assert a.shape == (2, 20, 88) and torch.equal(a, b)
+    q = a[..., :84].reshape(2, 20, 21, 4)
+    assert torch.allclose(q.norm(dim=-1), torch.ones(2, 20, 21), atol=1e-5)
+    other = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(6))
+    assert not torch.equal(a, other)
+
+
+def test_sample_bad_inputs():
+    m, st, c, s = _setup()
+    with pytest.raises(ValueError, match="style clip has no frames"):
+        sample_clip(m, st, c, s[:, :0], steps=2)
+    with pytest.raises(ValueError, match="num_inference_steps"):
+        sample_clip(m, st, c, s, steps=0)

@@ -1,0 +1,152 @@
+"""Streaming engine and stylizer on tiny random models: golden equality, batching, strength,
+bad-input isolation. (Quality checks on the trained student are in test_stream_quality.py.)"""
+import numpy as np
+import pytest
+import torch
+
+from model.motion.bvh import read_bvh
+from model.motion.resample import resample_motion
+from model.motion.skeleton import canonical_from_bvh
+from model.net.config import UMSDConfig
+from model.net.denoiser import UMSDNet
+from model.net.losses import Normalizer
+from runtime.engine import EngineState, WindowEngine, default_timesteps, frame_noise, reference_clip
+from runtime.frames import PoseFrames
+from runtime.stream import StreamInputError, StreamSettings, Stylizer
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    torch.manual_seed(0)
+    return UMSDNet(UMSDConfig(d_model=32, d_state=8, d_time=16, n_heads=4)).eval()
+
+
+@pytest.fixture(scope="module")
+def stats():
+    g = torch.Generator().manual_seed(1)
+    return Normalizer(torch.randn(88, generator=g) * 0.1, torch.rand(88, generator=g) + 0.5,
+                      torch.randn(63, generator=g) * 10, torch.rand(63, generator=g) * 20 + 5)
+
+
+@pytest.fixture(scope="module")
+def walk60(data_dir):
+    c = canonical_from_bvh(read_bvh(data_dir / "bandai/dataset-1/dataset-1_walk_normal_001.bvh"))
+    c = resample_motion(c, 60)
+    n = 150
+    return PoseFrames(np.arange(n) / 60.0, c.rot[:n].astype(np.float32), c.root_pos[:n].astype(np.float32))
+
+
+def _stream_features(model, content, cache, ts, hop, L, seed, sizes):
+    eng = WindowEngine(model, ts, hop, L)
+    st = EngineState(seed=seed, slots=[eng.new_slot("s", cache)])
+    outs, i, k = [], 0, 0
+    while i < content.shape[0]:
+        n = sizes[k % len(sizes)]
+        k += 1
+        eng.push(st, content[i:i + n])
+        i += n
+        outs.append(eng.run([st])[0])
+    outs.append(eng.run([st], final=True)[0])
+    return torch.cat(outs)
+
+
+@pytest.mark.parametrize("hop,lookahead,steps", [(1, 0, 1), (4, 0, 2), (5, 3, 2), (3, 2, 4), (8, 8, 2)])
+def test_golden_window_by_window_equals_whole_clip(tiny, hop, lookahead, steps):
+    torch.manual_seed(hop * 10 + lookahead)
+    T = 41
+    content = torch.randn(T, 88)
+    cache = tiny.encode_style(torch.randn(1, 23, 63))
+    ts = default_timesteps(steps)
+    ref = reference_clip(tiny, content, cache, ts, hop, lookahead, seed=5)
+    got = _stream_features(tiny, content, cache, ts, hop, lookahead, 5, sizes=[1, 3, 7, 2])
+    assert got.shape == ref.shape == (T, 88)
+    assert (got - ref).abs().max().item() < 1e-4
+
+
+def test_noise_is_a_function_of_frame_index():
+    a = frame_noise(3, 0, 10, 88)
+    b = torch.cat([frame_noise(3, 0, 4, 88), frame_noise(3, 4, 6, 88)])
+    assert torch.equal(a, b)
+    assert not torch.equal(frame_noise(3, 0, 4, 88), frame_noise(4, 0, 4, 88))
+
+
+def test_batched_streams_equal_separate_streams(tiny):
+    torch.manual_seed(2)
+    ts = default_timesteps(2)
+    eng = WindowEngine(tiny, ts, 4, 2)
+    contents = [torch.randn(30, 88) for _ in range(3)]
+    caches = [tiny.encode_style(torch.randn(1, s, 63)) for s in (10, 17, 25)]  # different lengths: padded
+    sep = []
+    for i in range(3):
+        st = EngineState(seed=i, slots=[eng.new_slot("s", caches[i])])
+        eng.push(st, contents[i])
+        sep.append(torch.cat([eng.run([st])[0], eng.run([st], final=True)[0]]))
+    sts = [EngineState(seed=i, slots=[eng.new_slot("s", caches[i])]) for i in range(3)]
+    for st, c in zip(sts, contents):
+        eng.push(st, c)
+    batched = eng.run(sts)
+    rest = eng.run(sts, final=True)
+    for i in range(3):
+        got = torch.cat([batched[i], rest[i]])
+        assert (got - sep[i]).abs().max().item() < 1e-5
+
+
+def test_strength_zero_returns_input(tiny, stats, walk60):
+    sty = Stylizer(tiny, stats, {"a": torch.randn(20, 63) * 10}, settings=StreamSettings(hop=2, lookahead=1))
+    st = sty.init_state(strength=0.0)
+    outs = []
+    for a in range(0, len(walk60), 3):
+        o, st = sty.step(walk60.slice(a, a + 3), st)
+        outs.append(o)
+    outs.append(sty.flush(st)[0])
+    out = PoseFrames.concat(outs)
+    assert len(out) == len(walk60)
+    np.testing.assert_allclose(out.t, walk60.t)
+    # offsets are identity at strength 0: the input comes back (up to float32 rounding)
+    dots = np.abs((out.rot * walk60.rot).sum(-1))
+    assert dots.min() > 1 - 1e-5
+    assert np.abs(out.root_pos - walk60.root_pos).max() < 1e-3
+
+
+def test_output_leaves_at_input_timestamps_and_moves(tiny, stats, walk60):
+    sty = Stylizer(tiny, stats, {"a": torch.randn(20, 63) * 10}, settings=StreamSettings(hop=3, lookahead=2))
+    st = sty.init_state()
+    outs = [sty.step(walk60.slice(a, a + 5), st)[0] for a in range(0, len(walk60), 5)]
+    outs.append(sty.flush(st)[0])
+    out = PoseFrames.concat(outs)
+    np.testing.assert_allclose(out.t, walk60.t)
+    assert np.abs(out.rot - walk60.rot).max() > 1e-3  # a random model does change the pose
+
+
+def test_bad_stream_does_not_touch_others(tiny, stats, walk60):
+    sty = Stylizer(tiny, stats, {"a": torch.randn(20, 63) * 10}, settings=StreamSettings(hop=2, lookahead=0))
+    good_a, good_b, bad = sty.init_state(seed=1), sty.init_state(seed=1), sty.init_state(seed=2)
+    ref = sty.init_state(seed=1)
+    chunk = walk60.slice(0, 10)
+    broken = PoseFrames(chunk.t.copy(), chunk.rot.copy(), chunk.root_pos.copy())
+    broken.rot[4, 3, 0] = np.nan
+    res = sty.step_many([(chunk, good_a), (broken, bad), (chunk, good_b)])
+    assert isinstance(res[1], StreamInputError) and "frame 4" in str(res[1]) and "NaN" in str(res[1])
+    alone, _ = sty.step(chunk, ref)
+    for r in (res[0], res[2]):
+        assert np.abs(r[0].rot - alone.rot).max() < 1e-5
+    assert bad.frames_in == 0 and bad.rejected == 1
+    # the bad stream recovers with good frames afterwards
+    out, _ = sty.step(chunk, bad)
+    assert len(out) > 0
+
+
+def test_controls_validate(tiny, stats):
+    sty = Stylizer(tiny, stats, {"a": torch.randn(20, 63), "b": torch.randn(12, 63)})
+    st = sty.init_state()
+    for bad in (-0.1, float("nan"), "1", 99):
+        with pytest.raises(ValueError):
+            sty.set_strength(st, bad)
+    with pytest.raises(ValueError, match="unknown style"):
+        sty.set_style(st, "nope")
+    with pytest.raises(ValueError):
+        sty.blend(st, "a", "b", 1.5)
+    sty.blend(st, "a", "b", 0.25)
+    assert [s.weight for s in st.engine.slots] == [0.75, 0.25]
+    sty.set_style(st, "b", crossfade_s=0.1)
+    assert st.engine.slots[-1].name == "b" and st.engine.slots[-1].weight == 0.0
