@@ -16,6 +16,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "live": ("runtime.live", "restyle live pose streams; publish to ZeroMQ, VMC/OSC and the browser viewer"),
     "train": ("model.net.train", "train the UMSD network (AdamW, checkpoints, --resume, curve PNG)"),
     "eval": ("model.eval.evaluate", "score a checkpoint on validation transfer pairs (FMD, KMD, Diversity, CRA, SRA, skate, jerk)"),
+    "distill": ("model.net.distill", "distil the few-step streaming student from the offline teacher"),
+    "stream": ("runtime.stream_cli", "run a BVH through the streaming path (windows, recurrent state, K steps)"),
+    "bench": ("runtime.bench", "benchmark the streaming stylizer (per-window cost, latency, streams sustained)"),
     "transfer": ("model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
 }
 

@@ -53,10 +53,13 @@ def student_checkpoint_path() -> Path:
 
 @dataclass
 class StreamSettings:
-    hop: int = 2  # model frames per window (30 fps)
+    hop: int = 1  # model frames per window (30 fps)
     lookahead: int = 1  # look-ahead model frames (0 = fully causal)
     steps: int = 2  # K sampling steps
-    hold: bool = False  # release off-grid input frames with the last style offset (no waiting)
+    # release input frames between grid points with the latest style offset instead of
+    # waiting for the next styled grid frame: at 60 fps input that saves 16.7 ms of latency
+    # and the offset (a slowly varying quantity) lags by at most one grid step
+    hold: bool = True
     crossfade_s: float = 0.5
 
 
@@ -300,7 +303,9 @@ def style_clip_positions(path: str) -> np.ndarray:
         except ImportError:
             raise
         mo = retarget_to_canonical(m)
-    if abs(mo.fps - MODEL_FPS) > 0.5:
-        from model.motion.resample import resample_motion
+    from model.motion.resample import nominal_fps, resample_motion
+
+    if nominal_fps(mo.fps) != MODEL_FPS:
         mo = resample_motion(mo, MODEL_FPS)
-    return style_positions(encode(mo))
+    pos = style_positions(encode(mo))  # (S, J, 3)
+    return pos.reshape(pos.shape[0], -1)

@@ -77,3 +77,17 @@ def test_float32_long_sequence_finite_and_close():
 def test_bad_chunk_rejected():
     with pytest.raises(ValueError, match="chunk"):
         Mamba(8, chunk=32)
+
+
+def test_float32_gradients_finite_under_strong_decay():
+    """The chunked scan's gradient must stay finite when a chunk decays by ~e^-64 (float32)."""
+    m = _block(chunk=16, seed=4, big_dt=True).float()
+    u = torch.randn(2, 48, 8) * 3
+    y, _, _ = m(u)
+    y.square().sum().backward()
+    assert all(torch.isfinite(p.grad).all() for p in m.parameters())
+    g_ch = [p.grad.clone() for p in m.parameters()]
+    m.zero_grad()
+    m.forward_ref(u)[0].square().sum().backward()
+    for a, p in zip(g_ch, m.parameters()):
+        assert (a - p.grad).abs().max() <= 1e-2 * (1 + p.grad.abs().max())

@@ -125,7 +125,7 @@ def test_bad_map_files_name_the_problem(data_dir, tmp_path):
         "joint.toml": ('Neck = "neck"\n', r"joint.toml: Neck = 'neck' is not a joint of anon.bvh"),
         "syntax.toml": ('Neck = b14\n', r"syntax.toml: not valid TOML"),
         "syntax.json": ('{"Neck": }', r"syntax.json: not valid JSON"),
-        "tree.toml": ('Hand_L = "b02"\n', r"Hand_L=b02 is not below LowerArm_L=b19"),
+        "tree.toml": ('Hand_L = "b06"\n', r"Hand_L=b06 is not below LowerArm_L=b19"),
     }
     for name, (text, msg) in cases.items():
         (tmp_path / name).write_text(text)

@@ -16,8 +16,11 @@ Physical metrics work on world joint positions (T, J, 3) in centimetres:
   - foot skating: mean horizontal speed (cm/s) of the ankle and toe joints over steps
     where the joint is on the ground at both ends: height within FOOT_CONTACT_MARGIN of the
     joint's own ground level in the clip (its 5th height percentile, as model/motion/contacts.py
-    does, so a clip that floats a little still has contacts). Unlike the training contact
-    labels there is no speed condition: it would hide exactly the sliding this measures;
+    does, so a clip that floats a little still has contacts) and its horizontal speed below
+    SWING_SPEED. That bound only drops the swing: on this data the toes pass within 2.5 cm
+    of the floor at 350-420 cm/s mid-swing, while planted feet move 0-15 cm/s; the training
+    labels' 30 cm/s bound would hide exactly the sliding this measures. Blind spot: a foot
+    dragged along the floor faster than SWING_SPEED counts as swinging;
   - jerk: mean magnitude of the third time derivative of joint positions (m/s^3);
   - seam jerk ratio: mean jerk of the samples whose stencil straddles a window boundary /
     mean jerk of all other samples (1.0 = seams invisible).
@@ -35,6 +38,7 @@ from model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS
 
 FOOT_CONTACT_MARGIN = 2.5  # cm above the joint's ground level still counts as planted
 GROUND_PERCENTILE = 5.0  # the joint's ground level in a clip (ignores single-frame dips)
+SWING_SPEED = 100.0  # cm/s: faster than this near the floor is a swing passing low, not a plant
 
 
 # ---------------------------------------------------------------------------------------
@@ -147,8 +151,8 @@ def foot_skate(pos: np.ndarray, fps: float) -> float:
     feet = pos[:, FOOT_JOINTS]  # (T, 4, 3)
     ground = np.percentile(feet[:, :, 1], GROUND_PERCENTILE, axis=0)  # (4,)
     low = feet[:, :, 1] < ground + FOOT_CONTACT_MARGIN  # (T, 4)
-    contact = low[1:] & low[:-1]  # planted at both ends of the step
     speed = np.linalg.norm(np.diff(feet[:, :, [0, 2]], axis=0), axis=-1) * fps  # (T-1, 4)
+    contact = low[1:] & low[:-1] & (speed < SWING_SPEED)  # planted at both ends of the step
     if not contact.any():
         return 0.0
     return float(speed[contact].mean())
@@ -193,7 +197,7 @@ def seam_jerk_ratio(positions: np.ndarray, boundaries: list[int], fps: float) ->
 
 
 __all__ = [
-    "FOOT_CONTACT_MARGIN", "GROUND_PERCENTILE", "frechet_distance", "kernel_distance", "diversity",
+    "FOOT_CONTACT_MARGIN", "GROUND_PERCENTILE", "SWING_SPEED", "frechet_distance", "kernel_distance", "diversity",
     "accuracy", "balanced_accuracy", "world_positions", "foot_skate", "jerk_per_frame",
     "mean_jerk", "seam_jerk_ratio",
 ]

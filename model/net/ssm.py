@@ -163,7 +163,9 @@ class Mamba(nn.Module):
         b = b.view(B, nc, Tc, E, N)
         S = torch.cumsum(dA, 2)  # (B, nc, Tc, E, N), in [-64, 0]
         eS = torch.exp(S)
-        inner = torch.cumsum(b / eS, 2)  # sum_{s<=t} exp(-S_s) b_s, at most e^64 * |b|
+        # sum_{s<=t} exp(-S_s) b_s, at most e^64 |b|. Not b / eS: its gradient -b / eS^2 overflows
+        # float32 once eS < 1e-19 (the NaN that stopped the first default run at step 350)
+        inner = torch.cumsum(torch.exp(-S) * b, 2)
         # carry the state across chunks (nc is small: a short Python loop)
         starts = []
         hc = state.h

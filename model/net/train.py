@@ -224,6 +224,7 @@ def run(args) -> int:
 
     bar = tqdm(total=c.steps, initial=step, disable=args.no_progress, unit="step", dynamic_ncols=True)
     last_save = time.perf_counter()
+    bad = skipped = 0
     logf = log_path.open("a")
     model.train()
     try:
@@ -240,12 +241,22 @@ def run(args) -> int:
             opt.zero_grad(set_to_none=True)
             res.total.backward()
             gn = torch.nn.utils.clip_grad_norm_(model.parameters(), c.grad_clip)
-            opt.step()
+            if torch.isfinite(res.total) and torch.isfinite(gn):
+                opt.step()
+                bad = 0
+            else:  # never let one non-finite batch poison the weights; stop if it persists
+                bad += 1
+                skipped += 1
+                print(f"umsd train: step {step}: non-finite loss/gradient, update skipped", file=sys.stderr)
+                if bad >= 20:
+                    save()
+                    raise RuntimeError(f"umsd train: {bad} non-finite steps in a row at step {step}; "
+                                       f"weights saved at the last finite update in {ckpt_path}")
             dt = time.perf_counter() - t0
             elapsed += dt
             if step % c.log_every == 0:
                 row = {"step": step, **res.terms, "lr": lr_at(step, c), "hop": hop, "lookahead": la,
-                       "grad_norm": float(gn), "s_per_step": dt, "elapsed_s": elapsed}
+                       "grad_norm": float(gn), "s_per_step": dt, "elapsed_s": elapsed, "skipped": skipped}
                 logf.write(json.dumps(row) + "\n")
                 logf.flush()
             if step % 250 == 0 or step == c.steps - 1:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +41,7 @@ class MappingError(SkeletonError):
 class RoleMap:
     roles: dict[str, str]  # role -> joint name
     source: str  # "profile cmu31", "guessed", "guessed + map file x.toml", ...
-    profile: Profile | None = None
-    notes: list[str] = field(default_factory=list)
+    profile: Profile | None = None  # the profile whose rest axes apply (None: the rig's zero pose)
 
     def as_toml(self) -> str:
         lines = [f"# joint map ({self.source}); edit and pass with --map", "[map]"]
@@ -224,9 +223,16 @@ def _assign(chain: list[int], roles: list[str], score) -> dict[str, int]:
 PRIOR = 0.4  # weight of the structural prior against a full name match (1.0)
 
 
+def _best_role(name: str) -> tuple[str, float]:
+    return max(((r, name_score(name, r)) for r in ROLES), key=lambda x: x[1])
+
+
 def _chain_score(t: _Tree, prior: dict[tuple[int, str], float]):
     def score(j: int, role: str) -> float:
-        return name_score(t.skel.names[j], role) + PRIOR * prior.get((j, role), 0.0)
+        s = name_score(t.skel.names[j], role)
+        if s == 0.0 and _best_role(t.skel.names[j])[1] >= 0.8:
+            return 0.0  # the name clearly says something else: the shape alone does not overrule it
+        return s + PRIOR * prior.get((j, role), 0.0)
     return score
 
 
@@ -235,13 +241,13 @@ def guess_roles(skel: BvhSkeleton) -> dict[str, int]:
     t = _Tree.of(skel)
     J = skel.num_joints
     tol = 1e-3 * max(float(np.linalg.norm(skel.offsets, axis=1).max()), 1e-9)
-    # Hips: the torso and a mirror pair of legs branch here (a name alone is not enough)
-    # (or, for a rig without legs, a joint named like one)
+    # Hips: a joint named like them, else the first fork (the torso and a mirror pair of legs
+    # branch there); the name wins because a rig without legs forks first at the chest
     forks = [j for j in range(J) if len(t.kids[j]) >= 3 and len(t.branches(j)) >= 2]
     named = [j for j in range(J) if name_score(skel.names[j], "Hips") >= 0.9]
     if not forks and not named:
         return {}
-    hips = max(forks, key=lambda j: (name_score(skel.names[j], "Hips"), -j)) if forks else named[0]
+    hips = named[0] if named else min(forks)
     roles: dict[str, int] = {"Hips": hips}
     legs = _mirror_pair(t, t.branches(hips)) if len(t.branches(hips)) >= 3 else ()
     for s, b in (_sides(t, legs, hips).items() if legs else ()):
@@ -382,7 +388,8 @@ def resolve_map(skel: BvhSkeleton, source_profile: str | Profile | None = None,
                 idx = {k: v for k, v in idx.items() if v != j}
                 idx[r] = j
         how += f" + map file {Path(map_file).name}"
-        prof = prof if all(idx.get(r) == skel.names.index(n) for r, n in (prof.roles.items() if prof else [])) else None
+        if prof is not None and any(idx.get(r) != skel.names.index(n) for r, n in prof.roles.items()):
+            prof = None  # the map moved a profile joint: its rest axes no longer describe the rig
     unplaced = [r for r in REQUIRED if r not in idx]
     if unplaced:
         used = set(idx.values())

@@ -158,6 +158,7 @@ def vrm_to_canonical(pose: VrmPose) -> tuple[np.ndarray, np.ndarray]:
     The sender's rest offsets say where its bones point in its T-pose and how long its legs
     are: bones off the T-pose directions are aligned (align.py), root motion is scaled by the
     leg-length ratio. Exact inverse of canonical_to_vrm for its own output."""
+    _check(pose.rot, pose.root_pos)
     q, p = _check(unity_to_rh_quat(pose.rot), unity_to_rh_pos(pose.root_pos))
     can, src = _can_rig(), _input_rig(pose.rest_offsets)
     Rc, Rv = _t(can.ref_world), _t(src.ref_world)

@@ -1,0 +1,224 @@
+"""`umsd distill`: the few-step streaming student, distilled from the many-step offline teacher.
+
+    umsd distill [--teacher P] [--out DIR] [--steps N] [--pool N] [--teacher-steps M]
+                 [--resume] [--threads N] [--export PATH]
+
+Method (decision): trajectory distillation of the teacher's deterministic DDIM sampler
+(Luhman & Luhman 2021's knowledge distillation, generalised to K steps), not progressive
+distillation. Progressive distillation needs log2(1000 / K) rounds, each a full training run;
+on a 2-core CPU that is out of reach, while one round of trajectory distillation is cheap:
+  1. pool: for N (content, style) windows, run the offline teacher (hop=None, the paper's
+     bidirectional model) with DDIM-M (eta = 0) from per-window noise z -> x0_T;
+  2. student (initialised from the teacher) learns f(x_tk, t_k) = x0_T for every K in
+     {1, 2, 4} and every step index k, where x_tk = sqrt(ab_k) x0_T + sqrt(1 - ab_k) z is the
+     point a perfect K-step DDIM run from z passes through;
+  3. the student is trained in exactly the streaming regime it runs in: block-causal forward
+     with hop H in {1, 2, 4, 8} and lookahead L in {0, 1, 2, 4} (runtime/engine.py's windows),
+     while the teacher saw whole windows offline. So distillation also teaches the windowed,
+     causal student to match the offline teacher's output.
+Loss: L1 on normalised features + L1 on FK joint positions (dm), against the teacher.
+The exported student carries `student_timesteps` (K -> list) and a `style_bank` (one example
+clip per style from the training split) so the runtime needs no data.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+from .diffusion import DDIMScheduler, NoiseSchedule
+from .losses import motion_positions
+
+KS = (1, 2, 4)
+HOPS = (1, 2, 4, 8)
+LOOKAHEADS = (0, 1, 2, 4)
+BANK_FRAMES = 90
+
+
+def student_timesteps(T: int = 1000) -> dict[str, list[int]]:
+    from runtime.engine import default_timesteps  # same rule the runtime uses
+
+    return {str(k): default_timesteps(k, T) for k in KS}
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--teacher", help="teacher checkpoint (default: the default checkpoint)")
+    p.add_argument("--out", default="runs/student")
+    p.add_argument("--steps", type=int, default=1500, help="student optimiser steps")
+    p.add_argument("--pool", type=int, default=1024, help="teacher samples (windows) in the pool")
+    p.add_argument("--teacher-steps", type=int, default=20, help="DDIM steps of the teacher")
+    p.add_argument("--window", type=int, default=60)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--data")
+    p.add_argument("--export", help="write the fp16 student here (e.g. model/checkpoints/student.pt)")
+    p.add_argument("--ckpt-every-s", type=float, default=180.0)
+
+
+@torch.no_grad()
+def teacher_sample(model, content, style, style_mask, z, steps: int) -> torch.Tensor:
+    """Offline DDIM-M from noise z: all (B, W, 88) normalised -> x0 (B, W, 88)."""
+    sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
+    sched.set_timesteps(steps)
+    cache = model.encode_style(style, style_mask)
+    x = z
+    for i, t in enumerate(sched.timesteps):
+        tt = torch.full((z.shape[0],), int(t), dtype=torch.long)
+        x0 = model(x, tt, content, cache)
+        x = sched.step(x0, i, x).prev_sample
+    return x
+
+
+def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: int = 64) -> dict:
+    from tqdm import tqdm
+
+    from model.motion.sampler import PairSampler
+
+    sampler = PairSampler(ds, "train", window, seed=seed)
+    g = torch.Generator().manual_seed(seed + 11)
+    parts = {k: [] for k in ("content", "style", "style_mask", "z", "x0")}
+    for _ in tqdm(range(-(-n // bs)), desc="teacher pool", unit="batch"):
+        b = sampler.sample(bs, kind="mixed")
+        content = norm.norm_motion(b.content.float())
+        style = norm.norm_style(b.style_pos.float())
+        smask = b.style_mask.bool()
+        # half the rows get another row's style clip: arbitrary (content, style) pairs, the runtime's case
+        perm = torch.randperm(bs, generator=g)
+        swap = torch.rand(bs, generator=g) < 0.5
+        style = torch.where(swap[:, None, None], style[perm], style)
+        smask = torch.where(swap[:, None], smask[perm], smask)
+        z = torch.randn(content.shape, generator=g)
+        x0 = teacher_sample(model, content, style, smask, z, steps)
+        for k, v in zip(parts, (content, style, smask, z, x0)):
+            parts[k].append(v)
+    return {k: torch.cat(v)[:n] for k, v in parts.items()}
+
+
+def build_style_bank(ds) -> dict[str, torch.Tensor]:
+    """One example clip per style (training split, preferring a walk), BANK_FRAMES frames, fp16."""
+    bank = {}
+    train = ds.indices("train")
+    for s in ds.styles:
+        cands = [i for i in train if ds.clips[i].style == s]
+        if not cands:
+            continue
+        walks = [i for i in cands if ds.clips[i].content == "walk" and ds.clips[i].num_frames >= BANK_FRAMES]
+        i = (walks or sorted(cands, key=lambda i: -ds.clips[i].num_frames))[0]
+        _, pos = ds.clip_tensors(i)
+        a = max(0, (pos.shape[0] - BANK_FRAMES) // 2)
+        bank[s] = torch.as_tensor(pos[a:a + BANK_FRAMES]).float().half()
+    return bank
+
+
+def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.random.Generator) -> tuple:
+    B = batch["x0"].shape[0]
+    ab = sched.alpha_bar
+    ts = []
+    for _ in range(B):
+        K = int(rng.choice(KS))
+        tl = student_timesteps(sched.num_train_timesteps)[str(K)]
+        ts.append(tl[int(rng.integers(K))])
+    t = torch.tensor(ts, dtype=torch.long)
+    a = ab[t].float().view(B, 1, 1)
+    x_t = a.sqrt() * batch["x0"] + (1 - a).sqrt() * batch["z"]
+    hop, la = int(rng.choice(HOPS)), int(rng.choice(LOOKAHEADS))
+    pred = student(x_t, t, batch["content"], batch["style"], hop=hop, lookahead=la, style_mask=batch["style_mask"])
+    l_feat = (pred - batch["x0"]).abs().mean()
+    pos_p, _ = motion_positions(norm.denorm_motion(pred))
+    with torch.no_grad():
+        pos_t, _ = motion_positions(norm.denorm_motion(batch["x0"]))
+    l_pos = (pos_p - pos_t).abs().mean() / 10.0
+    return l_feat + l_pos, {"feat": l_feat.item(), "pos": l_pos.item(), "hop": hop, "lookahead": la}
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from model.motion.dataset import load_dataset
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    teacher, cfg, norm = load_checkpoint(args.teacher)
+    ds = load_dataset(args.data, progress=True)
+    pool_path = out / "pool.pt"
+    if args.resume and pool_path.is_file():
+        pool = torch.load(pool_path, weights_only=True)
+    else:
+        t0 = time.time()
+        pool = build_pool(teacher, norm, ds, args.pool, args.window, args.teacher_steps, args.seed)
+        torch.save(pool, pool_path)
+        print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
+    student, _, _ = load_checkpoint(args.teacher)
+    student.train()
+    opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
+    rng = np.random.default_rng(args.seed + 3)
+    step, elapsed = 0, 0.0
+    last = out / "last.pt"
+    if args.resume and last.is_file():
+        obj = torch.load(last, weights_only=True)
+        student.load_state_dict(obj["model"])
+        opt.load_state_dict(obj["optimizer"])
+        step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
+        rng.bit_generator.state = json.loads(obj["rng"])
+    (out / "command.txt").write_text("umsd distill " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
+    sched = NoiseSchedule(cfg.diffusion_steps, cfg.schedule)
+    n = pool["x0"].shape[0]
+    log = open(out / "log.jsonl", "a")
+
+    def save():
+        torch.save({"model": student.state_dict(), "optimizer": opt.state_dict(), "step": step,
+                    "elapsed_s": elapsed, "rng": json.dumps(rng.bit_generator.state)}, last.with_suffix(".tmp"))
+        os.replace(last.with_suffix(".tmp"), last)
+
+    t_last = time.time()
+    bar = tqdm(total=args.steps, initial=step, desc="distill", unit="step")
+    while step < args.steps:
+        t0 = time.time()
+        for gparam in opt.param_groups:
+            gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))
+        idx = torch.from_numpy(rng.integers(0, n, args.batch_size))
+        batch = {k: v[idx] for k, v in pool.items()}
+        loss, terms = distill_loss(student, norm, batch, sched, rng)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
+        opt.step()
+        step += 1
+        elapsed += time.time() - t0
+        bar.update(1)
+        bar.set_postfix(loss=f"{loss.item():.4f}")
+        if step % 10 == 0:
+            log.write(json.dumps({"step": step, "loss": loss.item(), **terms, "s_per_step": time.time() - t0}) + "\n")
+            log.flush()
+        if time.time() - t_last > args.ckpt_every_s:
+            save()
+            t_last = time.time()
+    bar.close()
+    save()
+    if args.export:
+        student.eval()
+        bank = build_style_bank(ds)
+        save_checkpoint(args.export, student, cfg, norm.to_dict(), step, half=True,
+                        student_timesteps=student_timesteps(cfg.diffusion_steps), style_bank=bank,
+                        distill={"teacher_steps": args.teacher_steps, "pool": n, "steps": step,
+                                 "elapsed_s": elapsed, "hops": list(HOPS), "lookaheads": list(LOOKAHEADS)})
+        print(f"exported student to {args.export} ({Path(args.export).stat().st_size / 1e6:.1f} MB), "
+              f"styles: {', '.join(bank)}")
+    return 0

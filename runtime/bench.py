@@ -1,0 +1,207 @@
+"""`umsd bench --json OUT`: what the streaming stylizer costs on this machine.
+
+Everything is measured on the real student checkpoint and the real streaming path
+(`Stylizer.step_many`), fed a 60 fps pose stream one frame per stream per tick:
+  - per window compute (median, p99) and amortized ms per output frame, per stream count;
+  - added latency per frame at 60 fps: a real-time server is simulated with the measured
+    compute times (a tick starts when its frame has arrived and the previous tick is done;
+    a frame's latency = end of the tick that released it - its arrival), so it includes the
+    hop and lookahead waits, the resampler and queueing when compute falls behind;
+  - real-time factor and the largest number of 60 fps streams sustained (RTF >= 1 and p99
+    latency within 100 ms);
+  - the teacher's 1000-step ancestral sampling and DDIM-50 on the same window (speed ratio);
+  - per-window cost after 10 s versus after 10 minutes of streaming.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np
+
+FPS_IN = 60.0
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--json", help="write the results here (also printed)")
+    p.add_argument("--checkpoint", help="student checkpoint (default: the committed student)")
+    p.add_argument("--streams", default="1,4,16,32")
+    p.add_argument("--threads", default="1,2")
+    p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
+    p.add_argument("--long-minutes", type=float, default=10.0, help="length of the flatness run")
+    p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+
+
+def demo_frames(seconds: float):
+    """A 60 fps input: a real walk from the data when present, else the built-in test walk."""
+    from model.motion.resample import resample_motion
+
+    from .frames import PoseFrames
+
+    mo = None
+    try:
+        from model.motion.bvh import read_bvh
+        from model.motion.dataset import data_root
+        from model.motion.skeleton import canonical_from_bvh
+
+        p = data_root() / "bandai/dataset-2/dataset-2_walk_normal_001.bvh"
+        if p.is_file():
+            mo = canonical_from_bvh(read_bvh(p))
+            mo.fps = 30.0
+    except Exception:  # noqa: BLE001 - any failure falls back to the synthetic walk
+        mo = None
+    if mo is None:
+        from adapters.demo import demo_walk_motion  # built-in procedural walk (test signal)
+
+        mo = demo_walk_motion(seconds=10.0, fps=30.0)
+    mo = resample_motion(mo, FPS_IN)
+    n = int(seconds * FPS_IN)
+    idx = np.arange(n) % mo.num_frames  # loop; the resampler/encoder treat the jump as motion
+    # keep the loop continuous in root position by offsetting each repetition
+    reps = np.arange(n) // mo.num_frames
+    shift = (mo.root_pos[-1] - mo.root_pos[0]) * np.array([1, 0, 1])
+    root = mo.root_pos[idx] + reps[:, None] * shift
+    return PoseFrames(np.arange(n) / FPS_IN, mo.rot[idx].astype(np.float32), root.astype(np.float32))
+
+
+def measure(sty, frames, n_streams: int) -> dict:
+    """Feed n streams one frame per tick; return compute and simulated real-time latency."""
+    states = [sty.init_state(seed=i) for i in range(n_streams)]
+    T = len(frames)
+    dt = 1.0 / FPS_IN
+    tick_cost = np.zeros(T)
+    win_cost = []
+    lat = []
+    server_free = 0.0
+    arrivals = {}
+    done_before = states[0].engine.frames_done
+    for i in range(T):
+        f = frames.slice(i, i + 1)
+        t0 = time.perf_counter()
+        res = sty.step_many([(f, s) for s in states])
+        c = time.perf_counter() - t0
+        tick_cost[i] = c
+        arrival = i * dt
+        start = max(arrival, server_free)
+        server_free = start + c
+        arrivals[float(frames.t[i])] = arrival
+        out = res[0][0]
+        for tt in out.t:
+            lat.append(server_free - arrivals.pop(float(tt)))
+        if states[0].engine.frames_done != done_before:
+            win_cost.append(c)
+            done_before = states[0].engine.frames_done
+    total = tick_cost.sum()
+    stream_s = T * dt
+    lat = np.array(lat) * 1000
+    wc = np.array(win_cost) * 1000
+    return {
+        "streams": n_streams,
+        "window_ms_median": round(float(np.median(wc)), 3) if len(wc) else None,
+        "window_ms_p99": round(float(np.percentile(wc, 99)), 3) if len(wc) else None,
+        "amortized_ms_per_output_frame": round(1000 * total / (T * n_streams), 4),
+        "latency_ms_median": round(float(np.median(lat)), 2),
+        "latency_ms_p99": round(float(np.percentile(lat, 99)), 2),
+        "realtime_factor": round(stream_s / total, 2),
+        "sustained": bool(stream_s / total >= 1.0 and np.percentile(lat, 99) <= 100.0),
+    }
+
+
+def teacher_ratio(sty, hop: int, lookahead: int) -> dict:
+    """The same window denoised by 1000 ancestral steps, DDIM-50 and the K-step student."""
+    import torch
+
+    m = sty.model
+    cache = sty.style_cache(sty.default_style)
+    x = torch.randn(1, hop, 88)
+    cw = torch.randn(1, hop + lookahead, 88)
+    st = m.zero_state(1)
+
+    def run(n):
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            for k in range(n):
+                m.step_window(x, torch.tensor([999 - k * (1000 // n)]), cw, cache, st)
+        return time.perf_counter() - t0
+
+    run(5)
+    t1000 = run(1000)
+    t50 = min(run(50) for _ in range(3))
+    tk = min(run(sty.engine.K) for _ in range(20))
+    return {"window_hop": hop, "lookahead": lookahead, "teacher_1000_ms": round(1000 * t1000, 1),
+            "ddim50_ms": round(1000 * t50, 2), "student_ms": round(1000 * tk, 3),
+            "speedup_vs_1000": round(t1000 / tk, 1), "speedup_vs_ddim50": round(t50 / tk, 1)}
+
+
+def flatness(sty, minutes: float) -> dict:
+    """Window cost over the first 10 s vs the last 10 s of a `minutes` long single stream."""
+    frames = demo_frames(minutes * 60.0)
+    st = sty.init_state()
+    costs = []  # (stream time, cost)
+    done = 0
+    for i in range(len(frames)):
+        t0 = time.perf_counter()
+        _, st = sty.step(frames.slice(i, i + 1), st)
+        c = time.perf_counter() - t0
+        if st.engine.frames_done != done:
+            costs.append((i / FPS_IN, c))
+            done = st.engine.frames_done
+    a = np.array([c for t, c in costs if t < 10.0]) * 1000
+    b = np.array([c for t, c in costs if t >= minutes * 60.0 - 10.0]) * 1000
+    return {"minutes": minutes, "window_ms_median_first_10s": round(float(np.median(a)), 3),
+            "window_ms_median_last_10s": round(float(np.median(b)), 3),
+            "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3)}
+
+
+def run(args) -> int:
+    import torch
+
+    from .stream import StreamSettings, Stylizer
+
+    streams = [int(s) for s in args.streams.split(",")]
+    threads = [int(s) for s in args.threads.split(",")]
+    seconds = 2.0 if args.quick else args.seconds
+    settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0)}
+    frames = demo_frames(seconds)
+    out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN, "runs": []}
+    for th in threads:
+        torch.set_num_threads(th)
+        for name, s in settings.items():
+            sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
+            out.setdefault("checkpoint", sty.checkpoint_path)
+            out.setdefault("distilled", sty.distilled)
+            for n in streams:
+                r = measure(sty, frames, n)
+                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps)
+                print(json.dumps(r), flush=True)
+                out["runs"].append(r)
+                if not r["sustained"] and n > 4:
+                    break
+    torch.set_num_threads(threads[0])
+    sty = Stylizer.from_checkpoint(args.checkpoint)
+    out["speed_ratio"] = teacher_ratio(sty, sty.settings.hop, sty.settings.lookahead)
+    print(json.dumps(out["speed_ratio"]), flush=True)
+    # largest sustained 60 fps stream count on 2 threads, default setting
+    if 2 in threads:
+        torch.set_num_threads(2)
+        sty2 = Stylizer.from_checkpoint(args.checkpoint)
+        best, n = 0, 4
+        while n <= (8 if args.quick else 64):
+            r = measure(sty2, frames, n)
+            print(json.dumps({"search_streams": n, **r}), flush=True)
+            if not r["sustained"]:
+                break
+            best, n = n, n * 2 if n < 16 else n + 8
+        out["max_streams_60fps_2_threads"] = best
+    torch.set_num_threads(threads[0])
+    out["flatness"] = flatness(sty, 0.5 if args.quick else args.long_minutes)
+    print(json.dumps(out["flatness"]), flush=True)
+    text = json.dumps(out, indent=1)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    return 0

@@ -1,0 +1,186 @@
+"""Evaluation classifiers (training, cache) and the evaluation of transfer functions on
+validation pairs, on the real shared data with tiny classifiers."""
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from model.eval import classifiers as C
+from model.eval import evaluate as E
+from model.motion.features import D_ROT
+
+torch.set_num_threads(1)
+# small enough for seconds of training, big enough to learn (measured: content ~60%, style ~75%
+# on validation clips, chance 5% / 7%)
+TINY = C.ClassifierConfig(width=24, feat_dim=16, steps=300, batch=16, lr=4e-3)
+
+
+@pytest.fixture(scope="module")
+def tiny_models(motion_dataset):
+    return C.train_eval_models(motion_dataset, TINY, progress=False, check_folds=2)
+
+
+def test_channels_and_mirror(motion_dataset):
+    x = motion_dataset.features[0].vector()
+    c = C.clip_channels(x)
+    assert c.shape == (x.shape[0], C.C_IN) and c.dtype == np.float32
+    np.testing.assert_allclose(c[:, 126:], x[:, D_ROT:], atol=1e-6)  # root track passes through
+    m = C.mirror_channels(c)
+    np.testing.assert_allclose(C.mirror_channels(m), c, atol=1e-6)  # an involution
+    pos, mpos = c[:, :63].reshape(-1, 21, 3), m[:, :63].reshape(-1, 21, 3)
+    from model.motion.skeleton import JOINTS
+    hl, hr = JOINTS.index("Hand_L"), JOINTS.index("Hand_R")
+    np.testing.assert_allclose(mpos[:, hl], pos[:, hr] * [-1, 1, 1], atol=1e-6)
+    with pytest.raises(ValueError, match="expected motion"):
+        C.clip_channels(x[:, :60])
+    bad = x.copy()
+    bad[3, 5] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        C.clip_channels(bad)
+
+
+def test_masked_pooling_equals_clip_alone(motion_dataset):
+    """A clip batched with longer ones (zero padded + masked) scores as when run alone."""
+    torch.manual_seed(0)
+    net = C.MotionEncoder(TINY, [5]).eval()
+    chans = [C.clip_channels(motion_dataset.features[i].vector()) for i in (0, 1, 2)]
+    chans[0] = chans[0][:37]  # odd length: exercises the stride-2 mask
+    mean, std = np.zeros(C.C_IN, np.float32), np.full(C.C_IN, 50.0, np.float32)
+    f_all, lg_all = C.encode_clips(net, chans, mean, std)
+    for i, c in enumerate(chans):
+        f_one, lg_one = C.encode_clips(net, [c], mean, std)
+        np.testing.assert_allclose(f_all[i], f_one[0], rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(lg_all[0][i], lg_one[0][0], rtol=1e-5, atol=1e-5)
+
+
+def test_classifiers_learn_and_report(tiny_models, motion_dataset):
+    r = tiny_models.report
+    assert r["val_clips"] == len(motion_dataset.indices("val"))
+    assert r["content_val"]["acc"] > 0.3  # chance 1/21
+    assert r["style_val"]["acc"] > 0.3  # chance 1/15
+    cc = r["style_cross_content"]
+    assert len(cc["folds"]) == 2 and cc["n"] > 500
+    held = [set(f["held_out"]) for f in cc["folds"]]
+    assert not held[0] & held[1]  # folds hold out disjoint content groups
+    assert cc["acc"] > 0.2
+    assert set(r["style_val_by_dataset"]) == {"dataset-1", "dataset-2"}
+    f = tiny_models.features([motion_dataset.features[i].vector() for i in motion_dataset.indices("train")[:200]])
+    assert abs(f.mean()) < 0.3 and 0.6 < f.std() < 1.4  # standardised with the training features
+
+
+def test_cache_round_trip_and_corrupt_cache(tiny_models, motion_dataset, tmp_path, capsys):
+    key = C.cache_key(C.dataset_items(motion_dataset), TINY)
+    path = tmp_path / "c.pt"
+    tiny_models.save(path, key)
+    obj = torch.load(path, weights_only=True)  # plain tensors and strings only
+    assert obj["key"] == key
+    back = C.load_or_train(motion_dataset, TINY, cache=path, progress=False)
+    clips = [motion_dataset.features[i].vector() for i in motion_dataset.indices("val")[:20]]
+    assert back.predict_style(clips) == tiny_models.predict_style(clips)
+    np.testing.assert_allclose(back.features(clips), tiny_models.features(clips), atol=1e-6)
+    assert back.report == tiny_models.report
+    # another config is another key: the stale file is refused by name
+    with pytest.raises(ValueError, match="another dataset or config"):
+        C.EvalModels.load(path, C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig()))
+    path.write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="c.pt: not a readable"):
+        C.EvalModels.load(path, key)
+
+
+def test_cache_key_follows_split(motion_dataset):
+    items = C.dataset_items(motion_dataset)
+    moved = list(items)
+    moved[0] = moved[0][:4] + ("val" if moved[0][4] == "train" else "train",)
+    assert C.cache_key(items, TINY) != C.cache_key(moved, TINY)
+    assert C.cache_key(items, TINY) == C.cache_key(list(items), TINY)
+
+
+def test_pairs_deterministic_and_well_formed(motion_dataset):
+    ds = motion_dataset
+    pairs = E.make_pairs(ds, 120, seed=0)
+    assert pairs == E.make_pairs(ds, 120, seed=0) and pairs != E.make_pairs(ds, 120, seed=1)
+    val = set(ds.indices("val"))
+    same_content = 0
+    for p in pairs:
+        c, s, r = ds.clips[p.content], ds.clips[p.style], ds.clips[p.reference]
+        assert {p.content, p.style, p.reference, p.floor} <= val
+        assert s.style != c.style  # transfer to another style
+        assert r.style == s.style == ds.clips[p.floor].style  # references are of the target style
+        of_style = [i for i in val if ds.clips[i].style == s.style]
+        if any(ds.clips[i].content != c.content for i in of_style):
+            assert s.content != c.content  # so copying the style clip cannot score on CRA
+        else:
+            same_content += 1  # a style whose only validation clip has this very content
+        if len(of_style) > 1:
+            assert p.reference != p.style  # the copy baseline does not meet itself in R
+    assert same_content <= 3
+    assert len({p.content for p in pairs}) == len(val)  # cycles through every validation clip
+    assert len({ds.clips[p.style].style for p in pairs}) >= 12
+
+
+def _noisy(content, style_pos, ci, si):
+    rng = np.random.default_rng(len(content))
+    out = content.copy()
+    out[:, :D_ROT] += rng.normal(0, 0.05, out[:, :D_ROT].shape)  # shaky joints
+    return out
+
+
+def test_evaluate_rows_and_baselines(tiny_models, motion_dataset):
+    ds = motion_dataset
+    res = E.evaluate(ds, tiny_models, [("noisy", _noisy)], n_pairs=24, seed=0, max_frames=120,
+                     boundaries=list(range(16, 120, 16)), progress=False)
+    rows = {r["name"]: r for r in res["rows"]}
+    assert list(rows) == ["noisy", "identity (content)", "copy style clip", "real val clips"]
+    ident, copy, noisy, real = rows["identity (content)"], rows["copy style clip"], rows["noisy"], rows["real val clips"]
+    pairs = E.make_pairs(ds, 24, 0)
+    crop = lambda i: E.centre_crop(ds.features[i].vector(), 120)  # noqa: E731
+    # CRA of the identity = the content classifier on the content clips; SRA of the copy
+    # baseline = the style classifier on the style clips (by construction of the pairs)
+    pc = tiny_models.predict_content([crop(p.content) for p in pairs])
+    assert ident["cra"] == pytest.approx(100 * np.mean([a == ds.clips[p.content].content for a, p in zip(pc, pairs)]))
+    ps = tiny_models.predict_style([crop(p.style) for p in pairs])
+    assert copy["sra"] == pytest.approx(100 * np.mean([a == ds.clips[p.style].style for a, p in zip(ps, pairs)]))
+    # a style example of another content: the copy baseline cannot score on content
+    assert copy["cra"] < ident["cra"] - 20
+    assert ident["sra"] < copy["sra"]
+    # shaky joints: far more jerk than the real motion, and no seam preference
+    assert noisy["jerk"] > 5 * ident["jerk"]
+    assert 0.7 < noisy["seam_jerk"] < 1.3 and 0.5 < ident["seam_jerk"] < 2.0
+    assert real["n"] == len(ds.indices("val"))
+    for r in res["rows"]:
+        for k in ("fmd", "diversity", "foot_skate", "jerk"):
+            assert np.isfinite(r[k]) and r[k] >= 0
+    table = E.format_table(res["rows"])
+    assert "identity (content)" in table and "FMD" in table and "seam" in table
+    assert len(res["pairs"]) == 24 and res["pairs"][0]["target_style"] != res["pairs"][0]["source_style"]
+
+
+def test_bad_transfer_output_is_named(tiny_models, motion_dataset):
+    pairs = E.make_pairs(motion_dataset, 2, 0)
+    with pytest.raises(ValueError, match="transfer 'half' returned shape"):
+        E.evaluate_transfer("half", lambda c, s, a, b: c[:, :44], pairs, motion_dataset, tiny_models, progress=False)
+    with pytest.raises(ValueError, match="transfer 'nan' returned NaN"):
+        E.evaluate_transfer("nan", lambda c, s, a, b: c * np.nan, pairs, motion_dataset, tiny_models, progress=False)
+
+
+def test_eval_cli_with_cached_classifiers(tiny_models, motion_dataset, data_dir, dataset_cache_dir, tmp_path,
+                                         monkeypatch, capsys):
+    """`umsd eval --no-model` end to end, the classifiers served from the cache."""
+    from runtime.cli import main
+
+    monkeypatch.setenv("UMSD_CACHE", str(dataset_cache_dir))  # the session dataset cache: a warm load
+    key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())
+    tiny_models.save(C.cache_dir() / f"classifiers-{key}.pt", key)  # a cache hit: no training here
+    out = tmp_path / "eval.json"
+    rc = main(["eval", "--no-model", "--pairs", "12", "--max-frames", "90", "--json", str(out),
+               "--data", str(data_dir), "--no-progress"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "identity (content)" in text and "style, held-out contents" in text
+    res = json.loads(out.read_text())
+    assert [r["name"] for r in res["rows"]] == ["identity (content)", "copy style clip", "real val clips"]
+    assert res["classifiers"]["content_val"] == tiny_models.report["content_val"]
+    assert os.path.basename(res["classifier_cache"]).startswith("classifiers-")
+    assert main(["eval", "--pairs", "1", "--no-model"]) == 2

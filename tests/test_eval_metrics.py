@@ -1,0 +1,133 @@
+"""Evaluation metrics: FMD / KMD / Diversity against closed forms and brute-force twins;
+foot skating, jerk and the seam jerk ratio on motion whose answer is known."""
+import numpy as np
+import pytest
+import torch
+
+from model.eval import metrics as M
+from model.motion.bvh import read_bvh
+from model.motion.features import D_ROT, encode
+from model.motion.skeleton import canonical_from_bvh
+
+torch.set_num_threads(1)
+
+
+def _white(x):
+    """Sample mean 0 and sample covariance exactly I."""
+    x = x - x.mean(0)
+    return x @ np.linalg.inv(np.linalg.cholesky(np.cov(x, rowvar=False))).T
+
+
+def test_frechet_matches_closed_form_in_1d_and_diagonal():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(0, 1, (500, 1)), rng.normal(2, 3, (400, 1))
+    want = (a.mean() - b.mean()) ** 2 + (a.std(ddof=1) - b.std(ddof=1)) ** 2
+    assert M.frechet_distance(a, b) == pytest.approx(want, rel=1e-9)
+    # diagonal covariances: ||mu_a - mu_b||^2 + sum (s_a - s_b)^2
+    sa, sb, mu = np.array([1.0, 2.0, 3.0]), np.array([3.0, 2.0, 0.5]), np.array([1.0, -2.0, 0.5])
+    a = _white(rng.normal(size=(300, 3))) * sa
+    b = _white(rng.normal(size=(200, 3))) * sb + mu
+    want = (mu ** 2).sum() + ((sa - sb) ** 2).sum()
+    assert M.frechet_distance(a, b) == pytest.approx(want, rel=1e-9)
+
+
+def test_frechet_zero_for_same_set_and_rotation_invariant():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(300, 8)) @ rng.normal(size=(8, 8))
+    b = rng.normal(size=(200, 8)) + 0.5
+    assert M.frechet_distance(a, a) == pytest.approx(0.0, abs=1e-8)
+    q, _ = np.linalg.qr(rng.normal(size=(8, 8)))
+    assert M.frechet_distance(a @ q, b @ q) == pytest.approx(M.frechet_distance(a, b), rel=1e-8)
+    assert M.frechet_distance(a, b) > 1.0
+
+
+def _kid_loop(a, b):
+    d = a.shape[1]
+    k = lambda x, y: (x @ y / d + 1.0) ** 3  # noqa: E731
+    n, m = len(a), len(b)
+    saa = sum(k(a[i], a[j]) for i in range(n) for j in range(n) if i != j) / (n * (n - 1))
+    sbb = sum(k(b[i], b[j]) for i in range(m) for j in range(m) if i != j) / (m * (m - 1))
+    sab = sum(k(a[i], b[j]) for i in range(n) for j in range(m)) / (n * m)
+    return saa + sbb - 2 * sab
+
+
+def test_kernel_distance_equals_loop_twin_and_separates():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(size=(17, 5)), rng.normal(0.3, 1.0, size=(11, 5))
+    assert M.kernel_distance(a, b) == pytest.approx(_kid_loop(a, b), rel=1e-10)
+    same = M.kernel_distance(rng.normal(size=(400, 5)), rng.normal(size=(400, 5)))
+    far = M.kernel_distance(rng.normal(size=(400, 5)), rng.normal(1.0, 1.0, size=(400, 5)))
+    assert abs(same) < 0.05 < far
+
+
+def test_diversity_all_pairs_and_sampled():
+    rng = np.random.default_rng(3)
+    f = rng.normal(size=(30, 4))
+    want = np.mean([np.linalg.norm(f[i] - f[j]) for i in range(30) for j in range(i + 1, 30)])
+    assert M.diversity(f) == pytest.approx(want, rel=1e-12)
+    assert M.diversity(f, max_pairs=300, seed=0) == pytest.approx(want, rel=0.1)  # sampled estimate
+    assert M.diversity(np.repeat(f[:1], 5, 0)) == 0.0
+    with pytest.raises(ValueError, match="N >= 2"):
+        M.diversity(f[:1])
+
+
+def test_jerk_of_polynomials():
+    fps = 30.0
+    t = np.arange(40) / fps
+    pos = np.zeros((40, 2, 3))
+    pos[:, 0, 0] = 5 + 3 * t + 7 * t ** 2  # quadratic: no jerk
+    assert M.mean_jerk(pos, fps) == pytest.approx(0.0, abs=1e-6)
+    pos[:, 1, 1] = 50 * t ** 3  # cm: jerk = 300 cm/s^3 = 3 m/s^3 on one of two joints
+    assert M.mean_jerk(pos, fps) == pytest.approx(1.5, rel=1e-6)
+    assert M.mean_jerk(pos[:3], fps) == 0.0
+
+
+def test_seam_jerk_ratio_sees_jumps_only_at_boundaries():
+    fps = 30.0
+    T = 160
+    t = np.arange(T) / fps
+    pos = np.zeros((T, 3, 3))
+    pos[..., 1] = (20 * np.sin(2 * np.pi * 1.1 * t))[:, None] + np.arange(3)
+    bounds = list(range(16, T, 16))
+    smooth = M.seam_jerk_ratio(pos, bounds, fps)
+    assert 0.8 < smooth < 1.25
+    jumpy = pos.copy()
+    for b in bounds:
+        jumpy[b:, :, 0] += 1.0  # a 1 cm step at each window start
+    assert M.seam_jerk_ratio(jumpy, bounds, fps) > 5.0
+    # the same steps in the middle of windows are not seams: the ratio drops below 1
+    assert M.seam_jerk_ratio(jumpy, [b + 8 for b in bounds if b + 8 < T], fps) < 1.0
+    assert np.isnan(M.seam_jerk_ratio(pos, [], fps))
+
+
+@pytest.fixture(scope="module")
+def walk(bandai_d2):
+    m = canonical_from_bvh(read_bvh(bandai_d2 / "dataset-2_walk_normal_008.bvh"))
+    return m, encode(m)
+
+
+def test_world_positions_heights_match_bvh(walk):
+    m, f = walk
+    pos = M.world_positions(f.vector())
+    ref = m.positions()
+    assert pos.shape == ref.shape
+    np.testing.assert_allclose(pos[..., 1], ref[..., 1], atol=1e-3)  # heights: no start-pose dependence
+    step = np.linalg.norm(np.diff(pos[:, 0, [0, 2]], axis=0), axis=-1)
+    np.testing.assert_allclose(step, np.linalg.norm(np.diff(ref[:, 0, [0, 2]], axis=0), axis=-1), atol=1e-3)
+
+
+def test_foot_skate_on_real_and_sliding_motion(walk):
+    m, f = walk
+    x = f.vector()
+    real = M.foot_skate(M.world_positions(x), 30.0)
+    assert 0.5 < real < 30.0  # a real walk plants its feet (some residual motion at contact)
+    still = np.repeat(x[:1], 60, 0)
+    still[:, D_ROT:D_ROT + 3] = 0.0  # one pose held, no root motion
+    assert M.foot_skate(M.world_positions(still), 30.0) == pytest.approx(0.0, abs=1e-6)
+    slide = still.copy()
+    slide[:, D_ROT + 1] = 50.0 / 30.0  # the whole body glides forward at 50 cm/s, feet down
+    assert M.foot_skate(M.world_positions(slide), 30.0) == pytest.approx(50.0, rel=1e-4)
+    # gliding the real walk forward adds to the planted feet's speed
+    glide = x.copy()
+    glide[:, D_ROT + 1] += 50.0 / 30.0
+    assert M.foot_skate(M.world_positions(glide), 30.0) > real + 25.0
