@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("model.eval.evaluate", "score a checkpoint on validation transfer pairs (FMD, KMD, Diversity, CRA, SRA, skate, jerk)"),
     "distill": ("model.net.distill", "distil the few-step streaming student from the offline teacher"),
     "stream": ("runtime.stream_cli", "run a BVH through the streaming path (windows, recurrent state, K steps)"),
+    "eval-stream": ("runtime.stream_eval", "umsd eval on the output of the real streaming path (student, windows)"),
     "bench": ("runtime.bench", "benchmark the streaming stylizer (per-window cost, latency, streams sustained)"),
     "transfer": ("model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
 }

@@ -139,6 +139,15 @@ class Stylizer:
         self._caches[style] = cache
         return cache
 
+    def add_style(self, name: str, positions: torch.Tensor) -> None:
+        """Register an example clip's raw root-relative positions (S, 63) under `name`."""
+        self.style_bank[name] = positions.float()
+        self._caches.pop(name, None)
+
+    def remove_style(self, name: str) -> None:
+        self.style_bank.pop(name, None)
+        self._caches.pop(name, None)
+
     def init_state(self, style: str | None = None, seed: int = 0, strength: float = 1.0) -> StreamState:
         name = style or self.default_style
         if name is None:

@@ -1,0 +1,100 @@
+"""`umsd eval-stream`: the evaluation of `umsd eval`, run on the output of the real streaming
+path (Stylizer: resampler, encoder, windows with carried state, K-step student, offsets).
+
+    umsd eval-stream [--checkpoint P] [--steps K] [--hop H] [--lookahead L] [--pairs N] [--json OUT]
+
+Each validation content clip is decoded to poses, streamed through `Stylizer.step` one frame
+at a time at 30 fps with the pair's style example as the style, flushed, and the output
+poses are encoded back to features for the same classifiers and metrics.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np
+
+FPS = 30.0
+
+
+class StreamTransfer:
+    """A model.eval TransferFn backed by the streaming runtime."""
+
+    def __init__(self, sty, seed: int = 0, chunk: int = 1):
+        self.sty, self.seed, self.chunk = sty, seed, chunk
+        self.boundaries_hop = sty.settings.hop
+
+    def __call__(self, content: np.ndarray, style_pos: np.ndarray, content_info=None, style_info=None) -> np.ndarray:
+        import torch
+
+        from model.motion.features import MotionFeatures, decode, encode
+        from model.motion.skeleton import Motion
+
+        from .frames import PoseFrames
+
+        T = content.shape[0]
+        rot = content[:, :84].reshape(T, 21, 4).astype(np.float64)
+        rot /= np.linalg.norm(rot, axis=-1, keepdims=True)
+        f = MotionFeatures(rot, content[:, 84:].astype(np.float64), 0.0, np.zeros(2), FPS)
+        mo = decode(f)
+        name = f"__eval_style_{id(style_pos)}"
+        self.sty.add_style(name, torch.from_numpy(np.asarray(style_pos, np.float32)))
+        st = self.sty.init_state(name, seed=self.seed)
+        frames = PoseFrames(np.arange(T) / FPS, mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
+        outs = []
+        for a in range(0, T, self.chunk):
+            o, st = self.sty.step(frames.slice(a, a + self.chunk), st)
+            outs.append(o)
+        outs.append(self.sty.flush(st)[0])
+        self.sty.remove_style(name)
+        out = PoseFrames.concat(outs)
+        res = encode(Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64), FPS))
+        v = res.vector()
+        v[0, 84:] = content[0, 84:]  # frame 0's root velocity is a copy in `encode` (padding)
+        return v
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--checkpoint", help="student checkpoint (default: the committed student)")
+    p.add_argument("--steps", type=int, default=2, choices=(1, 2, 4))
+    p.add_argument("--hop", type=int, default=None)
+    p.add_argument("--lookahead", type=int, default=None)
+    p.add_argument("--pairs", type=int, default=64)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-frames", type=int, default=240)
+    p.add_argument("--json")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--data")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def run(args) -> int:
+    import torch
+
+    from model.eval.classifiers import load_or_train
+    from model.eval.evaluate import classifier_summary, evaluate, format_table, write_json
+    from model.motion.dataset import load_dataset
+
+    from .stream import StreamSettings, Stylizer
+
+    torch.set_num_threads(max(1, args.threads))
+    d = StreamSettings()
+    s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
+                       lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps)
+    sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
+    ds = load_dataset(args.data, progress=not args.no_progress)
+    models = load_or_train(ds, progress=not args.no_progress)
+    fn = StreamTransfer(sty, args.seed)
+    label = f"UMSD streaming student K={s.steps} H={s.hop} L={s.lookahead}" + ("" if sty.distilled else " (undistilled)")
+    boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
+    result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
+                      not args.no_progress)
+    result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
+                   "lookahead": s.lookahead, "distilled": sty.distilled})
+    print(format_table(result["rows"]))
+    print(classifier_summary(models))
+    if args.json:
+        write_json(result, args.json)
+        print(f"wrote {args.json}")
+    return 0
