@@ -147,10 +147,12 @@ class WebSocketServer(Sink):
         try:
             async for message in ws:
                 await self._on_message(c, message)
-        except ConnectionClosed as e:
-            if e.rcvd is not None and e.rcvd.code == 1009:
-                self.control.drop("oversize")
+        except ConnectionClosed:
+            pass
         finally:
+            sent = ws.protocol.close_sent
+            if sent is not None and sent.code == 1009:  # we closed it: a message over max_size
+                self.control.drop("oversize")
             self.clients.discard(c)
             sender.cancel()
             self.counters.drop("slow_client", c.dropped)

@@ -167,12 +167,9 @@ class ZmqSubSource(Source):
                 raise SourceClosed(self.describe()) from None
             t = now()
             msgs = [m for m in [self._accept(parts)] if m is not None]
-            while True:  # drain what else is waiting into the same batch
-                try:
-                    parts = self.sock.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                m = self._accept(parts)
+            # drain what else is already waiting into the same batch (completes without waiting)
+            while self.sock is not None and self.sock.getsockopt(zmq.EVENTS) & zmq.POLLIN:
+                m = self._accept(await self.sock.recv_multipart())
                 if m is not None:
                     msgs.append(m)
             if not msgs:

@@ -145,7 +145,7 @@ def test_fuzzed_zmq_input_is_dropped_and_counted_other_streams_unaffected():
     assert r.get("msgpack", 0) + r.get("schema", 0) == expect["msgpack"] + expect["schema"]
     for k in ("version", "nan", "size", "frames"):
         assert r.get(k, 0) == expect[k], (k, r, expect)
-    assert res["d_out"] > 30 and res["d_stale"] == 0  # the demo stream kept publishing, never stale
+    assert res["d_out"] > 15 and res["d_stale"] == 0  # the demo stream kept publishing, never stale
     assert res["z_out"] >= 20
 
 

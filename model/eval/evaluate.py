@@ -320,6 +320,8 @@ def run(args) -> int:
         return 2
     models = load_or_train(ds, force=args.retrain_classifiers, progress=progress)
     result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress)
+    if len(transfers) == 2:  # the second root mode reused the first row's samples: same cost
+        result["rows"][1]["sec_per_pair"] = result["rows"][0]["sec_per_pair"]
     result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})

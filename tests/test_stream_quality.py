@@ -1,0 +1,91 @@
+"""The committed streaming student on real validation clips: seams, style switches, batching.
+
+These use the checkpoint the runtime ships (model/checkpoints/student.pt), through the real
+streaming path (Stylizer.step one frame at a time).
+"""
+import numpy as np
+import pytest
+import torch
+
+from model.eval.metrics import seam_jerk_ratio
+from model.motion.bvh import read_bvh
+from model.motion.skeleton import Motion, canonical_from_bvh
+from runtime.frames import PoseFrames
+from runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
+
+pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(),
+                                reason="no committed student checkpoint (model/checkpoints/student.pt)")
+
+# validation clips (take 008 of dataset-2 is held out by the dataset split)
+VAL_CLIPS = ["dataset-2_walk_normal_008.bvh", "dataset-2_run_active_008.bvh",
+             "dataset-2_walk-turn-left_masculine_008.bvh"]
+
+
+def _frames(path, n=None):
+    c = canonical_from_bvh(read_bvh(path))
+    n = n or c.num_frames
+    return PoseFrames(np.arange(n) / 30.0, c.rot[:n].astype(np.float32), c.root_pos[:n].astype(np.float32))
+
+
+def _run(sty, frames, st, switch_at=None, switch_to=None):
+    outs = []
+    for a in range(len(frames)):
+        if switch_at is not None and a == switch_at:
+            sty.set_style(st, switch_to)
+        o, st = sty.step(frames.slice(a, a + 1), st)
+        outs.append(o)
+    outs.append(sty.flush(st)[0])
+    return PoseFrames.concat(outs)
+
+
+def _world(frames: PoseFrames) -> np.ndarray:
+    return Motion(frames.rot.astype(np.float64), frames.root_pos.astype(np.float64), 30.0).positions()
+
+
+@pytest.mark.parametrize("hop,lookahead", [(4, 2), (8, 1)])
+def test_seam_jerk_within_15_percent(bandai_d2, hop, lookahead):
+    sty = Stylizer.from_checkpoint(settings=StreamSettings(hop=hop, lookahead=lookahead))
+    ratios = []
+    for name in VAL_CLIPS:
+        fr = _frames(bandai_d2 / name)
+        out = _run(sty, fr, sty.init_state("old"))
+        assert len(out) == len(fr)
+        pos = _world(out)
+        r = seam_jerk_ratio(pos, list(range(hop, len(out), hop)), 30.0)
+        print(f"seam jerk ratio {name} H={hop} L={lookahead}: {r:.3f}")
+        ratios.append(r)
+    assert abs(np.mean(ratios) - 1.0) <= 0.15, ratios
+
+
+def test_style_switch_has_no_jump(motion_dataset, bandai_d2):
+    # the data's 99th percentile of per-frame joint speed (cm/s), over the training clips
+    from model.motion.contacts import joint_speed
+    from model.motion.features import decode
+
+    speeds = []
+    for i in motion_dataset.indices("train")[::6]:
+        pos = decode(motion_dataset.features[i]).positions()
+        speeds.append(joint_speed(pos, 30.0).ravel())
+    p99 = float(np.percentile(np.concatenate(speeds), 99))
+    sty = Stylizer.from_checkpoint()
+    fr = _frames(bandai_d2 / "dataset-2_walk_normal_008.bvh")
+    out = _run(sty, fr, sty.init_state("old"), switch_at=60, switch_to="feminine")
+    pos = _world(out)
+    step = np.linalg.norm(pos[1:] - pos[:-1], axis=-1) * 30.0  # (T-1, J) cm/s
+    print(f"max joint speed across the switch {step[50:100].max():.1f} cm/s, data p99 {p99:.1f} cm/s")
+    assert step.max() <= p99
+    # and the style really changed: the switch is not a no-op
+    base = _run(sty, fr, sty.init_state("old"))
+    assert np.abs(_world(base)[90:] - pos[90:]).mean() > 0.5
+
+
+def test_style_bank_and_strength(bandai_d2):
+    sty = Stylizer.from_checkpoint()
+    assert {"old", "normal", "proud", "angry", "tired"} <= set(sty.styles)
+    fr = _frames(bandai_d2 / "dataset-2_walk_normal_008.bvh", 90)
+    full = _world(_run(sty, fr, sty.init_state("old", strength=1.0)))
+    half = _world(_run(sty, fr, sty.init_state("old", strength=0.5)))
+    zero = _world(_run(sty, fr, sty.init_state("old", strength=0.0)))
+    src = _world(fr)
+    d_full, d_half, d_zero = (np.abs(x - src).mean() for x in (full, half, zero))
+    assert d_zero < 1e-3 and d_zero < d_half < d_full
