@@ -54,14 +54,18 @@ class Counters:
     frames: int = 0  # pose frames accepted
     dropped: int = 0  # messages or frames thrown away (sum of the reasons below)
     reasons: dict[str, int] = field(default_factory=dict)
+    ignored: dict[str, int] = field(default_factory=dict)  # well-formed but not for us (not drops)
 
     def drop(self, reason: str, n: int = 1) -> None:
         self.dropped += n
         self.reasons[reason] = self.reasons.get(reason, 0) + n
 
+    def ignore(self, what: str, n: int = 1) -> None:
+        self.ignored[what] = self.ignored.get(what, 0) + n
+
     def as_dict(self) -> dict:
         return {"received": self.received, "frames": self.frames, "dropped": self.dropped,
-                "reasons": dict(self.reasons)}
+                "reasons": dict(self.reasons), "ignored": dict(self.ignored)}
 
 
 class Source(ABC):

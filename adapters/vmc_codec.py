@@ -102,6 +102,7 @@ class VmcFrame:
     bone_pos: np.ndarray  # (J, 3) m, local
     bone_rot: np.ndarray  # (J, 4) (x, y, z, w), local
     updated: int  # how many canonical bones this frame carried
+    known: np.ndarray  # (J,) bool: bones received at least once (their bone_pos is the sender's rest offset)
 
     def hips_world(self) -> tuple[np.ndarray, np.ndarray]:
         """Hips world position (3,) m and rotation (4,) xyzw: root transform o Hips local."""
@@ -145,6 +146,7 @@ class VmcAssembler:
     _rot: np.ndarray = field(default_factory=lambda: np.tile([0.0, 0.0, 0.0, 1.0], (NUM_JOINTS, 1)))
     _upper_chest: np.ndarray | None = None
     _seen: set = field(default_factory=set)
+    _known: np.ndarray = field(default_factory=lambda: np.zeros(NUM_JOINTS, bool))
     _dirty: bool = False
 
     def feed(self, address: str, args: list) -> VmcFrame | None:
@@ -167,7 +169,7 @@ class VmcAssembler:
                 self.counters.drop("malformed")
             return self._emit(float(v[0]) if v is not None else None)
         if address.startswith("/VMC/"):
-            self.counters.reasons["ignored"] = self.counters.reasons.get("ignored", 0) + 1
+            self.counters.ignore("other_vmc")  # blend shapes, camera, trackers: not ours
             return None
         self.counters.drop("unknown_address")
         return None
@@ -186,13 +188,14 @@ class VmcAssembler:
             return None
         j = BONE_INDEX.get(name)
         if j is None:
-            self.counters.reasons["ignored_bone"] = self.counters.reasons.get("ignored_bone", 0) + 1
+            self.counters.ignore("other_bone")  # fingers, eyes, jaw
             return None
         out = None
         if j in self._seen:  # a sender without /VMC/Ext/T: a repeated bone starts a new frame
             out = self._emit(None)
         self._pos[j], self._rot[j] = v[:3], self._unit(v[3:7])
         self._seen.add(j)
+        self._known[j] = True
         self._dirty = True
         return out
 
@@ -209,7 +212,8 @@ class VmcAssembler:
         rot = self._rot.copy()
         if self._upper_chest is not None:  # fold: Chest_local' = Chest o UpperChest
             rot[CHEST] = qmul_xyzw(rot[CHEST], self._upper_chest)
-        f = VmcFrame(t, self._root_pos.copy(), self._root_rot.copy(), self._pos.copy(), rot, len(self._seen))
+        f = VmcFrame(t, self._root_pos.copy(), self._root_rot.copy(), self._pos.copy(), rot, len(self._seen),
+                     self._known.copy())
         self._seen = set()
         self._dirty = False
         self.counters.frames += 1

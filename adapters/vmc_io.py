@@ -61,6 +61,9 @@ class PacketDispatcher(Dispatcher):
         if len(data) > self.max_datagram:
             self.counters.drop("oversize")
             return []
+        if len(data) % 4:  # OSC 1.0: packet sizes are multiples of 4 (python-osc would zero-fill a cut float)
+            self.counters.drop("malformed")
+            return []
         try:
             msgs = [tm.message for tm in osc_packet.OscPacket(data).messages]
         except Exception:  # ParseError, but also struct/index/unicode errors on garbage
@@ -79,6 +82,9 @@ class PacketDispatcher(Dispatcher):
 async def _serve_udp(host: str, port: int, dispatcher: Dispatcher):
     server = AsyncIOOSCUDPServer((host, port), dispatcher, asyncio.get_running_loop())
     transport, _ = await server.create_serve_endpoint()
+    sock = transport.get_extra_info("socket")
+    if sock is not None:  # room for bursts (a mocap app sends ~2-4 datagrams per frame); capped by the OS
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
     return transport
 
 
@@ -107,8 +113,14 @@ class VmcReceiverSource(QueueSource):
         hips_p, hips_q = f.hips_world()
         rot = f.bone_rot.copy()
         rot[0] = hips_q
+        # VMC bone positions are the sender's rest offsets: they tell the retargeter its T-pose
+        # bone directions and leg length; bones it never sent keep the reference VRM's
+        rest = self.rest.copy()
+        known = f.known.copy()
+        known[0] = False  # Hips' local position is its current height, not a rest offset
+        rest[known] = f.bone_pos[known]
         pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
-                                rest_offsets=self.rest)
+                                rest_offsets=rest.astype(np.float32))
         crot, croot = self.vrm.vrm_to_canonical(pose)
         crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)
         if not (np.isfinite(crot).all() and np.isfinite(croot).all()):

@@ -78,6 +78,11 @@ def make_source(inp: dict, cfg: LiveConfig) -> Source:
                                loop=bool(inp.get("loop", cfg.loop_replay)))
     if kind == "vmc":
         host, port = parse_hostport(rest, "vmc input")
+        if cfg.vmc_out:
+            out_host, out_port = parse_hostport(cfg.vmc_out, "--vmc-out")
+            if out_port == port and (out_host == host or {out_host, host} <= {"127.0.0.1", "localhost", "0.0.0.0"}):
+                raise ValueError(f"vmc input {rest} listens where --vmc-out {cfg.vmc_out} sends: the output would "
+                                 f"feed back into the input; give the mocap app another port (e.g. vmc:{host}:39541)")
         return VmcReceiverSource(host, port, bind_all=cfg.bind_all)
     if kind == "zmq":
         endpoint, _, avatar = rest.partition("#")
@@ -134,11 +139,16 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     except ImportError as e:
         return PassThroughStylizer(style=style), f"pass-through: the streaming model is not installed ({e})"
     try:
+        from model.net.checkpoint import CheckpointError
+    except ImportError:
+        CheckpointError = FileNotFoundError
+    try:
         st = Stylizer.from_checkpoint(path=checkpoint, style=style)
-    except FileNotFoundError as e:
-        if checkpoint:
+    except (FileNotFoundError, CheckpointError) as e:
+        # only a missing *default* checkpoint falls back; a named or corrupt one is an error
+        if checkpoint or "not found" not in str(e):
             raise
-        return PassThroughStylizer(style=style), f"pass-through: no default checkpoint ({e})"
+        return PassThroughStylizer(style=style), f"pass-through: no default checkpoint yet ({e})"
     return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
 
 
@@ -211,6 +221,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         return asyncio.run(_main(cfg, extra))
-    except (ValueError, FileNotFoundError, OSError, KeyError) as e:
+    except (ValueError, FileNotFoundError, OSError, KeyError, RuntimeError) as e:
+        print(f"umsd live: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # e.g. a corrupt checkpoint: say what, not a traceback
+        if type(e).__name__ != "CheckpointError":
+            raise
         print(f"umsd live: {e}", file=sys.stderr)
         return 2

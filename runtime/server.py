@@ -168,7 +168,8 @@ class LiveServer:
             try:
                 fr = await a.source.recv()
             except SourceClosed as e:
-                self.log(f"  input  [{a.name}] ended: {e}")
+                if not a.closed:  # not the server removing it: the input really ended
+                    self.log(f"  input  [{a.name}] ended: {e} (holding its last pose)")
                 return
             except asyncio.CancelledError:
                 raise
@@ -277,9 +278,10 @@ class LiveServer:
             t0 = time.perf_counter()
             pairs = [(fr, a.state) for a, fr in batch]
             if self._executor is None:
-                results = self._step(pairs)
+                results = self._step_safe(pairs, batch)
             else:
-                results = await asyncio.get_running_loop().run_in_executor(self._executor, self._step, pairs)
+                results = await asyncio.get_running_loop().run_in_executor(self._executor, self._step_safe,
+                                                                           pairs, batch)
             self.step_ms.append((time.perf_counter() - t0) * 1e3)
             if len(self.step_ms) > 10000:
                 del self.step_ms[:5000]
@@ -309,9 +311,29 @@ class LiveServer:
             return many(pairs)
         return [self.stylizer.step(fr, st) for fr, st in pairs]
 
+    def _step_safe(self, pairs, batch):
+        """One batched call; if it raises, retry stream by stream so only the stream whose
+        input broke the stylizer loses its frames (counted), never the server or the others."""
+        try:
+            return self._step(pairs)
+        except Exception as e:
+            first = e
+        results = []
+        for (fr, st), (a, _) in zip(pairs, batch):
+            try:
+                results.append(self.stylizer.step(fr, st))
+            except Exception as e:
+                a.stats.dropped += len(fr)
+                err = f"{type(e).__name__}: {e}"
+                if err != a.last_error:  # say it once, not 60 times a second
+                    self.log(f"  [{a.name}] stylizer rejected {len(fr)} frame(s): {err} (batch: {first})")
+                a.last_error = err
+                results.append((fr.slice(0, 0), st))
+        return results
+
     # -- reporting ------------------------------------------------------------------------------
     def hello(self) -> dict:
-        return {"version": 1, "stylizer": getattr(self.stylizer, "name", type(self.stylizer).__name__),
+        return {"version": 1, "stylizer": getattr(self.stylizer, "name", "umsd-streaming"),
                 "styles": list(self.stylizer.styles), "avatars": self.avatar_list()}
 
     def avatar_list(self) -> list[dict]:

@@ -1,6 +1,8 @@
 """One avatar inside `umsd live`: its source, stylizer state, staleness and statistics.
 
-Timeline: the stylizer sees `t' = t - shift`. While the input flows, shift is constant; when
+Timeline: the stylizer sees `t' = t - shift`, starting at 0 for the stream's first frame (the
+runtime clock is seconds since boot; a model that works in float32 would lose milliseconds
+there). While the input flows, shift is constant; when
 an input stops, the stream holds its last pose and is marked stale; when it resumes, shift
 grows by the gap so the stylizer's timeline continues one frame after its last frame (a
 resampler never sees a multi-second hole), and the first `resume_frames` published frames
@@ -68,6 +70,7 @@ class AvatarStream:
         self._hist: deque = deque()  # (ingest time, rot, root)
         self.task = None  # the source reader task (owned by the server)
         self.closed = False
+        self.last_error = ""
 
     # -- input ----------------------------------------------------------------------------
     def push(self, frames: PoseFrames) -> None:
@@ -103,6 +106,8 @@ class AvatarStream:
             dt = fr.t[0] - self.last_in_t
             if dt > 0:
                 self.fps = 0.9 * self.fps + 0.1 * float(np.clip(1.0 / dt, 1.0, 240.0))
+        if self.last_in_shifted is None:  # the stylizer's timeline starts at 0 (float32-safe)
+            self.shift = float(fr.t[0])
         if self.stale and self.last_in_shifted is not None:
             # continue the stylizer's timeline one frame after the last frame it saw
             self.shift = fr.t[0] - (self.last_in_shifted + 1.0 / max(self.fps, 1.0))

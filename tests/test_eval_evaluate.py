@@ -184,3 +184,34 @@ def test_eval_cli_with_cached_classifiers(tiny_models, motion_dataset, data_dir,
     assert res["classifiers"]["content_val"] == tiny_models.report["content_val"]
     assert os.path.basename(res["classifier_cache"]).startswith("classifiers-")
     assert main(["eval", "--pairs", "1", "--no-model"]) == 2
+
+
+def test_eval_cli_eval_data_folder_and_score(tiny_models, motion_dataset, data_dir, dataset_cache_dir, tmp_path,
+                                            monkeypatch, capsys):
+    """Pairs from any folder of labelled BVH files; `--score` classifies arbitrary files."""
+    from runtime.cli import main
+
+    monkeypatch.setenv("UMSD_CACHE", str(dataset_cache_dir))
+    key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())
+    tiny_models.save(C.cache_dir() / f"classifiers-{key}.pt", key)
+    held = tmp_path / "held"
+    held.mkdir()
+    names = ["dataset-2_walk_normal_007.bvh", "dataset-2_walk_elderly_006.bvh", "dataset-2_run_active_007.bvh",
+             "dataset-2_wave-left-hand_feminine_007.bvh", "dataset-2_run_normal_006.bvh"]
+    for n in names:  # links, not copies: the data stays where it is
+        (held / n).symlink_to(data_dir / "bandai" / "dataset-2" / n)
+    out = tmp_path / "held.json"
+    assert main(["eval", "--no-model", "--eval-data", str(held), "--pairs", "8", "--json", str(out),
+                 "--data", str(data_dir), "--no-progress"]) == 0
+    res = json.loads(out.read_text())
+    used = {p[k] for p in res["pairs"] for k in ("content_clip", "style_clip", "reference_clip")}
+    assert used <= set(names)
+    assert res["rows"][-1]["n"] == len(names)  # the "real" row scores the folder's clips
+    capsys.readouterr()
+    assert main(["eval", "--score", str(held / names[1]), "--data", str(data_dir), "--no-progress"]) == 0
+    line = capsys.readouterr().out
+    assert names[1] in line and "style:" in line and "skate" in line
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["eval", "--no-model", "--eval-data", str(empty), "--data", str(data_dir), "--no-progress"]) == 2
+    assert "no labelled clips" in capsys.readouterr().err

@@ -182,3 +182,10 @@ def test_bad_input_spec_is_a_clear_error(tmp_path):
                         "--duration", "1", "--http-port", "0", "--vmc-out", "off", "--passthrough"],
                        cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--bind-all" in r.stderr
+
+
+def test_vmc_input_on_the_vmc_output_port_is_refused():
+    r = subprocess.run([sys.executable, "-m", "runtime.cli", "live", "--input", "vmc:127.0.0.1:39539",
+                        "--duration", "1", "--http-port", "0", "--osc-control-port", "0", "--zmq-pub", "off",
+                        "--passthrough"], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "feed back" in r.stderr

@@ -168,7 +168,7 @@ def fuzz_osc(g: np.random.Generator) -> bytes:
     if kind == 3:
         return _osc("/umsd/style", (int(g.integers(0, 9)), "i"), ("old", "s"))
     if kind == 4:
-        return b"/umsd/style\0,s\0\0" + b"x" * int(g.integers(17_000, 30_000)) + b"\0\0\0\0"
+        return b"/umsd/style\0,s\0\0" + b"x" * int(g.integers(17_000, 20_000)) + b"\0\0\0\0"
     if kind == 5:
         return _osc("/umsd/" + "".join(g.choice(list("abcxyz"), 6)), ("d", "s"))
     return _osc("/umsd/blend", ("d", "s"), ("old", "s"), ("proud", "s"), ("w", "s"))
@@ -187,8 +187,8 @@ def test_fuzzed_osc_control_dropped_and_counted_then_valid_commands_apply():
         d = server.avatars["d"]
         out0 = d.stats.frames_out
         sent = 0
-        for _ in range(n_bad // 50):
-            for _ in range(50):
+        for _ in range(n_bad // 10):  # small chunks: UDP must not overflow the receive buffer
+            for _ in range(10):
                 tx.sendto(fuzz_osc(g), addr)
                 sent += 1
             await until(lambda: osc.counters.received >= sent, what="OSC delivery")
@@ -198,10 +198,12 @@ def test_fuzzed_osc_control_dropped_and_counted_then_valid_commands_apply():
         tx.sendto(_osc("/umsd/style", ("d", "s"), ("proud", "s"), (0.0, "f")), addr)
         tx.sendto(_osc("/umsd/avatar/add", ("demo", "s"), ("e", "s")), addr)
         await until(lambda: "e" in server.avatars and d.strength == 0.25 and d.style == "proud", what="OSC control")
-        tx.sendto(_osc("/umsd/strength", ("nobody", "s"), (0.5, "f")), addr)  # valid syntax, unknown avatar
-        await until(lambda: osc.counters.reasons.get("rejected", 0) >= 1, what="rejection")
+        rejected0 = osc.counters.reasons.get("rejected", 0)  # fuzz with valid syntax, e.g. unknown avatar
+        tx.sendto(_osc("/umsd/strength", ("nobody", "s"), (0.5, "f")), addr)
+        await until(lambda: osc.counters.reasons.get("rejected", 0) > rejected0, what="rejection")
         await asyncio.sleep(0.1)
         res = {"bad": bad, "reasons": dict(osc.counters.reasons), "applied": osc.counters.frames,
+               "new_rejections": osc.counters.reasons.get("rejected", 0) - rejected0, "last_error": osc.last_error,
                "state": (d.state.strength, d.state.style), "d_out": d.stats.frames_out - out0,
                "frames_e": sum(1 for f in keep.frames if f.avatar == "e")}
         tx.close()
@@ -212,7 +214,7 @@ def test_fuzzed_osc_control_dropped_and_counted_then_valid_commands_apply():
     print(json.dumps(res))
     assert res["bad"] == n_bad  # every malformed/invalid datagram dropped and counted, none applied
     assert res["applied"] == 3 and res["state"] == (0.25, "proud")
-    assert res["reasons"]["rejected"] == 1
+    assert res["new_rejections"] == 1 and "nobody" in res["last_error"]
     assert res["d_out"] > 30 and res["frames_e"] > 0
 
 
@@ -357,3 +359,88 @@ def test_stopped_input_holds_goes_stale_and_resumes_without_jump():
     assert raw_jump > 60  # the input really jumped
     assert max(steps) < 0.35 * raw_jump  # ...but the published stream crossfaded over several frames
     assert max(steps) < normal + raw_jump / 5
+
+
+def test_real_stylizer_interface_runs_in_the_server_batched():
+    """The streaming Stylizer (issue 4) on a tiny random network: the server batches avatars
+    through step_many, publishes its output, and routes controls to it."""
+    stream = pytest.importorskip("runtime.stream", reason="runtime/stream.py (issue 4) not installed")
+    from model.net.config import UMSDConfig
+    from model.net.denoiser import UMSDNet
+    from model.net.losses import Normalizer
+    from adapters.control import ControlCommand
+
+    torch.manual_seed(0)
+    net = UMSDNet(UMSDConfig(d_model=32, d_state=8, d_time=16, n_heads=4)).eval()
+    g = torch.Generator().manual_seed(1)
+    stats = Normalizer(torch.randn(88, generator=g) * 0.1, torch.rand(88, generator=g) + 0.5,
+                       torch.randn(63, generator=g) * 10, torch.rand(63, generator=g) * 20 + 5)
+    sty = stream.Stylizer(net, stats, {"a": torch.randn(20, 63) * 10, "b": torch.randn(12, 63)},
+                          settings=stream.StreamSettings(hop=4, lookahead=2))
+    calls = []
+    many = sty.step_many
+    sty.step_many = lambda items: calls.append(len(items)) or many(items)  # count batch sizes, same work
+
+    async def scenario():
+        cfg = LiveConfig(inputs=[{"spec": "demo", "name": "d"}, {"spec": "demo", "name": "e"}], zmq_pub=None,
+                         vmc_out=None, http_port=None, osc_control_port=None, stats_every_s=0)
+        server = build_server(cfg, sty, log=lambda s: None)
+        keep = NullSink(keep=100000)
+        server.sinks.append(keep)
+        task = await running(server)
+        await until(lambda: len(keep.frames) > 60, timeout=30, what="styled frames")
+        ok = await server.control(ControlCommand("style", "d", style="b", crossfade=0.2))
+        bad = await server.control(ControlCommand("style", "d", style="nope", crossfade=0.2))
+        ok2 = await server.control(ControlCommand("blend", "e", a="a", b="b", w=0.5))
+        await asyncio.sleep(0.3)
+        frames = list(keep.frames)
+        await stop(server, task)
+        return frames, ok, bad, ok2
+
+    frames, ok, bad, ok2 = asyncio.run(scenario())
+    assert ok["ok"] and ok2["ok"] and not bad["ok"] and "nope" in bad["error"]
+    assert {f.avatar for f in frames} == {"d", "e"}
+    assert max(calls) == 2  # both avatars went through one batched call
+    moved = max(float(np.abs(f.rot - f.in_rot).max()) for f in frames)
+    assert moved > 1e-3  # published frames are the model's output, not the input
+    assert frames[-1].style in ("b", "a*0.50+b*0.50")
+
+
+class StrictStylizer(PassThroughStylizer):
+    """A stylizer that refuses implausible input (as a model with input checks would)."""
+
+    def step(self, frames, state):
+        if np.abs(frames.root_pos).max() > 5000:
+            raise ValueError("root position beyond 50 m")
+        return super().step(frames, state)
+
+
+def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames():
+    walk = DemoWalk()
+    pub, endpoint = pub_socket()
+
+    async def scenario():
+        cfg = LiveConfig(inputs=[{"spec": f"zmq:{endpoint}", "name": "z"}, {"spec": "demo", "name": "d"}],
+                         zmq_pub=None, vmc_out=None, http_port=None, osc_control_port=None, stats_every_s=0)
+        logs = []
+        server = build_server(cfg, StrictStylizer(), log=logs.append)
+        keep = NullSink(keep=100000)
+        server.sinks.append(keep)
+        task = await running(server)
+        z, d = server.avatars["z"], server.avatars["d"]
+        rot, root = walk.pose(0.0)
+        for k in range(40):
+            far = root + np.array([9000.0, 0, 0], np.float32)
+            pub.send_multipart(valid("z", k + 1, rot, far))
+            await asyncio.sleep(1 / 60)
+        await asyncio.sleep(0.1)
+        res = {"z_dropped": z.stats.dropped, "z_out": z.stats.frames_out, "d_out": d.stats.frames_out,
+               "logged": sum("stylizer rejected" in line for line in logs), "err": z.last_error}
+        await stop(server, task)
+        return res
+
+    res = asyncio.run(scenario())
+    pub.close()
+    assert res["z_out"] == 0 and res["z_dropped"] > 10 and "50 m" in res["err"]
+    assert res["d_out"] > 20  # the other stream kept publishing
+    assert res["logged"] == 1  # reported once, not per frame

@@ -102,6 +102,25 @@ let mixer = null, bvhRoot = null;
 function loadBvhText(text, name) {
   try {
     const result = new BVHLoader().parse(text);
+    // BVHLoader adds a joint's OFFSET to its position channels; the project's reader (and
+    // Blender) take position channels as the joint's whole translation, so the root would
+    // stand twice as high. Subtract each animated bone's rest offset from its track.
+    const withPos = new Set();
+    let joint = null;
+    for (const line of text.split('\n', 4000)) {
+      const t = line.trim().split(/\s+/);
+      if (t[0] === 'ROOT' || t[0] === 'JOINT') joint = t.slice(1).join(' ');
+      else if (t[0] === 'CHANNELS' && joint && /position/i.test(line)) withPos.add(joint);
+      else if (t[0] === 'MOTION') break;
+    }
+    for (const track of result.clip.tracks) {
+      if (!track.name.endsWith('.position')) continue;
+      const name = track.name.slice(0, -'.position'.length);
+      const bone = result.skeleton.getBoneByName(name);
+      if (!bone || !withPos.has(name)) continue;
+      const v = track.values;
+      for (let i = 0; i < v.length; i += 3) { v[i] -= bone.position.x; v[i + 1] -= bone.position.y; v[i + 2] -= bone.position.z; }
+    }
     bvhGroup.clear();
     const root = result.skeleton.bones[0];
     bvhGroup.add(root);
@@ -251,5 +270,11 @@ window.__umsd = {
   ui,
   jointPositions: () => ({ input: inputView.positions, styled: styledView.positions }),
   loadBvhText,
+  bvhJointWorld: () => { // world positions of the loaded BVH's bones (cm), for tests
+    if (!bvhRoot) return null;
+    const out = [];
+    bvhRoot.traverse((b) => { if (b.isBone) out.push(b.getWorldPosition(new THREE.Vector3()).toArray()); });
+    return out;
+  },
   webgl: !!renderer,
 };

@@ -251,6 +251,43 @@ def write_json(result: dict, path: str) -> None:
         json.dump(result, f, indent=1, default=lambda o: asdict(o) if hasattr(o, "__dataclass_fields__") else str(o))
 
 
+def as_validation(ds):
+    """Every clip of ds as a validation clip (a held-out evaluation folder)."""
+    from dataclasses import replace
+
+    if not ds.clips:
+        raise ValueError(f"{ds.root}: no labelled clips (file names dataset-N_{{content}}_{{style}}_{{take}}.bvh)")
+    ds.clips = [replace(c, split="val") for c in ds.clips]
+    return ds
+
+
+def score_files(models: EvalModels, paths: list[str], json_out: str | None = None) -> int:
+    """`umsd eval --score`: what the classifiers see in any BVH, plus foot skate and jerk."""
+    import sys
+
+    from model.motion.features import encode
+
+    from .transfer import TransferError, read_canonical, to_model_rate
+
+    rows = []
+    for p in paths:
+        try:
+            x = encode(to_model_rate(read_canonical(p))).vector()
+        except TransferError as e:
+            print(f"umsd eval: {e}", file=sys.stderr)
+            return 2
+        top = models.top([x])[0]
+        pos = M.world_positions(x)
+        rows.append({"file": p, "frames": int(x.shape[0]), "content": top["content"], "style": top["style"],
+                     "foot_skate": M.foot_skate(pos, FPS), "jerk": M.mean_jerk(pos, FPS)})
+        fmt = lambda lst: ", ".join(f"{n} {100 * q:.0f}%" for n, q in lst)  # noqa: E731
+        print(f"{p}: {x.shape[0]} frames | content: {fmt(top['content'])} | style: {fmt(top['style'])} | "
+              f"skate {rows[-1]['foot_skate']:.2f} cm/s, jerk {rows[-1]['jerk']:.1f} m/s^3")
+    if json_out:
+        write_json({"scores": rows, "classifiers": models.report}, json_out)
+    return 0
+
+
 # --------------------------------------------------------------------------------------- CLI
 
 def add_arguments(p) -> None:
@@ -266,10 +303,17 @@ def add_arguments(p) -> None:
                         "of the streaming runtime (windows of --hop frames, --lookahead frames ahead)")
     p.add_argument("--hop", type=int, default=16, help="stream mode: window hop H (frames)")
     p.add_argument("--lookahead", type=int, default=4, help="stream mode: lookahead L (frames)")
-    p.add_argument("--root", choices=(*ROOT_MODES, "both"), default="content",
-                   help="model rows: content trajectory (as `umsd transfer`), the model's root track, or both rows")
+    p.add_argument("--root", choices=(*ROOT_MODES, "both"), default="both",
+                   help="model rows: content trajectory (what `umsd transfer` writes), the model's own root "
+                        "track (the network's output, as the paper scores it), or both rows (default; the "
+                        "samples are shared, so the second row is free)")
     p.add_argument("--max-frames", type=int, default=240, help="centre-crop every clip to this many frames")
-    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data)")
+    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data); its train split "
+                                  "trains the classifiers, its val split gives the pairs")
+    p.add_argument("--eval-data", help="draw the pairs (and the real reference clips) from every labelled "
+                                       "clip under this folder instead (dataset-N_{content}_{style}_{take}.bvh)")
+    p.add_argument("--score", nargs="+", metavar="BVH",
+                   help="only classify these BVH files (top contents and styles) and measure foot skate and jerk")
     p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
     p.add_argument("--retrain-classifiers", action="store_true", help="ignore the classifier cache")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
@@ -293,7 +337,7 @@ def run(args) -> int:
         print("umsd eval: --pairs must be >= 2 (FMD needs a covariance)", file=sys.stderr)
         return 2
     transfers, boundaries, ckpt = [], None, None
-    if not args.no_model:
+    if not args.no_model and not args.score:
         try:
             model, cfg, stats = load_model(args.checkpoint)
         except TransferError as e:
@@ -319,6 +363,14 @@ def run(args) -> int:
         print(f"umsd eval: {e}", file=sys.stderr)
         return 2
     models = load_or_train(ds, force=args.retrain_classifiers, progress=progress)
+    if args.score:
+        return score_files(models, args.score, args.json)
+    if args.eval_data:
+        try:
+            ds = as_validation(load_dataset(args.eval_data, progress=progress))
+        except (FileNotFoundError, ValueError) as e:
+            print(f"umsd eval: {e}", file=sys.stderr)
+            return 2
     result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress)
     if len(transfers) == 2:  # the second root mode reused the first row's samples: same cost
         result["rows"][1]["sec_per_pair"] = result["rows"][0]["sec_per_pair"]
@@ -335,4 +387,4 @@ def run(args) -> int:
 
 __all__ = ["TransferFn", "Pair", "make_pairs", "centre_crop", "identity_transfer", "copy_style_transfer",
            "score_outputs", "evaluate_transfer", "evaluate_real", "format_table", "classifier_summary",
-           "evaluate", "write_json", "FPS", "add_arguments", "run"]
+           "evaluate", "write_json", "FPS", "as_validation", "score_files", "add_arguments", "run"]

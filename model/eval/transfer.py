@@ -36,7 +36,7 @@ from model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, deco
 from model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
 from model.motion.skeleton import Motion, SkeletonError, canonical_from_bvh, canonical_to_bvh
 
-DEFAULT_STEPS = 20
+DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
 ROOT_MODES = ("content", "model")
 

@@ -55,7 +55,8 @@ def plot_transfer(content: Motion, style: Motion, result: Motion, path: str, tit
     clips = [("content", content), ("style example", style), ("result", result)]
     body = [body_positions(m) for _, m in clips]
     world = [m.positions() for _, m in clips]
-    fig, ax = plt.subplots(4, 3, figsize=(15, 11), gridspec_kw={"height_ratios": [1.3, 1.3, 1, 1]})
+    fig, ax = plt.subplots(4, 3, figsize=(15, 10.5), gridspec_kw={"height_ratios": [1.2, 1.2, 0.9, 0.9]},
+                           layout="constrained")
     top = max(b[..., 1].max() for b in body) + 10
     spacing = 70.0
     for col, ((name, m), b, w) in enumerate(zip(clips, body, world)):
@@ -90,7 +91,6 @@ def plot_transfer(content: Motion, style: Motion, result: Motion, path: str, tit
         a.set_title("Hips path from above (dot = start)", fontsize=9)
     if title:
         fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
 

@@ -55,6 +55,9 @@ try {
   await page.waitForFunction(() => window.__umsd.ui.bvh !== null, null, { timeout: 10000 });
   const bvh = await page.evaluate(() => window.__umsd.ui.bvh);
   await page.waitForTimeout(300);
+  const bvhJoints = await page.evaluate(() => window.__umsd.bvhJointWorld()) || [];
+  const bvhHeight = bvhJoints.length ? Math.max(...bvhJoints.map((p) => p[1])) : null;
+  const bvhLowest = bvhJoints.length ? Math.min(...bvhJoints.map((p) => p[1])) : null;
   await page.screenshot({ path: path.join(outDir, 'viewer_bvh.png') });
   const pageErrors = await page.evaluate(() => window.__umsd.ui.errors);
 
@@ -62,7 +65,7 @@ try {
     phase: 'checks', webgl, moved_cm: moved, screenshots_differ: !shot1.equals(shot2),
     input_centre_x: centre(p2.input), styled_centre_x: centre(p2.styled),
     latency_text: latencyText, latency_is_number: /^\d+(\.\d+)?$/.test(latencyText.trim()),
-    fps_text: fpsText, bvh, page_errors: pageErrors, console_errors: consoleErrors.slice(), ...status,
+    fps_text: fpsText, bvh, bvh_height_cm: bvhHeight, bvh_lowest_cm: bvhLowest, page_errors: pageErrors, console_errors: consoleErrors.slice(), ...status,
   };
   emit(result);
   if (!(moved > 1.0)) fail('bone positions did not change between screenshots', { moved });
@@ -70,6 +73,8 @@ try {
   if (!result.latency_is_number) fail('latency readout is not a number', { latencyText });
   if (!(result.input_centre_x < 0 && result.styled_centre_x > 0)) fail('skeletons not side by side');
   if (!bvh || bvh.error || !(bvh.bones >= 21) || !(bvh.duration > 0)) fail('BVH did not load', { bvh });
+  // it stands on the floor at human height (root position channels taken as absolute)
+  if (!(bvhHeight > 120 && bvhHeight < 200 && bvhLowest > -10 && bvhLowest < 20)) fail('BVH skeleton misplaced', { bvhHeight, bvhLowest });
   if (pageErrors.length || consoleErrors.length) fail('page errors', { pageErrors, consoleErrors });
 
   if (restart && !process.exitCode) {

@@ -1,0 +1,424 @@
+"""Fast streaming twin of `UMSDNet.step_window` (the reference): same function, fewer and cheaper ops.
+
+One streaming window is tiny (h + l = 1..4 frames) while the style clip is long (S ~ 90),
+so the eager step_window spends its ~4 ms in Python dispatch of ~170 small ops and in
+S-sized projections. This module computes the very same numbers with:
+  - per style, once (`prepare_style` -> `FastStyle`): c1's keys/values and s1's queries of
+    the cached style tokens Z_s1 (they do not depend on the window);
+  - per timestep, once: the time MLP and its share of lin0 / lin_res (a dict t -> bias row);
+  - folded constants: every pre-LayerNorm's affine is folded into the projections that follow
+    it (one `layer_norm` without affine then one matmul for all of them), the attention scale
+    into the query weights, lin0 + lin_res, in_proj(fwd) + in_proj(bwd) + skip, lin_a + lin_b,
+    x_proj + dt_proj, out_proj(fwd) + out_proj(bwd), ffn's last Linear + head are one matmul each;
+  - the SSMs as the closed-form per-frame recurrence (ssm.py's `step` math; no chunked scan)
+    with the conv as a sum over the carried tail, forward and backward blocks stacked on a
+    leading axis of 2 so each op runs once for both directions;
+  - low rank where the window is the small side (exact algebra, float rounding only):
+      s1  (style queries the window): each output row is a convex mix of the h+l value rows,
+          so Z_s2 = P1 (B, S, heads*(h+l)) @ U; s2's q/k/v of LayerNorm(Z_s2) are then
+          (P1 @ (Uc @ W) + a) / sigma + c, never an (S, D) x (D, 3D) product;
+      c3  (window queries Z_s3): the key projection moves onto the h+l queries
+          (q . (W_k n_j + b_k) = (W_k^T q) . n_j + const, softmax drops the const) and the
+          value / output / eq.-5 projections onto the pooled (h+l) rows, so no (S, D) x (D, 2D).
+Only s2's S x S self-attention and its output projection remain S-sized.
+
+Weights are a snapshot taken at construction: after the model's weights change (training,
+load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
+(step_window refuses a stale one). Inference only (runs under no_grad); norm="layer" only
+(the instance-norm variant is the offline model).
+
+Glossary: B rows, h hop frames, l lookahead frames, W = h + l, S style frames, D model width,
+E SSM inner width, N state size, nh heads, hd head width.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from .attention import Attention, StyleCache, sinusoid
+from .denoiser import DenoiserState, UMSDNet
+from .ssm import DA_MAX, SSMState
+
+MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
+
+
+@dataclass
+class FastStyle:
+    """Per-style precomputation (batch rows, padded to a common S): c1's keys/values and s1's
+    queries of the cached style tokens, and the key mask as an additive bias."""
+
+    k1: torch.Tensor  # (B, nh, S, hd) c1 keys
+    v1: torch.Tensor  # (B, nh, S, hd) c1 values
+    q1t: torch.Tensor  # (B, nh, hd, S) s1 queries (transposed), attention scale folded in
+    mask: torch.Tensor  # (B, S) bool, True = real style frame
+    bias: torch.Tensor  # (B, 1, 1, S) 0 where real, -inf where padding
+    version: int  # FastDenoiser.version it was made with
+
+    @staticmethod
+    def cat(styles: list["FastStyle"]) -> "FastStyle":
+        """Rows of several FastStyles -> one batch, padded to the longest S (mirrors
+        runtime/engine.py's _cat_caches). Padding rows are finite and masked as keys, so they
+        never reach a real output."""
+        if len({s.version for s in styles}) != 1:
+            raise ValueError("FastStyle.cat: styles prepared with different weight versions")
+        S = max(s.mask.shape[1] for s in styles)
+        k1 = torch.cat([F.pad(s.k1, (0, 0, 0, S - s.k1.shape[2])) for s in styles])
+        v1 = torch.cat([F.pad(s.v1, (0, 0, 0, S - s.v1.shape[2])) for s in styles])
+        q1t = torch.cat([F.pad(s.q1t, (0, S - s.q1t.shape[3])) for s in styles])
+        mask = torch.cat([F.pad(s.mask, (0, S - s.mask.shape[1])) for s in styles])
+        bias = torch.cat([F.pad(s.bias, (0, S - s.bias.shape[-1]), value=-math.inf) for s in styles])
+        return FastStyle(k1, v1, q1t, mask, bias, styles[0].version)
+
+
+def _ln_affine(attn: Attention):
+    return (attn.nq.weight, attn.nq.bias), (attn.nkv.weight, attn.nkv.bias)
+
+
+def _fold(W: torch.Tensor, b: torch.Tensor | None, g: torch.Tensor, beta: torch.Tensor):
+    """Linear(W, b) after LayerNorm affine (g, beta): n -> n @ W' + b' with W' (Din, Dout)."""
+    Wp = (W * g[None, :]).T.contiguous()
+    bp = beta @ W.T + (b if b is not None else 0)
+    return Wp, bp
+
+
+class FastDenoiser:
+    """Same semantics as `UMSDNet.step_window`, for short streaming windows (see module doc)."""
+
+    def __init__(self, model: UMSDNet, trace: bool = True):
+        """trace: run each input shape through a torch.jit.trace of `_core` (traced on the shape's
+        first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops."""
+        c = model.config
+        if c.norm != "layer":
+            raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
+        self.model = model
+        self.version = 0
+        self.jit = trace
+        self.refresh()
+
+    # ------------------------------------------------------------------ weight snapshot
+    @torch.no_grad()
+    def refresh(self) -> None:
+        """Re-fold every constant from the model's current weights; FastStyles made before are stale."""
+        m, c = self.model, self.model.config
+        self.version += 1
+        p0 = next(m.parameters())
+        self.dtype, self.device = p0.dtype, p0.device
+        D, nh = c.d_model, c.n_heads
+        hd = D // nh
+        self.D, self.nh, self.hd = D, nh, hd
+        sc = 1.0 / math.sqrt(hd)
+        a = m.attn
+        self.eps = a.c1.nq.eps
+        # --- style side (prepare_style): c1 k/v (c1.nkv), s1 q (s1.nq), one matmul after one LN
+        (_, _), (g, be) = _ln_affine(a.c1)
+        Wk1, bk1 = _fold(a.c1.kv.weight, a.c1.kv.bias, g, be)  # (D, 2D)
+        (g, be), _ = _ln_affine(a.s1)
+        Wq1s, bq1s = _fold(a.s1.q.weight * sc, a.s1.q.bias * sc, g, be)
+        self.W_style = torch.cat((Wk1, Wq1s), 1)  # (D, 3D)
+        self.b_style = torch.cat((bk1, bq1s))
+        # --- window content tokens: zc1 = cw @ Wc + bc + pos
+        self.Wc, self.bc = a.content_in.weight.T.contiguous(), a.content_in.bias.clone()
+        self._pos: dict[int, torch.Tensor] = {}
+        # one LN of zc1 feeds c1's query (c1.nq) and s1's keys + values folded with s1's output
+        (g, be), _ = _ln_affine(a.c1)
+        Wq1, bq1 = _fold(a.c1.q.weight * sc, a.c1.q.bias * sc, g, be)
+        _, (g, be) = _ln_affine(a.s1)
+        Wkv, bkv = _fold(a.s1.kv.weight, a.s1.kv.bias, g, be)  # (D, 2D)
+        Wks, bks = Wkv[:, :D], bkv[:D]
+        Wvs, bvs = Wkv[:, D:], bkv[D:]
+        Wo = a.s1.o.weight  # (D, D): head j reads input columns j*hd:(j+1)*hd
+        Fv = torch.cat([Wvs[:, j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T for j in range(nh)], 1)
+        bu = torch.cat([bvs[j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T for j in range(nh)])
+        self.W_zc1 = torch.cat((Wq1, Wks, Fv), 1).contiguous()  # (D, 2D + nh*D)
+        self.b_zc1 = torch.cat((bq1, bks, bu))
+        bo = a.s1.o.bias
+        self.cbo_s1 = bo - bo.mean()  # s1's output bias, centred over channels
+        # s2 (self-attention over the style stream) on LayerNorm(Z_s2): q (scaled), k, v
+        (g, be), _ = _ln_affine(a.s2)
+        Wq2 = torch.cat((a.s2.q.weight * sc, a.s2.kv.weight))  # (3D, D)
+        bq2 = torch.cat((a.s2.q.bias * sc, a.s2.kv.bias))
+        self.W_s2, self.c_s2 = _fold(Wq2, bq2, g, be)  # (D, 3D), (3D,)
+        self.a_s2 = (bo - bo.mean()) @ self.W_s2  # the centred output bias of s1, projected
+        self.Wo_s2, self.bo_s2 = a.s2.o.weight.T.contiguous(), a.s2.o.bias.clone()
+        # c1 output, c2 (window self-attention)
+        self.Wo_c1, self.bo_c1 = a.c1.o.weight.T.contiguous(), a.c1.o.bias.clone()
+        (g, be), _ = _ln_affine(a.c2)
+        self.W_c2, self.b_c2 = _fold(torch.cat((a.c2.q.weight * sc, a.c2.kv.weight)),
+                                     torch.cat((a.c2.q.bias * sc, a.c2.kv.bias)), g, be)
+        self.Wo_c2, self.bo_c2 = a.c2.o.weight.T.contiguous(), a.c2.o.bias.clone()
+        # c3: queries back-projected through the keys, values+output+eq.5 folded per head
+        (gq, bq_), (gk, bk_) = _ln_affine(a.c3)
+        Wq3, bq3 = _fold(a.c3.q.weight * sc, a.c3.q.bias * sc, gq, bq_)  # (D, D), (D,)
+        Wk = a.c3.kv.weight[:D]  # (D, D) rows = key channels
+        Wv, bv = a.c3.kv.weight[D:], a.c3.kv.bias[D:]
+        Wo3, bo3 = a.c3.o.weight, a.c3.o.bias
+        Wout, bout = a.out.weight, a.out.bias
+        Qk, bqk, G = [], [], []
+        for j in range(nh):
+            s = slice(j * hd, (j + 1) * hd)
+            Qk.append(Wq3[:, s] @ Wk[s] * gk[None])  # (D, D)
+            bqk.append(bq3[s] @ Wk[s] * gk)
+            G.append((Wv[s] * gk[None]).T @ Wo3[:, s].T @ Wout.T)  # (D, D)
+        # one-frame windows (W = 1): every softmax above has one key or identical keys, so Z_out
+        # depends on the content frame only (the style drops out exactly; see _core)
+        Cn = torch.eye(D, dtype=self.dtype, device=self.device) - 1.0 / D  # centring over channels
+        W_us = sum(Fv[:, j * D:(j + 1) * D] for j in range(nh))  # sum over heads of s1's values @ Wo
+        b_us = sum(bu[j * D:(j + 1) * D] for j in range(nh))
+        self.W1_s2c, self.b1_s2c = (W_us @ Cn).contiguous(), b_us @ Cn + self.cbo_s1  # -> Z_s2 - mean
+        self.W1_s2vo = (self.W_s2[:, 2 * D:] @ self.Wo_s2).contiguous()  # s2's values then output
+        self.c1_s2vo = self.c_s2[2 * D:] @ self.Wo_s2 + self.bo_s2
+        self.W_q3, self.b_q3 = torch.cat(Qk, 1).contiguous(), torch.cat(bqk)  # (D, nh*D)
+        self.G3 = torch.cat(G, 0).contiguous()  # (nh*D, D)
+        self.g3 = ((bk_ @ Wv.T + bv) @ Wo3.T + bo3) @ Wout.T + bout  # (D,)
+        self.G3sum = sum(G).contiguous()  # W = 1: every head pools the same row
+        # --- denoiser input: lin0 and lin_res as one matmul; the time columns go to a per-t bias
+        dm, dt = c.d_motion, c.d_time
+        W01 = torch.cat((m.lin0.weight, m.lin_res.weight))  # (2D, d_in)
+        self.W_in = torch.cat((W01[:, :dm], W01[:, dm + dt:]), 1).T.contiguous()  # (88 + D, 2D)
+        self.W_tin = W01[:, dm:dm + dt].T.contiguous()
+        self.b_in = torch.cat((m.lin0.bias, m.lin_res.bias))
+        self.time_mlp = [(l.weight.clone(), l.bias.clone()) for l in (m.time_mlp[0], m.time_mlp[2])]
+        self.d_time = dt
+        self.sqrt_ab = m.sqrt_ab.to(self.dtype).clone()
+        self._tbias: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self._traced: dict = {}
+        # --- MSM iterations: fwd and bwd blocks stacked on a leading axis of 2
+        self.msm = []
+        for it in m.msm:
+            f, b = it.fwd, it.bwd
+            E, N, R, K = f.d_inner, f.d_state, f.dt_rank, f.d_conv
+            # columns [x_f, x_b, z_f, z_b, skip]: the gates of both blocks are one slice in window time
+            W_in = torch.cat((f.in_proj.weight[:E], b.in_proj.weight[:E], f.in_proj.weight[E:],
+                              b.in_proj.weight[E:], it.skip.weight)).T.contiguous()  # (D, 4E+D)
+            b_in = torch.cat((f.in_proj.bias[:E], b.in_proj.bias[:E], f.in_proj.bias[E:], b.in_proj.bias[E:],
+                              it.skip.bias))
+            convw = torch.stack((f.conv_weight, b.conv_weight))[:, None, None]  # (2, 1, 1, E, K)
+            convb = torch.stack((f.conv_bias, b.conv_bias))[:, None, None]  # (2, 1, 1, E)
+            Wx = []
+            for blk in (f, b):
+                xp = blk.x_proj.weight  # (R + 2N, E)
+                Wx.append(torch.cat((blk.dt_proj.weight @ xp[:R], xp[R:])).T)  # (E, E + 2N): dt folded
+            Wx = torch.stack(Wx).contiguous()  # (2, E, E + 2N)
+            bx = torch.zeros(2, 1, E + 2 * N, dtype=self.dtype, device=self.device)
+            bx[0, 0, :E], bx[1, 0, :E] = f.dt_proj.bias, b.dt_proj.bias
+            A = -torch.exp(torch.stack((f.A_log, b.A_log)))[:, None, None]  # (2, 1, 1, E, N)
+            Dk = torch.stack((f.Dskip, b.Dskip))[:, None, None]  # (2, 1, 1, E)
+            W_out = torch.cat((f.out_proj.weight, b.out_proj.weight), 1).T.contiguous()  # (2E, D)
+            b_out = f.out_proj.bias + b.out_proj.bias
+            ln = (it.norm_s.ln.weight.clone(), it.norm_s.ln.bias.clone(), it.norm_r.ln.weight.clone(),
+                  it.norm_r.ln.bias.clone(), it.norm_s.ln.eps)
+            fwd_only = torch.tensor([1.0, 0.0], dtype=self.dtype, device=self.device).view(2, 1, 1, 1)
+            self.msm.append(dict(E=E, N=N, K=K, W_in=W_in, b_in=b_in, convw=convw, convb=convb, Wx=Wx, bx=bx,
+                                 fwd_only=fwd_only,
+                                 A=A, Dk=Dk, W_out=W_out, b_out=b_out, ln=ln))
+        # --- after the MSM stack: lin_a + lin_b, the window MHA, ffn, head
+        self.W_ab = torch.cat((m.lin_a.weight, m.lin_b.weight)).T.contiguous()  # (D, 2D)
+        self.b_ab = torch.cat((m.lin_a.bias, m.lin_b.bias))
+        self.ln_a = (m.norm_a.ln.weight.clone(), m.norm_a.ln.bias.clone())
+        (g, be), _ = _ln_affine(m.mha)
+        self.W_mha, self.b_mha = _fold(torch.cat((m.mha.q.weight * sc, m.mha.kv.weight)),
+                                       torch.cat((m.mha.q.bias * sc, m.mha.kv.bias)), g, be)
+        self.Wo_mha, self.bo_mha = m.mha.o.weight.T.contiguous(), m.mha.o.bias.clone()
+        self.W1_mha = (self.W_mha[:, 2 * D:] @ self.Wo_mha).contiguous()  # W = 1: attention = its value
+        self.b1_mha = self.b_mha[2 * D:] @ self.Wo_mha + self.bo_mha
+        self.W_f1, self.b_f1 = m.ffn[0].weight.T.contiguous(), m.ffn[0].bias.clone()
+        Wh, bh = m.head.weight, m.head.bias
+        self.W_f2h = (Wh @ m.ffn[2].weight).T.contiguous()  # (ff*D, 88): ffn out folded into head
+        self.W_h = Wh.T.contiguous()
+        self.b_h = m.ffn[2].bias @ Wh.T + bh
+        self.ln_o = (m.norm_o.ln.weight.clone(), m.norm_o.ln.bias.clone())
+
+    # ------------------------------------------------------------------ per style / per t / per W
+    @torch.no_grad()
+    def prepare_style(self, cache: StyleCache) -> FastStyle:
+        """StyleCache (B, S, D) from UMSDNet.encode_style -> FastStyle (once per style clip)."""
+        z = cache.z.to(self.dtype)
+        B, S, D = z.shape
+        if D != self.D:
+            raise ValueError(f"style cache width {D} does not match the model's d_model {self.D}")
+        n = F.layer_norm(z, (D,), eps=self.eps)
+        p = torch.addmm(self.b_style, n.reshape(B * S, D), self.W_style).view(B, S, 3, self.nh, self.hd)
+        p = p.permute(2, 0, 3, 1, 4)  # (3, B, nh, S, hd)
+        mask = cache.mask.bool()
+        bias = torch.zeros(B, 1, 1, S, dtype=self.dtype, device=z.device).masked_fill(~mask[:, None, None], -math.inf)
+        return FastStyle(p[0].contiguous(), p[1].contiguous(), p[2].transpose(2, 3).contiguous(), mask, bias,
+                         self.version)
+
+    cat_styles = staticmethod(FastStyle.cat)
+
+    def _time_bias(self, t: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """t -> (lin0|lin_res bias row incl. the time MLP (2D,), sqrt(alpha_bar_t) scalar tensor)."""
+        got = self._tbias.get(t)
+        if got is None:
+            e = sinusoid(torch.tensor([float(t)], dtype=self.dtype, device=self.device), self.d_time)
+            (W1, b1), (W2, b2) = self.time_mlp
+            e = F.linear(F.silu(F.linear(e, W1, b1)), W2, b2)  # (1, d_time), as time_mlp computes it
+            got = self._tbias[t] = ((e @ self.W_tin)[0] + self.b_in, self.sqrt_ab[t])
+        return got
+
+    def _pos_bias(self, W: int, B: int) -> torch.Tensor:
+        """content_in's bias + the window's position encodings 0..W-1, tiled for B rows: (B*W, D)."""
+        got = self._pos.get((W, B))
+        if got is None:
+            pos = sinusoid(torch.arange(W, dtype=self.dtype, device=self.device), self.D)
+            got = self._pos[(W, B)] = (self.bc + pos).repeat(B, 1)
+        return got
+
+    # ------------------------------------------------------------------ one window
+    @torch.no_grad()
+    def step_window(self, x_t: torch.Tensor, t: torch.Tensor, content_window: torch.Tensor, fast_style: FastStyle,
+                    state: DenoiserState) -> tuple[torch.Tensor, DenoiserState]:
+        """x_t (B, h, 88), t (B,), content_window (B, h + l, 88), fast_style from prepare_style,
+        state from the previous window -> x0_hat (B, h, 88), new state (inputs not modified)."""
+        B, h, dm = x_t.shape
+        cw = content_window
+        W = cw.shape[1]
+        if cw.shape[0] != B or W < h:
+            raise ValueError(f"content_window {tuple(cw.shape)} must cover the window's {h} frames")
+        if fast_style.version != self.version:
+            raise ValueError("FastStyle was prepared before FastDenoiser.refresh(); prepare it again")
+        if fast_style.k1.shape[0] != B:
+            raise ValueError(f"fast_style has {fast_style.k1.shape[0]} rows, the window {B}")
+        ts = t.tolist()
+        if all(v == ts[0] for v in ts):
+            tb, sab = self._time_bias(int(ts[0]))  # (2D,), scalar
+        else:
+            rows = [self._time_bias(int(v)) for v in ts]
+            tb = torch.stack([r[0] for r in rows]).repeat_interleave(W, 0)  # (BW, 2D)
+            sab = torch.stack([r[1] for r in rows]).view(B, 1, 1)
+        fs = fast_style
+        args = (x_t.to(self.dtype), cw.to(self.dtype), tb, sab, fs.k1, fs.v1, fs.q1t, fs.bias,
+                *[a for st in state.ssm for a in (st.h, st.conv)])
+        if self.jit:
+            key = tuple((tuple(a.shape), a.dtype) for a in args)
+            fn = self._traced.get(key)
+            if fn is None:
+                if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
+                    self._traced.clear()
+                with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
+                    warnings.simplefilter("ignore")
+                    fn = torch.jit.trace(lambda *a: self._core(h, *a), args, check_trace=False)
+                self._traced[key] = fn
+            out = fn(*args)
+        else:
+            out = self._core(h, *args)
+        n = len(self.msm)
+        return out[0], DenoiserState(tuple(SSMState(out[1 + 2 * i], out[2 + 2 * i]) for i in range(n)))
+
+    def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, sbias, *st):
+        """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...)."""
+        D, nh, hd, eps = self.D, self.nh, self.hd, self.eps
+        B, W, dm = cw.shape
+        BW = B * W
+        # ---- UMSD attention, content half of Z_out (attention.py), window of W frames
+        zc1 = torch.addmm(self._pos_bias(W, B), cw.reshape(BW, dm), self.Wc)  # (BW, D)
+        if W == 1:
+            zc = self._zout_one_frame(zc1)
+        else:
+            zc = self._zout(zc1, B, W, k1, v1, q1s, sbias)
+        # ---- denoiser input (eq. 6): lookahead frames get sqrt(alpha_bar_t) * content
+        xw = torch.cat((x_t, sab * cw[:, h:]), 1).reshape(BW, dm)
+        d01 = torch.addmm(tb, torch.cat((xw, zc), 1), self.W_in)  # (BW, 2D): [lin0 | lin_res]
+        d = d01[:, :D]
+        new_ssm = []
+        for i, lay in enumerate(self.msm):
+            d, s_new = self._msm(lay, d, SSMState(st[2 * i], st[2 * i + 1]), B, W, h)
+            new_ssm += [s_new.h, s_new.conv]
+        d_res = d01[:, D:] + d
+        ab = torch.addmm(self.b_ab, d_res, self.W_ab).view(B, W, 2 * D)
+        # eq. 8: the window MHA (queries: the h hop frames only; keys: all W frames)
+        if W == 1:  # one key: the attention is its value
+            mha = torch.addmm(self.b1_mha, F.layer_norm(ab[:, 0, D:], (D,), eps=eps), self.W1_mha)
+        else:
+            qkv = (F.layer_norm(ab[..., D:], (D,), eps=eps) @ self.W_mha + self.b_mha).view(B, W, 3, nh, hd)
+            qkv = qkv.permute(2, 0, 3, 1, 4)
+            mha = F.scaled_dot_product_attention(qkv[0][:, :, :h], qkv[1], qkv[2], scale=1.0)  # (B, nh, h, hd)
+            mha = torch.addmm(self.bo_mha, mha.transpose(1, 2).reshape(B * h, D), self.Wo_mha)
+        sigma = F.layer_norm(ab[:, :h, :D].reshape(B * h, D), (D,), *self.ln_a, eps) + mha
+        # eq. 9 and the head: head(ffn(sigma) + LN(sigma)), ffn's last Linear folded into the head
+        f1 = F.gelu(torch.addmm(self.b_f1, sigma, self.W_f1))
+        x0 = torch.addmm(self.b_h, f1, self.W_f2h)
+        x0 = torch.addmm(x0, F.layer_norm(sigma, (D,), *self.ln_o, eps), self.W_h)
+        return (x0.view(B, h, dm), *new_ssm)
+
+    def _zout_one_frame(self, zc1: torch.Tensor) -> torch.Tensor:
+        """W = 1: s1's softmax has one key, so every Z_s2 row is the same; then s2 and c3 attend
+        over identical keys, i.e. return their (one) value row; c1 and c2 feed only c3's query,
+        which then has no effect. Z_out = f(content frame), the style drops out exactly (as in
+        step_window, up to rounding). zc1 (B, D) -> (B, D)."""
+        D = self.D
+        zs2c = torch.addmm(self.b1_s2c, F.layer_norm(zc1, (D,), eps=self.eps), self.W1_s2c)  # Z_s2 - mean
+        rs = torch.rsqrt(torch.linalg.vector_norm(zs2c, dim=-1, keepdim=True) ** 2 / D + self.eps)
+        zs3 = torch.addcmul(self.c1_s2vo, zs2c @ self.W1_s2vo, rs)  # (B, D) the Z_s3 row
+        return torch.addmm(zc1 + self.g3, F.layer_norm(zs3, (D,), eps=self.eps), self.G3sum)
+
+    def _zout(self, zc1, B, W, k1, v1, q1s, sbias):
+        """UMSD attention's content half for W >= 2 frames: zc1 (BW, D) -> Z_out (BW, D)."""
+        D, nh, hd, eps = self.D, self.nh, self.hd, self.eps
+        BW = B * W
+        n1 = F.layer_norm(zc1, (D,), eps=eps)
+        p1 = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + nh * D)
+        q1 = p1[..., :D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) c1 queries
+        ks = p1[..., D:2 * D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
+        U = p1[..., 2 * D:].reshape(B, W, nh, D).transpose(1, 2).reshape(B, nh * W, D)  # s1 values @ Wo
+        S = q1s.shape[3]
+        # s1: style queries the window, softmax over its W frames (on dim 2: a softmax over a
+        # last dim of 2 is ~10x slower here)
+        P = torch.softmax(ks @ q1s, 2).reshape(B, nh * W, S).transpose(1, 2)  # (B, S, nh*W)
+        Uc = U - U.mean(-1, keepdim=True)  # rows centred over channels
+        zs2c = torch.baddbmm(self.cbo_s1, P, Uc)  # (B, S, D) Z_s2 minus its per-token mean
+        # 1/sigma of LayerNorm(Z_s2); (not Tensor.var: its reduction is ~100 us here)
+        rs = torch.rsqrt(torch.linalg.vector_norm(zs2c, dim=-1, keepdim=True) ** 2 / D + eps)  # (B, S, 1)
+        qkv = torch.addcmul(self.c_s2, torch.baddbmm(self.a_s2, P, Uc @ self.W_s2), rs)  # (B, S, 3D)
+        qkv = qkv.view(B, S, 3, nh, hd).permute(2, 0, 3, 1, 4).reshape(3, B * nh, S, hd)
+        # s2: style self-attention (explicit bmm + softmax: SDPA with a mask is ~2x slower at this size)
+        att = torch.softmax(torch.baddbmm(sbias.repeat_interleave(nh, 0).view(B * nh, 1, S), qkv[0],
+                                          qkv[1].transpose(1, 2)), -1)  # (B*nh, S, S)
+        zs3 = (att @ qkv[2]).view(B, nh, S, hd)
+        zs3 = torch.addmm(self.bo_s2, zs3.transpose(1, 2).reshape(B * S, D), self.Wo_s2)
+        n3 = F.layer_norm(zs3, (D,), eps=eps).view(B, S, D)  # LayerNorm(Z_s3) without affine
+        # c1: the window queries the style (cached keys / values), then c2: window self-attention
+        zc2 = F.scaled_dot_product_attention(q1, k1, v1, attn_mask=sbias, scale=1.0)
+        zc2 = torch.addmm(self.bo_c1, zc2.transpose(1, 2).reshape(BW, D), self.Wo_c1)
+        qkv = torch.addmm(self.b_c2, F.layer_norm(zc2, (D,), eps=eps), self.W_c2).view(B, W, 3, nh, hd)
+        qkv = qkv.permute(2, 0, 3, 1, 4)
+        zc3 = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], scale=1.0)
+        zc3 = torch.addmm(self.bo_c2, zc3.transpose(1, 2).reshape(BW, D), self.Wo_c2)
+        # c3 with keys folded onto the queries, then values + output + eq. 5's Linear folded (G3)
+        qk = torch.addmm(self.b_q3, F.layer_norm(zc3, (D,), eps=eps), self.W_q3).view(B, W, nh, D).transpose(1, 2)
+        p3 = torch.softmax(torch.baddbmm(sbias.view(B, 1, S), qk.reshape(B, nh * W, D), n3.transpose(1, 2)), -1)
+        pooled = (p3 @ n3).view(B, nh, W, D).transpose(1, 2).reshape(BW, nh * D)
+        return torch.addmm(zc1 + self.g3, pooled, self.G3)  # (BW, D) content half of Z_out
+
+    def _msm(self, lay: dict, d: torch.Tensor, st: SSMState, B: int, W: int, h: int):
+        """One MSM iteration (eq. 7) on d (BW, D): fwd SSM from the carried state, bwd SSM over the
+        window reversed from zero; returns the new d and the fwd state after hop frame h-1."""
+        E, N, K = lay["E"], lay["N"], lay["K"]
+        p = torch.addmm(lay["b_in"], d, lay["W_in"]).view(B, W, 4 * E + self.D)  # [x_f, x_b, z_f, z_b, skip]
+        # causal conv inputs: carried tail then the window (fwd); zeros then the reversed window (bwd,
+        # which runs in its own reversed time)
+        xp = torch.stack((torch.cat((st.conv.transpose(1, 2), p[..., :E]), 1),
+                          F.pad(p[..., E:2 * E].flip(1), (0, 0, K - 1, 0))))  # (2, B, K-1+W, E)
+        xc = F.silu((xp.unfold(2, K, 1) * lay["convw"]).sum(-1) + lay["convb"])  # (2, B, W, E)
+        prm = torch.baddbmm(lay["bx"], xc.reshape(2, B * W, E), lay["Wx"]).view(2, B, W, E + 2 * N)
+        delta = F.softplus(prm[..., :E])  # (2, B, W, E)
+        Bm, Cm = prm[..., E:E + N], prm[..., E + N:]
+        dA = (delta[..., None] * lay["A"]).clamp_(min=-DA_MAX).exp_()  # (2, B, W, E, N)
+        bx = (delta * xc)[..., None] * Bm[..., None, :]
+        hcur = st.h * lay["fwd_only"]  # (2, B, E, N): the carried state (fwd), zeros (bwd)
+        hs = []
+        for s in range(W):  # the closed-form per-frame recurrence (ssm.py's step)
+            hcur = torch.addcmul(bx[:, :, s], dA[:, :, s], hcur)
+            hs.append(hcur)
+        y = torch.addcmul((torch.stack(hs, 2) @ Cm[..., None])[..., 0], lay["Dk"], xc)  # (2, B, W, E)
+        g = torch.cat((y[0], y[1].flip(1)), -1) * F.silu(p[..., 2 * E:4 * E])  # bwd back to window time, gated
+        out = torch.addmm(lay["b_out"], g.view(B * W, 2 * E), lay["W_out"])  # Phi+ + Phi-
+        gs, bs, gr, br, e = lay["ln"]
+        d_new = F.layer_norm(p[..., 4 * E:].reshape(B * W, self.D), (self.D,), gs, bs, e) + \
+            F.layer_norm(out, (self.D,), gr, br, e)
+        new = SSMState(hs[h - 1][0], xp[0, :, h:h + K - 1].transpose(1, 2))
+        return d_new, new
