@@ -7,7 +7,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before torch is imported by any command: OpenMP's default busy-waiting makes small torch ops
+# several times slower whenever another thread or process holds a core (measured in training
+# and in the live server); passive waiting costs nothing measurable here.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # name -> (module, one-line help); modules are added by the issues that build them
 COMMANDS: dict[str, tuple[str, str]] = {

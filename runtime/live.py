@@ -214,6 +214,11 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    import torch
+
+    # the stylizer's ops are tiny (a few frames per call): one intra-op thread is the fastest,
+    # and it leaves the other core to the sockets and other streams' work
+    torch.set_num_threads(1)
     try:
         cfg, extra = load_settings(args)
     except (ValueError, TypeError) as e:

@@ -142,8 +142,9 @@ class FastDenoiser:
         Wq2 = torch.cat((a.s2.q.weight * sc, a.s2.kv.weight))  # (3D, D)
         bq2 = torch.cat((a.s2.q.bias * sc, a.s2.kv.bias))
         self.W_s2, self.c_s2 = _fold(Wq2, bq2, g, be)  # (D, 3D), (3D,)
-        self.a_s2 = (bo - bo.mean()) @ self.W_s2  # the centred output bias of s1, projected
         self.Wo_s2, self.bo_s2 = a.s2.o.weight.T.contiguous(), a.s2.o.bias.clone()
+        self.Wo_s2_h = self.Wo_s2.view(nh, hd, D)  # per head: rows of the output projection
+        self.cq_s2 = self.c_s2[:D].view(nh, 1, hd)  # s2's query bias (scaled), per head
         # c1 output, c2 (window self-attention)
         self.Wo_c1, self.bo_c1 = a.c1.o.weight.T.contiguous(), a.c1.o.bias.clone()
         (g, be), _ = _ln_affine(a.c2)
@@ -364,22 +365,36 @@ class FastDenoiser:
         p1 = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + nh * D)
         q1 = p1[..., :D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) c1 queries
         ks = p1[..., D:2 * D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
-        U = p1[..., 2 * D:].reshape(B, W, nh, D).transpose(1, 2).reshape(B, nh * W, D)  # s1 values @ Wo
+        U = p1[..., 2 * D:].reshape(B, W, nh, D).transpose(1, 2)  # (B, nh, W, D) s1 values @ Wo, per head
         S = q1s.shape[3]
         # s1: style queries the window, softmax over its W frames (on dim 2: a softmax over a
         # last dim of 2 is ~10x slower here)
-        P = torch.softmax(ks @ q1s, 2).reshape(B, nh * W, S).transpose(1, 2)  # (B, S, nh*W)
-        Uc = U - U.mean(-1, keepdim=True)  # rows centred over channels
-        zs2c = torch.baddbmm(self.cbo_s1, P, Uc)  # (B, S, D) Z_s2 minus its per-token mean
-        # 1/sigma of LayerNorm(Z_s2); (not Tensor.var: its reduction is ~100 us here)
-        rs = torch.rsqrt(torch.linalg.vector_norm(zs2c, dim=-1, keepdim=True) ** 2 / D + eps)  # (B, S, 1)
-        qkv = torch.addcmul(self.c_s2, torch.baddbmm(self.a_s2, P, Uc @ self.W_s2), rs)  # (B, S, 3D)
-        qkv = qkv.view(B, S, 3, nh, hd).permute(2, 0, 3, 1, 4).reshape(3, B * nh, S, hd)
-        # s2: style self-attention (explicit bmm + softmax: SDPA with a mask is ~2x slower at this size)
-        att = torch.softmax(torch.baddbmm(sbias.repeat_interleave(nh, 0).view(B * nh, 1, S), qkv[0],
-                                          qkv[1].transpose(1, 2)), -1)  # (B*nh, S, S)
-        zs3 = (att @ qkv[2]).view(B, nh, S, hd)
-        zs3 = torch.addmm(self.bo_s2, zs3.transpose(1, 2).reshape(B * S, D), self.Wo_s2)
+        P = torch.softmax(ks @ q1s, 2)  # (B, nh, W, S)
+        # Z_s2 row i = cbo + sum_{head, j} P[head, j, i] Uc[head, j]; each head's weights sum to 1, so
+        # with r = nh*(W-1) + 1 coefficients Pp_i = [P[:, :W-1, i], 1] and rows Mr:
+        #   Z_s2_i - mean_i = Pp_i @ Mr,  Mr = [Uc[:, j] - Uc[:, W-1] (j < W-1); cbo + sum_head Uc[:, W-1]]
+        Uc = U - U.mean(-1, keepdim=True)  # (B, nh, W, D) centred over channels
+        last = Uc[:, :, W - 1:]
+        Mr = torch.cat(((Uc[:, :, :W - 1] - last).reshape(B, nh * (W - 1), D),
+                        last.sum(1) + self.cbo_s1), 1)  # (B, r, D)
+        r = Mr.shape[1]
+        Pp = F.pad(P[:, :, :W - 1].reshape(B, nh * (W - 1), S).transpose(1, 2), (0, 1), value=1.0)  # (B, S, r)
+        # 1/sigma of LayerNorm(Z_s2) from the explicit centred rows (S x r x D, cheap)
+        rs = torch.rsqrt(torch.linalg.vector_norm(Pp @ Mr, dim=-1, keepdim=True) ** 2 / D + eps)  # (B, S, 1)
+        kap = Pp * rs  # (B, S, r): LayerNorm(Z_s2)_i = kap_i @ Mr (+ the LN affine, folded into W_s2)
+        # s2 in rank r: q_i = kap_i Mq + cq (the same for k, v); q_i.k_j = (kap_i A + e) . kap_j + (terms
+        # of i alone, which the softmax over j drops), A = Mq Mk^T, e = cq Mk^T (per head)
+        Mqkv = (Mr @ self.W_s2).view(B, r, 3, nh, hd).permute(2, 0, 3, 1, 4)  # (3, B, nh, r, hd)
+        Mk_t = Mqkv[1].transpose(2, 3)  # (B, nh, hd, r)
+        A = Mqkv[0] @ Mk_t  # (B, nh, r, r)
+        e = self.cq_s2 @ Mk_t  # (B, nh, 1, r)
+        rho = torch.baddbmm(e.reshape(B * nh, 1, r), kap.repeat_interleave(nh, 0), A.reshape(B * nh, r, r))
+        kap_t = kap.transpose(1, 2).repeat_interleave(nh, 0)  # (B*nh, r, S)
+        att = torch.softmax(torch.baddbmm(sbias.repeat_interleave(nh, 0).view(B * nh, 1, S), rho, kap_t), -1)
+        w = (att @ kap_t.transpose(1, 2)).view(B, nh, S, r).transpose(1, 2).reshape(B, S, nh * r)
+        # values + output projection in rank r: zs3_i = sum_head w_i (Mv Wo_head) + (cv Wo + bo)
+        Nv = (Mqkv[2] @ self.Wo_s2_h).reshape(B, nh * r, D)  # (B, nh*r, D)
+        zs3 = torch.baddbmm(self.c1_s2vo, w, Nv)  # (B, S, D) = Z_s3
         n3 = F.layer_norm(zs3, (D,), eps=eps).view(B, S, D)  # LayerNorm(Z_s3) without affine
         # c1: the window queries the style (cached keys / values), then c2: window self-attention
         zc2 = F.scaled_dot_product_attention(q1, k1, v1, attn_mask=sbias, scale=1.0)
