@@ -4,8 +4,8 @@
 
 Prints JSON: per (B, h, l, S) the median and p99 ms per call of eager step_window, of the fast
 path untraced and traced (the default), measured in the same run, interleaved call by call (the
-machine is shared, so all see the same load), and the max |difference| of the outputs. Default-size model (configs/default.toml) with random
-weights unless a checkpoint is given (the cost does not depend on the weight values).
+machine is shared, so all see the same load), and the max |difference| of the outputs. Default-size model (configs/default.toml; config version 2:
+UMSD attention with inner residuals) with random weights unless a checkpoint is given (the cost does not depend on the weight values).
 One thread (the issue's budget is 1 thread). Issue #4's budget: K = 2 calls per 30 fps grid
 frame = per 2 output frames at 60 fps, so a call must take <= 1.0 ms for one stream.
 """
@@ -86,8 +86,10 @@ def main(argv=None) -> int:
     model = model.float().eval()
     fast, fast_plain = FastDenoiser(model), FastDenoiser(model, trace=False)
     rows = [bench(model, fast, fast_plain, *s, calls=args.calls) for s in SHAPES]
+    from model.net.config import CONFIG_VERSION
+
     out = {"threads": torch.get_num_threads(), "calls": args.calls, "torch": torch.__version__,
-           "params": sum(q.numel() for q in model.parameters()), "results": rows}
+           "config_version": CONFIG_VERSION, "params": sum(q.numel() for q in model.parameters()), "results": rows}
     text = json.dumps(out, indent=1)
     print(text)
     if args.json:

@@ -24,6 +24,7 @@ import torch
 from model.net.attention import StyleCache
 from model.net.denoiser import DenoiserState, UMSDNet
 from model.net.diffusion import DDIMScheduler, NoiseSchedule
+from model.net.fast_step import FastDenoiser, FastStyle
 from model.net.ssm import SSMState
 
 NOISE_SALT = 1_000_003
@@ -96,14 +97,26 @@ def _cat_caches(caches: list[StyleCache]) -> StyleCache:
 class WindowEngine:
     """Stateless driver of one model; all per-stream data lives in EngineState."""
 
-    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int):
+    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True):
+        """fast=True runs windows through FastDenoiser (model/net/fast_step.py, tested against
+        UMSDNet.step_window, its reference twin); fast=False through step_window itself."""
         if hop < 1 or lookahead < 0:
             raise ValueError(f"hop must be >= 1 and lookahead >= 0, got hop={hop}, lookahead={lookahead}")
         self.model = model
+        self.fast = FastDenoiser(model) if fast and model.config.norm == "layer" else None
+        self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
         self.hop, self.lookahead = hop, lookahead
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
         self.sched.set_timesteps(timesteps=timesteps)
         self.K = len(timesteps)
+
+    def _fast_style(self, cache: StyleCache) -> FastStyle:
+        got = self._fast_styles.get(id(cache))
+        if got is None or got[0] is not cache:
+            if len(self._fast_styles) >= 64:  # styles come and go (eval, live style paths): stay bounded
+                self._fast_styles.clear()
+            got = self._fast_styles[id(cache)] = (cache, self.fast.prepare_style(cache))
+        return got[1]
 
     def new_slot(self, name: str, cache: StyleCache, weight: float = 1.0) -> StyleSlot:
         return StyleSlot(name, cache, [self.model.zero_state(1) for _ in range(self.K)], weight, weight)
@@ -144,7 +157,12 @@ class WindowEngine:
         rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
         R = len(rows)
         cw = torch.stack([sts[si].buf[: h + l] for si, _ in rows])  # (R, h+l, D)
-        cache = _cat_caches([slot.cache for _, slot in rows])
+        if self.fast is not None:
+            style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
+            denoise = self.fast.step_window
+        else:
+            style = _cat_caches([slot.cache for _, slot in rows])
+            denoise = self.model.step_window
         w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h)
         x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
         row_stream = torch.tensor([si for si, _ in rows])
@@ -153,7 +171,7 @@ class WindowEngine:
         for k in range(self.K):
             t = torch.full((R,), int(self.sched.timesteps[k]), dtype=torch.long)
             den = _cat_states([slot.den[k] for _, slot in rows])
-            x0_rows, den_new = self.model.step_window(x[row_stream], t, cw, cache, den)  # (R, h, D)
+            x0_rows, den_new = denoise(x[row_stream], t, cw, style, den)  # (R, h, D)
             for (_, slot), s in zip(rows, _split_state(den_new, R)):
                 slot.den[k] = s
             # mix the slots' predictions per frame (x0 space), then one DDIM step per stream

@@ -60,6 +60,7 @@ class StreamSettings:
     # waiting for the next styled grid frame: at 60 fps input that saves 16.7 ms of latency
     # and the offset (a slowly varying quantity) lags by at most one grid step
     hold: bool = True
+    fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
     crossfade_s: float = 0.5
 
 
@@ -86,7 +87,8 @@ class Stylizer:
         self.stats = stats
         self.settings = settings or StreamSettings()
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
-        self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead)
+        self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
+                                   fast=self.settings.fast)
         self.resampler = GridResampler(MODEL_FPS)
         self.upsampler = OffsetUpsampler(hold=self.settings.hold)
         self.style_bank = dict(style_bank or {})

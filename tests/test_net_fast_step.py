@@ -85,7 +85,7 @@ def test_tiny_matches_step_window(dtype, B, H, L, lengths, jit):
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-@pytest.mark.parametrize("B,H,L,lengths", [(1, 1, 1, [90]), (2, 2, 1, [90, 40])])
+@pytest.mark.parametrize("B,H,L,lengths", [(1, 1, 0, [90]), (1, 1, 1, [90]), (2, 2, 1, [90, 40])])
 def test_default_size_matches_step_window(dtype, B, H, L, lengths):
     m = _net(DEFAULT, dtype)
     fd = FastDenoiser(m)
@@ -93,9 +93,10 @@ def test_default_size_matches_step_window(dtype, B, H, L, lengths):
     assert dy < TOL[dtype] and ds < TOL[dtype], (dy, ds)
 
 
-def test_rows_with_different_timesteps():
+@pytest.mark.parametrize("jit", [False, True])
+def test_rows_with_different_timesteps(jit):
     m = _net(TINY, torch.float64)
-    dy, ds = _stream(m, FastDenoiser(m), 3, 2, 1, [5, 8, 6], torch.float64, jit=False, t_rows=[999, 10, 500])
+    dy, ds = _stream(m, FastDenoiser(m), 3, 2, 1, [5, 8, 6], torch.float64, jit=jit, t_rows=[999, 10, 500])
     assert dy < 1e-8 and ds < 1e-8
 
 
@@ -107,6 +108,7 @@ def test_prepare_padded_cache_equals_cat_of_rows():
     a = fd.prepare_style(_padded(caches))
     b = FastStyle.cat([fd.prepare_style(c) for c in caches])
     assert torch.equal(a.mask, b.mask) and a.k1.shape == b.k1.shape == (2, 2, 9, 8)
+    assert a.zb.shape == b.zb.shape == (2, 16, 9) and a.yb.shape == b.yb.shape == (2, 48, 9)
     st = m.zero_state(2, torch.float64)
     x, cw, t = torch.randn(2, 1, 88, generator=g, dtype=torch.float64), \
         torch.randn(2, 2, 88, generator=g, dtype=torch.float64), torch.tensor([500, 500])
@@ -139,10 +141,12 @@ def test_inputs_not_mutated_and_state_is_carried():
     st0 = m.zero_state(1, torch.float64)
     x, cw, t = torch.randn(1, 1, 88, generator=g, dtype=torch.float64), \
         torch.randn(1, 2, 88, generator=g, dtype=torch.float64), torch.tensor([999])
-    keep = [(s.h.clone(), s.conv.clone()) for s in st0.ssm], fs.k1.clone(), x.clone(), cw.clone()
+    keep = [(s.h.clone(), s.conv.clone()) for s in st0.ssm], fs.k1.clone(), x.clone(), cw.clone(), \
+        fs.zb.clone(), fs.yb.clone()
     y1, st1 = fd.step_window(x, t, cw, fs, st0)
     assert all(torch.equal(s.h, h) and torch.equal(s.conv, c) for s, (h, c) in zip(st0.ssm, keep[0]))
     assert torch.equal(fs.k1, keep[1]) and torch.equal(x, keep[2]) and torch.equal(cw, keep[3])
+    assert torch.equal(fs.zb, keep[4]) and torch.equal(fs.yb, keep[5])
     y2, _ = fd.step_window(x, t, cw, fs, st1)
     assert (y2 - y1).abs().max() > 1e-6  # same window input, different carried state -> different output
     assert st1.ssm[0].h.shape == (1, 16, 4) and st1.ssm[0].conv.shape == (1, 16, 3)
@@ -184,21 +188,30 @@ def test_bad_inputs_raise_clear_errors():
     with pytest.raises(ValueError, match="rows"):
         fd.step_window(torch.zeros(2, 1, 88, dtype=torch.float64), torch.tensor([1, 1]),
                        torch.zeros(2, 1, 88, dtype=torch.float64), fs, m.zero_state(2, torch.float64))
+    with pytest.raises(ValueError, match="no styles"):
+        FastStyle.cat([])
     with pytest.raises(ValueError, match="norm='layer'"):
         FastDenoiser(UMSDNet(UMSDConfig(**TINY, norm="instance")))
 
 
-def test_one_frame_window_is_style_free_in_the_reference():
-    """The W = 1 shortcut's premise, checked on step_window itself: with one frame in the window
-    (causal mode h = 1, l = 0) every attention over the style reduces to one value row, so the
-    output does not depend on the style clip at all (a property of the model, not of the fast
-    path); with two frames it does."""
-    m = _net(TINY, torch.float64)
+@pytest.mark.parametrize("size,dtype", [(TINY, torch.float64), (DEFAULT, torch.float32)])
+def test_one_frame_window_depends_on_style(size, dtype):
+    """With the inner residuals of UMSD attention (attention.py, config version 2) a one-frame
+    window (causal mode h = 1, l = 0) keeps each style token's own value through s1, so the
+    output depends on the style clip, in the reference and in the fast path alike (the old
+    model's output did not: difference 5e-7, i.e. float noise). Both differences must be far
+    above float noise and equal to each other."""
+    m = _net(size, dtype)
+    fd = FastDenoiser(m)
     g = torch.Generator().manual_seed(7)
-    a, b = _styles(m, [5, 9], torch.float64, g)
-    x, st, t = torch.randn(1, 1, 88, generator=g, dtype=torch.float64), m.zero_state(1, torch.float64), torch.tensor([400])
+    a, b = _styles(m, [5, 9], dtype, g)
+    x, st, t = torch.randn(1, 1, 88, generator=g, dtype=dtype), m.zero_state(1, dtype), torch.tensor([400])
+    cw = torch.randn(1, 1, 88, generator=g, dtype=dtype)
     with torch.no_grad():
-        for l, style_free in ((0, True), (1, False)):
-            cw = torch.randn(1, 1 + l, 88, generator=g, dtype=torch.float64)
-            diff = (m.step_window(x, t, cw, a, st)[0] - m.step_window(x, t, cw, b, st)[0]).abs().max().item()
-            assert (diff < 1e-10) == style_free, (l, diff)
+        ya_r, yb_r = (m.step_window(x, t, cw, c, st)[0] for c in (a, b))
+    for jit in (False, True):
+        fd.jit = jit
+        ya_f, yb_f = (fd.step_window(x, t, cw, fd.prepare_style(c), st)[0] for c in (a, b))
+        d_ref, d_fast = (ya_r - yb_r).abs().max().item(), (ya_f - yb_f).abs().max().item()
+        assert d_ref > 1e-2 and d_fast > 1e-2, (d_ref, d_fast)  # float noise is <= 1e-6 here
+        assert abs(d_ref - d_fast) < TOL[dtype] and (ya_f - ya_r).abs().max() < TOL[dtype]

@@ -36,8 +36,8 @@ def walk60(data_dir):
     return PoseFrames(np.arange(n) / 60.0, c.rot[:n].astype(np.float32), c.root_pos[:n].astype(np.float32))
 
 
-def _stream_features(model, content, cache, ts, hop, L, seed, sizes):
-    eng = WindowEngine(model, ts, hop, L)
+def _stream_features(model, content, cache, ts, hop, L, seed, sizes, fast=True):
+    eng = WindowEngine(model, ts, hop, L, fast=fast)
     st = EngineState(seed=seed, slots=[eng.new_slot("s", cache)])
     outs, i, k = [], 0, 0
     while i < content.shape[0]:
@@ -50,15 +50,16 @@ def _stream_features(model, content, cache, ts, hop, L, seed, sizes):
     return torch.cat(outs)
 
 
-@pytest.mark.parametrize("hop,lookahead,steps", [(1, 0, 1), (4, 0, 2), (5, 3, 2), (3, 2, 4), (8, 8, 2)])
-def test_golden_window_by_window_equals_whole_clip(tiny, hop, lookahead, steps):
+@pytest.mark.parametrize("fast", [False, True], ids=["step_window", "fast"])
+@pytest.mark.parametrize("hop,lookahead,steps", [(1, 0, 1), (1, 1, 2), (4, 0, 2), (5, 3, 2), (3, 2, 4), (8, 8, 2)])
+def test_golden_window_by_window_equals_whole_clip(tiny, hop, lookahead, steps, fast):
     torch.manual_seed(hop * 10 + lookahead)
     T = 41
     content = torch.randn(T, 88)
     cache = tiny.encode_style(torch.randn(1, 23, 63))
     ts = default_timesteps(steps)
     ref = reference_clip(tiny, content, cache, ts, hop, lookahead, seed=5)
-    got = _stream_features(tiny, content, cache, ts, hop, lookahead, 5, sizes=[1, 3, 7, 2])
+    got = _stream_features(tiny, content, cache, ts, hop, lookahead, 5, sizes=[1, 3, 7, 2], fast=fast)
     assert got.shape == ref.shape == (T, 88)
     assert (got - ref).abs().max().item() < 1e-4
 

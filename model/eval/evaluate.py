@@ -43,7 +43,7 @@ from .classifiers import EvalModels
 
 TransferFn = Callable[[np.ndarray, np.ndarray, object, object], np.ndarray]
 FPS = 30.0  # the dataset's (and the model's) rate
-COLUMNS = [("fmd", "FMD", "{:.2f}"), ("kmd", "KMD", "{:.3f}"), ("diversity", "Div", "{:.2f}"),
+COLUMNS = [("fmd", "FMD", "{:.2f}"), ("fmd_std", "FMD+-", "{:.2f}"), ("kmd", "KMD", "{:.3f}"), ("diversity", "Div", "{:.2f}"),
            ("cra", "CRA%", "{:.1f}"), ("sra", "SRA%", "{:.1f}"), ("foot_skate", "skate cm/s", "{:.2f}"),
            ("jerk", "jerk m/s3", "{:.1f}"), ("seam_jerk", "seam", "{:.2f}"), ("sec_per_pair", "s/pair", "{:.2f}")]
 
@@ -135,17 +135,27 @@ def _physical(motions: list[np.ndarray], fps: float, boundaries: list[int] | Non
     return out
 
 
+def fmd_spread(feats: np.ndarray, ref: np.ndarray, n_boot: int = 50, seed: int = 0) -> float:
+    """Std of FMD over paired bootstrap resamples of the pairs: how much of a gap is noise."""
+    rng = np.random.default_rng(seed)
+    n = len(feats)
+    vals = [M.frechet_distance(feats[i], ref[i]) for i in (rng.integers(0, n, n) for _ in range(n_boot))]
+    return float(np.std(vals))
+
+
 def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, models: EvalModels,
                   ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None) -> dict:
     """One table row for outputs[k] produced from pairs[k]."""
     feats = models.features(outputs)
-    pc = models.predict_content(outputs)
-    ps = models.predict_style(outputs)
+    pc = np.array(models.predict_content(outputs))
+    ps = np.array(models.predict_style(outputs))
+    target = np.array([ds.clips[p.style].style for p in pairs])
     row = {"name": name, "n": len(outputs),
-           "fmd": M.frechet_distance(feats, ref_feats), "kmd": M.kernel_distance(feats, ref_feats),
-           "diversity": M.diversity(feats),
-           "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[p.content].content for p in pairs])),
-           "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[p.style].style for p in pairs]))}
+           "fmd": M.frechet_distance(feats, ref_feats), "fmd_std": fmd_spread(feats, ref_feats),
+           "kmd": M.kernel_distance(feats, ref_feats), "diversity": M.diversity(feats),
+           "cra": 100.0 * M.accuracy(pc, np.array([ds.clips[p.content].content for p in pairs])),
+           "sra": 100.0 * M.accuracy(ps, target),
+           "sra_by_style": {s: 100.0 * float((ps[target == s] == s).mean()) for s in sorted(set(target))}}
     row.update(_physical(outputs, fps, boundaries))
     return row
 
@@ -180,7 +190,8 @@ def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 2
     clips = [centre_crop(ds.features[i].vector(), max_frames) for i in val]
     pc, ps = models.predict_content(clips), models.predict_style(clips)
     row = {"name": "real val clips", "n": len(val),
-           "fmd": M.frechet_distance(floor_f, ref_f), "kmd": M.kernel_distance(floor_f, ref_f),
+           "fmd": M.frechet_distance(floor_f, ref_f), "fmd_std": fmd_spread(floor_f, ref_f),
+           "kmd": M.kernel_distance(floor_f, ref_f),
            "diversity": M.diversity(floor_f),
            "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[i].content for i in val])),
            "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[i].style for i in val])),
@@ -241,8 +252,8 @@ def evaluate(ds, models: EvalModels, transfers: list[tuple[str, TransferFn]], n_
     return {"rows": rows, "classifiers": models.report, "classifier_cache": models.path,
             "pairs": [p.describe(ds) for p in pairs], "n_pairs": n_pairs, "seed": seed,
             "max_frames": max_frames, "fps": FPS,
-            "units": {"fmd": "squared feature distance", "kmd": "unbiased MMD^2, cubic kernel",
-                      "diversity": "feature distance", "cra": "%", "sra": "%", "foot_skate": "cm/s",
+            "units": {"fmd": "squared feature distance", "fmd_std": "bootstrap std of fmd over the pairs",
+                      "kmd": "unbiased MMD^2, cubic kernel", "diversity": "feature distance", "cra": "%", "sra": "%", "foot_skate": "cm/s",
                       "jerk": "m/s^3", "seam_jerk": "jerk at window boundaries / elsewhere"}}
 
 
@@ -341,7 +352,7 @@ def run(args) -> int:
         try:
             model, cfg, stats = load_model(args.checkpoint)
         except TransferError as e:
-            print(f"umsd eval: {e}", file=sys.stderr)
+            print(f"umsd eval: {e} (--no-model scores the baselines alone)", file=sys.stderr)
             return 2
         from model.net.checkpoint import default_checkpoint_path
 

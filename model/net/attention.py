@@ -2,9 +2,9 @@
 
     Z_u1 = [Z_c1, Z_s1]  position-encoded clean content rotations (B, T, 88) and clean style
                           positions (B, S, 63), each projected to width D
-    stage 1 (eq. 2)      Z_s2 = Attn(Q=Z_s1, KV=Z_c1),  Z_c2 = Attn(Q=Z_c1, KV=Z_s1)
-    stage 2 (eq. 3)      Z_s3 = SelfAttn(Z_s2),         Z_c3 = SelfAttn(Z_c2)
-    stage 3 (eq. 4)      Z_c4 = Attn(Q=Z_c3, KV=Z_s3)   (Z_s4 likewise)
+    stage 1 (eq. 2)      Z_s2 = Z_s1 + Attn(Q=Z_s1, KV=Z_c1),  Z_c2 = Z_c1 + Attn(Q=Z_c1, KV=Z_s1)
+    stage 2 (eq. 3)      Z_s3 = Z_s2 + SelfAttn(Z_s2),         Z_c3 = Z_c2 + SelfAttn(Z_c2)
+    stage 3 (eq. 4)      Z_c4 = Z_c3 + Attn(Q=Z_c3, KV=Z_s3)   (Z_s4 likewise)
     eq. 5                Z_out = Z_u1 + Linear(Z_u2),   Z_u2 = [Z_c4, Z_s4]
 
 Decisions:
@@ -15,7 +15,14 @@ Decisions:
   already queried the content); Z_s4 and Linear(Z_s4) would feed nothing, so they are not
   computed. The style stream keeps its own length S.
 - Each attention has a pre-LayerNorm on its query and key/value tokens (per token: it never
-  looks across time) and, like eqs. 2-4, no inner residual; eq. 5 is the residual.
+  looks across time) and an inner residual, which eqs. 2-4 as printed do not have (eq. 5 keeps
+  its outer one). Decision, measured: without it, stage 1 replaces every style token by a
+  mixture of content values, so the style clip reaches the output only through attention
+  weights; with a one-frame window (causal streaming) every style token becomes the same
+  vector and the output did not depend on the style at all (difference 5e-7), and at
+  training step 650 the spread of x0 over six style clips was a third of the spread over
+  noise draws. The residual keeps each stream's own tokens in play, as in a standard
+  transformer block.
 - Positions: sinusoidal, counted from the start of the attention span: 0..T-1 offline, 0..H+L-1
   inside a streaming window, 0..S-1 for the style clip. So a window sees the same encodings
   wherever it sits in an endless stream.
@@ -104,9 +111,9 @@ class UMSDAttention(nn.Module):
         pos = torch.arange(Tw, dtype=content.dtype, device=content.device)
         zc1 = self.content_in(content) + sinusoid(pos, self.d)  # (B, Tw, D)
         zs1 = style.z
-        zc2 = self.c1(zc1, zs1, style.mask)
-        zs2 = self.s1(zs1, zc1, valid)  # style queries this span's content only
-        zc3 = self.c2(zc2, zc2, valid)
-        zs3 = self.s2(zs2, zs2, style.mask)
-        zc4 = self.c3(zc3, zs3, style.mask)
+        zc2 = zc1 + self.c1(zc1, zs1, style.mask)
+        zs2 = zs1 + self.s1(zs1, zc1, valid)  # style queries this span's content only
+        zc3 = zc2 + self.c2(zc2, zc2, valid)
+        zs3 = zs2 + self.s2(zs2, zs2, style.mask)
+        zc4 = zc3 + self.c3(zc3, zs3, style.mask)
         return zc1 + self.out(zc4)

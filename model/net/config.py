@@ -13,7 +13,7 @@ from pathlib import Path
 
 from model.motion.features import D_MOTION, D_STYLE
 
-CONFIG_VERSION = 1
+CONFIG_VERSION = 2  # 2: inner residuals in UMSD attention
 
 
 @dataclass

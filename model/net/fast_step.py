@@ -13,14 +13,28 @@ S-sized projections. This module computes the very same numbers with:
   - the SSMs as the closed-form per-frame recurrence (ssm.py's `step` math; no chunked scan)
     with the conv as a sum over the carried tail, forward and backward blocks stacked on a
     leading axis of 2 so each op runs once for both directions;
-  - low rank where the window is the small side (exact algebra, float rounding only):
-      s1  (style queries the window): each output row is a convex mix of the h+l value rows,
-          so Z_s2 = P1 (B, S, heads*(h+l)) @ U; s2's q/k/v of LayerNorm(Z_s2) are then
-          (P1 @ (Uc @ W) + a) / sigma + c, never an (S, D) x (D, 3D) product;
-      c3  (window queries Z_s3): the key projection moves onto the h+l queries
+  - the style stream (UMSD attention has inner residuals, config version 2), exact algebra:
+      s1  (style queries the window): Z_s2 = Z_s1 + s1(.), and each s1 output row is a per-head
+          convex mix of the W window value rows, so
+              Z_s2_i - mean_i = Zb_i + sum_{head, j} P[head, j, i] Uc[head, j]
+          with Zb = Z_s1 - mean + (s1's centred output bias) fixed per style and Uc (W*nh rows)
+          per window. LayerNorm(Z_s2) @ W_qkv(s2) = rs_i * (Zb_i @ W_qkv + P_i @ (Uc @ W_qkv)) + c:
+          Zb @ W_qkv (S, 3D) is precomputed per style, Uc @ W_qkv comes out of the same matmul
+          that projects the window (weights folded), so per window only an (S, W*nh) x (W*nh, 3D)
+          mix runs instead of an (S, D) x (D, 3D) projection; rs (1/sigma of each row) comes from
+          the explicit centred rows Z_s2 - mean (an (S, W*nh) x (W*nh, D) mix);
+      s2  the S x S self-attention and its output projection run as they are (Z_s3 = Z_s2 +
+          s2(.) is needed row by row for LayerNorm(Z_s3));
+      c3  (window queries Z_s3): the key projection moves onto the W*nh queries
           (q . (W_k n_j + b_k) = (W_k^T q) . n_j + const, softmax drops the const) and the
-          value / output / eq.-5 projections onto the pooled (h+l) rows, so no (S, D) x (D, 2D).
-Only s2's S x S self-attention and its output projection remain S-sized.
+          value / output / eq.-5 projections onto the pooled W*nh rows, so no (S, D) x (D, 2D);
+      W = 1 (causal h = 1, l = 0): s1's softmax has one key (P = 1) and c2 one key (its value),
+          so both are plain matmuls; the style still matters (it enters through the residuals).
+  - every attention as bmm + softmax (masks as an additive -inf bias cached in FastStyle), not
+    SDPA, whose kernel costs more than these small attentions; s2 runs channels first, so its
+    heads are (hd, S) slices of one tensor and the (S, S) weights are never transposed;
+  - ffn's exact GELU as u * (1 + erf(u)), the sqrt(2) factors folded into the weights;
+  - torch.jit.trace of the whole window call, one graph per input shape (trace=True, default).
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
@@ -49,13 +63,16 @@ MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
 @dataclass
 class FastStyle:
     """Per-style precomputation (batch rows, padded to a common S): c1's keys/values and s1's
-    queries of the cached style tokens, and the key mask as an additive bias."""
+    queries of the cached style tokens, the centred style rows Zb and their s2 projection
+    Zb @ W_qkv(s2), and the key mask as an additive bias."""
 
     k1: torch.Tensor  # (B, nh, S, hd) c1 keys
     v1: torch.Tensor  # (B, nh, S, hd) c1 values
     q1t: torch.Tensor  # (B, nh, hd, S) s1 queries (transposed), attention scale folded in
+    zb: torch.Tensor  # (B, D, S) (Z_s1 - mean over channels + s1's centred output bias), channels first
+    yb: torch.Tensor  # (B, 3D, S) zb through s2's folded q|k|v weights (no bias), channels per head [q k v]
     mask: torch.Tensor  # (B, S) bool, True = real style frame
-    bias: torch.Tensor  # (B, 1, 1, S) 0 where real, -inf where padding
+    bias: torch.Tensor  # (B, nh, 1, S) 0 where real, -inf where padding
     version: int  # FastDenoiser.version it was made with
 
     @staticmethod
@@ -63,15 +80,21 @@ class FastStyle:
         """Rows of several FastStyles -> one batch, padded to the longest S (mirrors
         runtime/engine.py's _cat_caches). Padding rows are finite and masked as keys, so they
         never reach a real output."""
+        if not styles:
+            raise ValueError("FastStyle.cat: no styles given")
         if len({s.version for s in styles}) != 1:
             raise ValueError("FastStyle.cat: styles prepared with different weight versions")
+        if len(styles) == 1:
+            return styles[0]
         S = max(s.mask.shape[1] for s in styles)
         k1 = torch.cat([F.pad(s.k1, (0, 0, 0, S - s.k1.shape[2])) for s in styles])
         v1 = torch.cat([F.pad(s.v1, (0, 0, 0, S - s.v1.shape[2])) for s in styles])
         q1t = torch.cat([F.pad(s.q1t, (0, S - s.q1t.shape[3])) for s in styles])
+        zb = torch.cat([F.pad(s.zb, (0, S - s.zb.shape[2])) for s in styles])
+        yb = torch.cat([F.pad(s.yb, (0, S - s.yb.shape[2])) for s in styles])
         mask = torch.cat([F.pad(s.mask, (0, S - s.mask.shape[1])) for s in styles])
         bias = torch.cat([F.pad(s.bias, (0, S - s.bias.shape[-1]), value=-math.inf) for s in styles])
-        return FastStyle(k1, v1, q1t, mask, bias, styles[0].version)
+        return FastStyle(k1, v1, q1t, zb, yb, mask, bias, styles[0].version)
 
 
 def _ln_affine(attn: Attention):
@@ -123,7 +146,8 @@ class FastDenoiser:
         # --- window content tokens: zc1 = cw @ Wc + bc + pos
         self.Wc, self.bc = a.content_in.weight.T.contiguous(), a.content_in.bias.clone()
         self._pos: dict[int, torch.Tensor] = {}
-        # one LN of zc1 feeds c1's query (c1.nq) and s1's keys + values folded with s1's output
+        # one LN of zc1 feeds c1's query (c1.nq), s1's keys (s1.nkv) and s1's values folded with
+        # s1's output projection per head, centred over channels (Uc), and Uc @ s2's q|k|v weights
         (g, be), _ = _ln_affine(a.c1)
         Wq1, bq1 = _fold(a.c1.q.weight * sc, a.c1.q.bias * sc, g, be)
         _, (g, be) = _ln_affine(a.s1)
@@ -131,26 +155,36 @@ class FastDenoiser:
         Wks, bks = Wkv[:, :D], bkv[:D]
         Wvs, bvs = Wkv[:, D:], bkv[D:]
         Wo = a.s1.o.weight  # (D, D): head j reads input columns j*hd:(j+1)*hd
-        Fv = torch.cat([Wvs[:, j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T for j in range(nh)], 1)
-        bu = torch.cat([bvs[j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T for j in range(nh)])
-        self.W_zc1 = torch.cat((Wq1, Wks, Fv), 1).contiguous()  # (D, 2D + nh*D)
-        self.b_zc1 = torch.cat((bq1, bks, bu))
+        Cn = torch.eye(D, dtype=self.dtype, device=self.device) - 1.0 / D  # centring over channels
+        Fv = [Wvs[:, j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T @ Cn for j in range(nh)]  # (D, D) each
+        bu = [bvs[j * hd:(j + 1) * hd] @ Wo[:, j * hd:(j + 1) * hd].T @ Cn for j in range(nh)]  # (D,) each
         bo = a.s1.o.bias
-        self.cbo_s1 = bo - bo.mean()  # s1's output bias, centred over channels
+        self.cbo_s1 = bo - bo.mean()  # s1's output bias, centred over channels (goes into FastStyle.zb)
         # s2 (self-attention over the style stream) on LayerNorm(Z_s2): q (scaled), k, v
         (g, be), _ = _ln_affine(a.s2)
-        Wq2 = torch.cat((a.s2.q.weight * sc, a.s2.kv.weight))  # (3D, D)
-        bq2 = torch.cat((a.s2.q.bias * sc, a.s2.kv.bias))
-        self.W_s2, self.c_s2 = _fold(Wq2, bq2, g, be)  # (D, 3D), (3D,)
+        W_s2, c_s2 = _fold(torch.cat((a.s2.q.weight * sc, a.s2.kv.weight)),
+                           torch.cat((a.s2.q.bias * sc, a.s2.kv.bias)), g, be)  # (D, 3D), (3D,)
+        # channels reordered per head [q_h k_h v_h]: the channels-first (3D, S) projection then views
+        # as (B*nh, 3, hd, S) and every head's q, k, v feed bmm without a copy
+        perm = torch.arange(3 * D, device=self.device).view(3, nh, hd).transpose(0, 1).reshape(-1)
+        self.W_s2, self.c_s2 = W_s2[:, perm].contiguous(), c_s2[perm, None].contiguous()  # (D, 3D), (3D, 1)
         self.Wo_s2, self.bo_s2 = a.s2.o.weight.T.contiguous(), a.s2.o.bias.clone()
-        self.Wo_s2_h = self.Wo_s2.view(nh, hd, D)  # per head: rows of the output projection
-        self.cq_s2 = self.c_s2[:D].view(nh, 1, hd)  # s2's query bias (scaled), per head
-        # c1 output, c2 (window self-attention)
+        FvW = [f @ self.W_s2 for f in Fv]  # (D, 3D) each
+        buW = [u @ self.W_s2 for u in bu]
+        # W >= 2 columns: [c1 q | s1 k | Uc per head (nh*D) | Uc @ W_qkv(s2) per head (nh*3D)]
+        self.W_zc1 = torch.cat((Wq1, Wks, *Fv, *FvW), 1).contiguous()
+        self.b_zc1 = torch.cat((bq1, bks, *bu, *buW))
+        # W = 1: s1's softmax has one key (P = 1), so only the sum over heads of Uc matters
+        self.W_zc1_1 = torch.cat((Wq1, sum(Fv), sum(FvW)), 1).contiguous()  # (D, 5D)
+        self.b_zc1_1 = torch.cat((bq1, sum(bu), sum(buW)))
+        # c1 output, c2 (window self-attention; W = 1: one key, the attention is its value)
         self.Wo_c1, self.bo_c1 = a.c1.o.weight.T.contiguous(), a.c1.o.bias.clone()
         (g, be), _ = _ln_affine(a.c2)
         self.W_c2, self.b_c2 = _fold(torch.cat((a.c2.q.weight * sc, a.c2.kv.weight)),
                                      torch.cat((a.c2.q.bias * sc, a.c2.kv.bias)), g, be)
         self.Wo_c2, self.bo_c2 = a.c2.o.weight.T.contiguous(), a.c2.o.bias.clone()
+        self.W1_c2 = (self.W_c2[:, 2 * D:] @ self.Wo_c2).contiguous()
+        self.b1_c2 = self.b_c2[2 * D:] @ self.Wo_c2 + self.bo_c2
         # c3: queries back-projected through the keys, values+output+eq.5 folded per head
         (gq, bq_), (gk, bk_) = _ln_affine(a.c3)
         Wq3, bq3 = _fold(a.c3.q.weight * sc, a.c3.q.bias * sc, gq, bq_)  # (D, D), (D,)
@@ -164,18 +198,10 @@ class FastDenoiser:
             Qk.append(Wq3[:, s] @ Wk[s] * gk[None])  # (D, D)
             bqk.append(bq3[s] @ Wk[s] * gk)
             G.append((Wv[s] * gk[None]).T @ Wo3[:, s].T @ Wout.T)  # (D, D)
-        # one-frame windows (W = 1): every softmax above has one key or identical keys, so Z_out
-        # depends on the content frame only (the style drops out exactly; see _core)
-        Cn = torch.eye(D, dtype=self.dtype, device=self.device) - 1.0 / D  # centring over channels
-        W_us = sum(Fv[:, j * D:(j + 1) * D] for j in range(nh))  # sum over heads of s1's values @ Wo
-        b_us = sum(bu[j * D:(j + 1) * D] for j in range(nh))
-        self.W1_s2c, self.b1_s2c = (W_us @ Cn).contiguous(), b_us @ Cn + self.cbo_s1  # -> Z_s2 - mean
-        self.W1_s2vo = (self.W_s2[:, 2 * D:] @ self.Wo_s2).contiguous()  # s2's values then output
-        self.c1_s2vo = self.c_s2[2 * D:] @ self.Wo_s2 + self.bo_s2
         self.W_q3, self.b_q3 = torch.cat(Qk, 1).contiguous(), torch.cat(bqk)  # (D, nh*D)
         self.G3 = torch.cat(G, 0).contiguous()  # (nh*D, D)
         self.g3 = ((bk_ @ Wv.T + bv) @ Wo3.T + bo3) @ Wout.T + bout  # (D,)
-        self.G3sum = sum(G).contiguous()  # W = 1: every head pools the same row
+        self.Wout = Wout.T.contiguous()  # eq. 5's Linear on Z_c3 (c3's inner residual)
         # --- denoiser input: lin0 and lin_res as one matmul; the time columns go to a per-t bias
         dm, dt = c.d_motion, c.d_time
         W01 = torch.cat((m.lin0.weight, m.lin_res.weight))  # (2D, d_in)
@@ -226,9 +252,12 @@ class FastDenoiser:
         self.Wo_mha, self.bo_mha = m.mha.o.weight.T.contiguous(), m.mha.o.bias.clone()
         self.W1_mha = (self.W_mha[:, 2 * D:] @ self.Wo_mha).contiguous()  # W = 1: attention = its value
         self.b1_mha = self.b_mha[2 * D:] @ self.Wo_mha + self.bo_mha
-        self.W_f1, self.b_f1 = m.ffn[0].weight.T.contiguous(), m.ffn[0].bias.clone()
+        # ffn's exact GELU as u * (1 + erf(u)) with u = pre-activation / sqrt(2): the 1/sqrt(2) goes into
+        # the first Linear, the remaining 1/sqrt(2) into the folded head (F.gelu costs ~6 us per call here)
+        r2 = math.sqrt(0.5)
+        self.W_f1, self.b_f1 = (m.ffn[0].weight.T * r2).contiguous(), m.ffn[0].bias * r2
         Wh, bh = m.head.weight, m.head.bias
-        self.W_f2h = (Wh @ m.ffn[2].weight).T.contiguous()  # (ff*D, 88): ffn out folded into head
+        self.W_f2h = (Wh @ m.ffn[2].weight * r2).T.contiguous()  # (ff*D, 88): ffn out folded into head
         self.W_h = Wh.T.contiguous()
         self.b_h = m.ffn[2].bias @ Wh.T + bh
         self.ln_o = (m.norm_o.ln.weight.clone(), m.norm_o.ln.bias.clone())
@@ -245,9 +274,13 @@ class FastDenoiser:
         p = torch.addmm(self.b_style, n.reshape(B * S, D), self.W_style).view(B, S, 3, self.nh, self.hd)
         p = p.permute(2, 0, 3, 1, 4)  # (3, B, nh, S, hd)
         mask = cache.mask.bool()
-        bias = torch.zeros(B, 1, 1, S, dtype=self.dtype, device=z.device).masked_fill(~mask[:, None, None], -math.inf)
-        return FastStyle(p[0].contiguous(), p[1].contiguous(), p[2].transpose(2, 3).contiguous(), mask, bias,
-                         self.version)
+        bias = torch.zeros(B, self.nh, 1, S, dtype=self.dtype, device=z.device).masked_fill(
+            ~mask[:, None, None], -math.inf)
+        zb = z - z.mean(-1, keepdim=True) + self.cbo_s1  # (B, S, D)
+        yb = (zb.reshape(B * S, D) @ self.W_s2).view(B, S, 3 * D)
+        zb, yb = zb.transpose(1, 2).contiguous(), yb.transpose(1, 2).contiguous()  # channels first
+        return FastStyle(p[0].contiguous(), p[1].contiguous(), p[2].transpose(2, 3).contiguous(), zb, yb,
+                         mask, bias, self.version)
 
     cat_styles = staticmethod(FastStyle.cat)
 
@@ -292,7 +325,7 @@ class FastDenoiser:
             tb = torch.stack([r[0] for r in rows]).repeat_interleave(W, 0)  # (BW, 2D)
             sab = torch.stack([r[1] for r in rows]).view(B, 1, 1)
         fs = fast_style
-        args = (x_t.to(self.dtype), cw.to(self.dtype), tb, sab, fs.k1, fs.v1, fs.q1t, fs.bias,
+        args = (x_t.to(self.dtype), cw.to(self.dtype), tb, sab, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in state.ssm for a in (st.h, st.conv)])
         if self.jit:
             key = tuple((tuple(a.shape), a.dtype) for a in args)
@@ -310,17 +343,14 @@ class FastDenoiser:
         n = len(self.msm)
         return out[0], DenoiserState(tuple(SSMState(out[1 + 2 * i], out[2 + 2 * i]) for i in range(n)))
 
-    def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, sbias, *st):
+    def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
         """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...)."""
         D, nh, hd, eps = self.D, self.nh, self.hd, self.eps
         B, W, dm = cw.shape
         BW = B * W
         # ---- UMSD attention, content half of Z_out (attention.py), window of W frames
         zc1 = torch.addmm(self._pos_bias(W, B), cw.reshape(BW, dm), self.Wc)  # (BW, D)
-        if W == 1:
-            zc = self._zout_one_frame(zc1)
-        else:
-            zc = self._zout(zc1, B, W, k1, v1, q1s, sbias)
+        zc = self._zout(zc1, B, W, k1, v1, q1s, zb, yb, sbias)
         # ---- denoiser input (eq. 6): lookahead frames get sqrt(alpha_bar_t) * content
         xw = torch.cat((x_t, sab * cw[:, h:]), 1).reshape(BW, dm)
         d01 = torch.addmm(tb, torch.cat((xw, zc), 1), self.W_in)  # (BW, 2D): [lin0 | lin_res]
@@ -337,77 +367,70 @@ class FastDenoiser:
         else:
             qkv = (F.layer_norm(ab[..., D:], (D,), eps=eps) @ self.W_mha + self.b_mha).view(B, W, 3, nh, hd)
             qkv = qkv.permute(2, 0, 3, 1, 4)
-            mha = F.scaled_dot_product_attention(qkv[0][:, :, :h], qkv[1], qkv[2], scale=1.0)  # (B, nh, h, hd)
+            # matmul + softmax: SDPA's kernel costs more than the whole (h x W) attention here
+            mha = torch.softmax(qkv[0][:, :, :h] @ qkv[1].transpose(-1, -2), -1) @ qkv[2]  # (B, nh, h, hd)
             mha = torch.addmm(self.bo_mha, mha.transpose(1, 2).reshape(B * h, D), self.Wo_mha)
         sigma = F.layer_norm(ab[:, :h, :D].reshape(B * h, D), (D,), *self.ln_a, eps) + mha
         # eq. 9 and the head: head(ffn(sigma) + LN(sigma)), ffn's last Linear folded into the head
-        f1 = F.gelu(torch.addmm(self.b_f1, sigma, self.W_f1))
+        u = torch.addmm(self.b_f1, sigma, self.W_f1)  # pre-activation / sqrt(2)
+        f1 = torch.addcmul(u, u, torch.erf(u))  # sqrt(2) * gelu(pre-activation)
         x0 = torch.addmm(self.b_h, f1, self.W_f2h)
         x0 = torch.addmm(x0, F.layer_norm(sigma, (D,), *self.ln_o, eps), self.W_h)
         return (x0.view(B, h, dm), *new_ssm)
 
-    def _zout_one_frame(self, zc1: torch.Tensor) -> torch.Tensor:
-        """W = 1: s1's softmax has one key, so every Z_s2 row is the same; then s2 and c3 attend
-        over identical keys, i.e. return their (one) value row; c1 and c2 feed only c3's query,
-        which then has no effect. Z_out = f(content frame), the style drops out exactly (as in
-        step_window, up to rounding). zc1 (B, D) -> (B, D)."""
-        D = self.D
-        zs2c = torch.addmm(self.b1_s2c, F.layer_norm(zc1, (D,), eps=self.eps), self.W1_s2c)  # Z_s2 - mean
-        rs = torch.rsqrt(torch.linalg.vector_norm(zs2c, dim=-1, keepdim=True) ** 2 / D + self.eps)
-        zs3 = torch.addcmul(self.c1_s2vo, zs2c @ self.W1_s2vo, rs)  # (B, D) the Z_s3 row
-        return torch.addmm(zc1 + self.g3, F.layer_norm(zs3, (D,), eps=self.eps), self.G3sum)
-
-    def _zout(self, zc1, B, W, k1, v1, q1s, sbias):
-        """UMSD attention's content half for W >= 2 frames: zc1 (BW, D) -> Z_out (BW, D)."""
+    def _zout(self, zc1, B, W, k1, v1, q1s, zb, yb, sbias):
+        """UMSD attention's content half (attention.py's forward, inner residuals): zc1 (BW, D) -> Z_out (BW, D)."""
         D, nh, hd, eps = self.D, self.nh, self.hd, self.eps
         BW = B * W
-        n1 = F.layer_norm(zc1, (D,), eps=eps)
-        p1 = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + nh * D)
-        q1 = p1[..., :D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) c1 queries
-        ks = p1[..., D:2 * D].view(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
-        U = p1[..., 2 * D:].reshape(B, W, nh, D).transpose(1, 2)  # (B, nh, W, D) s1 values @ Wo, per head
         S = q1s.shape[3]
-        # s1: style queries the window, softmax over its W frames (on dim 2: a softmax over a
-        # last dim of 2 is ~10x slower here)
-        P = torch.softmax(ks @ q1s, 2)  # (B, nh, W, S)
-        # Z_s2 row i = cbo + sum_{head, j} P[head, j, i] Uc[head, j]; each head's weights sum to 1, so
-        # with r = nh*(W-1) + 1 coefficients Pp_i = [P[:, :W-1, i], 1] and rows Mr:
-        #   Z_s2_i - mean_i = Pp_i @ Mr,  Mr = [Uc[:, j] - Uc[:, W-1] (j < W-1); cbo + sum_head Uc[:, W-1]]
-        Uc = U - U.mean(-1, keepdim=True)  # (B, nh, W, D) centred over channels
-        last = Uc[:, :, W - 1:]
-        Mr = torch.cat(((Uc[:, :, :W - 1] - last).reshape(B, nh * (W - 1), D),
-                        last.sum(1) + self.cbo_s1), 1)  # (B, r, D)
-        r = Mr.shape[1]
-        Pp = F.pad(P[:, :, :W - 1].reshape(B, nh * (W - 1), S).transpose(1, 2), (0, 1), value=1.0)  # (B, S, r)
-        # 1/sigma of LayerNorm(Z_s2) from the explicit centred rows (S x r x D, cheap)
-        rs = torch.rsqrt(torch.linalg.vector_norm(Pp @ Mr, dim=-1, keepdim=True) ** 2 / D + eps)  # (B, S, 1)
-        kap = Pp * rs  # (B, S, r): LayerNorm(Z_s2)_i = kap_i @ Mr (+ the LN affine, folded into W_s2)
-        # s2 in rank r: q_i = kap_i Mq + cq (the same for k, v); q_i.k_j = (kap_i A + e) . kap_j + (terms
-        # of i alone, which the softmax over j drops), A = Mq Mk^T, e = cq Mk^T (per head)
-        Mqkv = (Mr @ self.W_s2).view(B, r, 3, nh, hd).permute(2, 0, 3, 1, 4)  # (3, B, nh, r, hd)
-        Mk_t = Mqkv[1].transpose(2, 3)  # (B, nh, hd, r)
-        A = Mqkv[0] @ Mk_t  # (B, nh, r, r)
-        e = self.cq_s2 @ Mk_t  # (B, nh, 1, r)
-        rho = torch.baddbmm(e.reshape(B * nh, 1, r), kap.repeat_interleave(nh, 0), A.reshape(B * nh, r, r))
-        kap_t = kap.transpose(1, 2).repeat_interleave(nh, 0)  # (B*nh, r, S)
-        att = torch.softmax(torch.baddbmm(sbias.repeat_interleave(nh, 0).view(B * nh, 1, S), rho, kap_t), -1)
-        w = (att @ kap_t.transpose(1, 2)).view(B, nh, S, r).transpose(1, 2).reshape(B, S, nh * r)
-        # values + output projection in rank r: zs3_i = sum_head w_i (Mv Wo_head) + (cv Wo + bo)
-        Nv = (Mqkv[2] @ self.Wo_s2_h).reshape(B, nh * r, D)  # (B, nh*r, D)
-        zs3 = torch.baddbmm(self.c1_s2vo, w, Nv)  # (B, S, D) = Z_s3
-        n3 = F.layer_norm(zs3, (D,), eps=eps).view(B, S, D)  # LayerNorm(Z_s3) without affine
-        # c1: the window queries the style (cached keys / values), then c2: window self-attention
-        zc2 = F.scaled_dot_product_attention(q1, k1, v1, attn_mask=sbias, scale=1.0)
-        zc2 = torch.addmm(self.bo_c1, zc2.transpose(1, 2).reshape(BW, D), self.Wo_c1)
-        qkv = torch.addmm(self.b_c2, F.layer_norm(zc2, (D,), eps=eps), self.W_c2).view(B, W, 3, nh, hd)
-        qkv = qkv.permute(2, 0, 3, 1, 4)
-        zc3 = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], scale=1.0)
-        zc3 = torch.addmm(self.bo_c2, zc3.transpose(1, 2).reshape(BW, D), self.Wo_c2)
-        # c3 with keys folded onto the queries, then values + output + eq. 5's Linear folded (G3)
-        qk = torch.addmm(self.b_q3, F.layer_norm(zc3, (D,), eps=eps), self.W_q3).view(B, W, nh, D).transpose(1, 2)
-        p3 = torch.softmax(torch.baddbmm(sbias.view(B, 1, S), qk.reshape(B, nh * W, D), n3.transpose(1, 2)), -1)
-        pooled = (p3 @ n3).view(B, nh, W, D).transpose(1, 2).reshape(BW, nh * D)
-        return torch.addmm(zc1 + self.g3, pooled, self.G3)  # (BW, D) content half of Z_out
+        n1 = F.layer_norm(zc1, (D,), eps=eps)
+        # ---- s1 (style queries the window) in mixing form: Z_s2 - mean = zb + sum P Uc, and its
+        # s2 projection (before the 1/sigma scaling) yb + sum P (Uc @ W_qkv)
+        # (channels first: (B, D, S), so s2's heads come out as (hd, S) slices that bmm takes as they are)
+        if W == 1:  # one key: P = 1 for every head
+            p1 = torch.addmm(self.b_zc1_1, n1, self.W_zc1_1)  # (B, 5D): [c1 q | sum Uc | sum Uc @ W_qkv]
+            q1 = p1[:, :D]
+            zs2 = zb + p1[:, D:2 * D, None]  # (B, D, S) Z_s2 - mean
+            base = yb + p1[:, 2 * D:, None]  # (B, 3D, S)
+        else:
+            p1 = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + 4 * nh * D)
+            q1 = p1[..., :D].reshape(BW, D)
+            ks = p1[..., D:2 * D].reshape(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
+            # softmax over the W window frames (on dim 2: a softmax over a last dim of 2 is ~10x slower)
+            P = torch.softmax(ks @ q1s, 2)  # (B, nh, W, S)
+            Pm = P.transpose(1, 2).reshape(B, W * nh, S)  # (B, W*nh, S), rows (frame, head)
+            Uc = p1[..., 2 * D:2 * D + nh * D].reshape(B, W * nh, D).transpose(1, 2)  # (B, D, W*nh)
+            UW = p1[..., 2 * D + nh * D:].reshape(B, W * nh, 3 * D).transpose(1, 2)  # (B, 3D, W*nh)
+            zs2 = torch.baddbmm(zb, Uc, Pm)  # (B, D, S) Z_s2 - mean
+            base = torch.baddbmm(yb, UW, Pm)  # (B, 3D, S) W_qkv(s2)^T (Z_s2 - mean)
+        rs = torch.rsqrt(zs2.square().mean(1, keepdim=True) + eps)  # (B, 1, S) 1/sigma of LayerNorm(Z_s2)
+        # ---- s2: style self-attention, Z_s3 = Z_s2 + s2(Z_s2) (the row means cancel in LayerNorm(Z_s3))
+        qkv = torch.addcmul(self.c_s2, base, rs).view(B * nh, 3, hd, S)  # per head [q k v], (hd, S) each
+        att = torch.softmax(torch.baddbmm(sbias.reshape(B * nh, 1, S), qkv[:, 0].transpose(1, 2), qkv[:, 1]), -1)
+        # values as (S, hd): the transposed operand is the small one, never the (S, S) attention
+        y2 = torch.bmm(att, qkv[:, 2].transpose(1, 2)).view(B, nh, S, hd).transpose(1, 2).reshape(B, S, D)
+        zs3 = torch.baddbmm(torch.add(zs2.transpose(1, 2), self.bo_s2), y2, self.Wo_s2.expand(B, D, D))  # (B, S, D)
+        n3 = F.layer_norm(zs3, (D,), eps=eps)  # (B, S, D) LayerNorm(Z_s3), affine folded into c3
+        # ---- c1: the window queries the style (cached keys / values), Z_c2 = Z_c1 + c1(.)
+        q1 = q1.view(B, W, nh, hd).transpose(1, 2).reshape(B * nh, W, hd)
+        a1 = torch.softmax(torch.baddbmm(sbias.reshape(B * nh, 1, S), q1, k1.view(B * nh, S, hd).transpose(1, 2)), -1)
+        y1 = torch.bmm(a1, v1.view(B * nh, S, hd)).view(B, nh, W, hd).transpose(1, 2).reshape(BW, D)
+        zc2 = torch.addmm(zc1 + self.bo_c1, y1, self.Wo_c1)
+        # ---- c2: window self-attention, Z_c3 = Z_c2 + c2(.)
+        n2 = F.layer_norm(zc2, (D,), eps=eps)
+        if W == 1:  # one key: the attention is its value
+            zc3 = torch.addmm(zc2 + self.b1_c2, n2, self.W1_c2)
+        else:
+            qkv = torch.addmm(self.b_c2, n2, self.W_c2).view(B, W, 3, nh, hd).permute(2, 0, 3, 1, 4)
+            y = torch.softmax(qkv[0] @ qkv[1].transpose(-1, -2), -1) @ qkv[2]  # (B, nh, W, hd), no mask
+            zc3 = torch.addmm(zc2 + self.bo_c2, y.transpose(1, 2).reshape(BW, D), self.Wo_c2)
+        # ---- c3 with keys folded onto the queries (rows (frame, head)), values + output + eq. 5's
+        # Linear folded (G3); Z_out = Z_c1 + Linear(Z_c3 + c3(.))
+        qk = torch.addmm(self.b_q3, F.layer_norm(zc3, (D,), eps=eps), self.W_q3).view(B, W * nh, D)
+        p3 = torch.softmax(torch.baddbmm(sbias[:, 0], qk, n3.transpose(1, 2)), -1)  # (B, W*nh, S)
+        pooled = torch.bmm(p3, n3).view(BW, nh * D)
+        zo = torch.addmm(zc1 + self.g3, pooled, self.G3)
+        return torch.addmm(zo, zc3, self.Wout)  # (BW, D) content half of Z_out
 
     def _msm(self, lay: dict, d: torch.Tensor, st: SSMState, B: int, W: int, h: int):
         """One MSM iteration (eq. 7) on d (BW, D): fwd SSM from the carried state, bwd SSM over the
