@@ -61,6 +61,12 @@ class StreamSettings:
     # and the offset (a slowly varying quantity) lags by at most one grid step
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
+    # time constant of a causal one-pole low-pass on the style offsets (0 = off). The few-step
+    # student's windows are denoised from independent noise, so its raw output carries frame-
+    # to-frame jitter (measured: 3.5x the input's jerk at hop 1) and steps at window seams.
+    # Filtering the *offsets* lags only the style, never the performer's own motion, which
+    # passes through the offset untouched: pose latency is unchanged.
+    smooth_s: float = 0.1
     crossfade_s: float = 0.5
 
 
@@ -74,6 +80,8 @@ class StreamState:
     upsample: UpsampleState = field(default_factory=UpsampleState)
     grid_in: list = field(default_factory=list)  # grid frames awaiting output: (t, rot (J,4), root (3,), yaw)
     strength: float = 1.0
+    smooth_off: np.ndarray | None = None  # (J, 4) filtered style offset of the last grid frame
+    smooth_dh: float = 0.0  # filtered Hips height offset
     last_t: float | None = None  # last accepted input timestamp
     frames_in: int = 0
     frames_out: int = 0
@@ -287,6 +295,7 @@ class Stylizer:
                 g_t = np.array([d[0] for d in done])
                 g_off = off.numpy()
                 g_dh = s * (feat[:, -1].numpy() - np.array([d[2][1] for d in done]))
+                g_off, g_dh = self._smooth(st, g_off, g_dh)
             frames, st.upsample = self.upsampler.step(PoseFrames.empty(), g_t, g_off, g_dh, st.upsample)
             if final and st.upsample.pending and st.upsample.grid:
                 # end of stream: frames after the last grid frame keep its offset
@@ -298,6 +307,27 @@ class Stylizer:
             st.frames_out += len(frames)
             out.append((frames, st))
         return out
+
+
+    def _smooth_alpha(self) -> float:
+        tau = self.settings.smooth_s
+        return 1.0 if tau <= 0 else float(1.0 - np.exp(-1.0 / (MODEL_FPS * tau)))
+
+    def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Causal one-pole low-pass over grid frames: o_k = slerp(o_{k-1}, raw_k, alpha)."""
+        a = self._smooth_alpha()
+        if a >= 1.0:
+            return off, dh
+        out_o, out_h = np.empty_like(off), np.empty_like(dh)
+        for k in range(off.shape[0]):
+            if st.smooth_off is None:
+                st.smooth_off, st.smooth_dh = off[k].copy(), float(dh[k])
+            else:
+                st.smooth_off = quat_slerp(torch.from_numpy(st.smooth_off), torch.from_numpy(off[k]),
+                                           torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                st.smooth_dh = (1 - a) * st.smooth_dh + a * float(dh[k])
+            out_o[k], out_h[k] = st.smooth_off, st.smooth_dh
+        return out_o, out_h
 
 
 def style_clip_positions(path: str) -> np.ndarray:

@@ -385,6 +385,11 @@ def run(args) -> int:
     result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress)
     if len(transfers) == 2:  # the second root mode reused the first row's samples: same cost
         result["rows"][1]["sec_per_pair"] = result["rows"][0]["sec_per_pair"]
+    if ckpt is not None:
+        import hashlib
+        from pathlib import Path
+
+        result["checkpoint_sha1"] = hashlib.sha1(Path(ckpt).read_bytes()).hexdigest()
     result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})
