@@ -67,8 +67,12 @@ def demo_frames(seconds: float):
     return PoseFrames(np.arange(n) / FPS_IN, mo.rot[idx].astype(np.float32), root.astype(np.float32))
 
 
+WARMUP_S = 1.0  # the first second is not scored: FastDenoiser traces each new window shape once
+
+
 def measure(sty, frames, n_streams: int) -> dict:
-    """Feed n streams one frame per tick; return compute and simulated real-time latency."""
+    """Feed n streams one frame per tick; return compute and simulated real-time latency
+    (scored after WARMUP_S of stream time)."""
     states = [sty.init_state(seed=i) for i in range(n_streams)]
     T = len(frames)
     dt = 1.0 / FPS_IN
@@ -89,13 +93,19 @@ def measure(sty, frames, n_streams: int) -> dict:
         server_free = start + c
         arrivals[float(frames.t[i])] = arrival
         out = res[0][0]
+        scored = arrival >= WARMUP_S
         for tt in out.t:
-            lat.append(server_free - arrivals.pop(float(tt)))
+            a = arrivals.pop(float(tt))
+            if a >= WARMUP_S:
+                lat.append(server_free - a)
         if states[0].engine.frames_done != done_before:
-            win_cost.append(c)
+            if scored:
+                win_cost.append(c)
             done_before = states[0].engine.frames_done
-    total = tick_cost.sum()
-    stream_s = T * dt
+    w0 = int(WARMUP_S * FPS_IN)
+    total = tick_cost[w0:].sum()
+    stream_s = (T - w0) * dt
+    T = T - w0
     lat = np.array(lat) * 1000
     wc = np.array(win_cost) * 1000
     return {
@@ -163,7 +173,7 @@ def run(args) -> int:
 
     streams = [int(s) for s in args.streams.split(",")]
     threads = [int(s) for s in args.threads.split(",")]
-    seconds = 2.0 if args.quick else args.seconds
+    seconds = (2.0 if args.quick else args.seconds) + WARMUP_S
     settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0)}
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN, "runs": []}

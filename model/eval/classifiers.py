@@ -399,6 +399,17 @@ def train_eval_models(ds, cfg: ClassifierConfig | None = None, progress: bool = 
     and the cross-content style check in `report`.
     """
     cfg = cfg or ClassifierConfig()
+    threads = torch.get_num_threads()
+    # one thread: these convolutions are too small to split, and on a shared 2-core machine
+    # two threads ran 13x slower (609 s against 47 s for the whole training, measured)
+    torch.set_num_threads(1)
+    try:
+        return _train_eval_models(ds, cfg, progress, check_folds)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_eval_models(ds, cfg: ClassifierConfig, progress: bool, check_folds: int) -> EvalModels:
     torch.manual_seed(cfg.seed)
     chans = [clip_channels(f.vector()) for f in tqdm(ds.features, desc="classifier inputs",
                                                      disable=not progress, leave=False)]

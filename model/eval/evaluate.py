@@ -327,7 +327,9 @@ def add_arguments(p) -> None:
                    help="only classify these BVH files (top contents and styles) and measure foot skate and jerk")
     p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
     p.add_argument("--retrain-classifiers", action="store_true", help="ignore the classifier cache")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
+                        "and loses much when the cores are shared; 0 = torch default)")
     p.add_argument("--no-progress", action="store_true")
 
 

@@ -17,8 +17,11 @@ Decisions:
   training window is padded to the window by repeating its last frame (as training pads
   short clips) and the output is cut back to the clip's length; a style clip shorter than
   MIN_STYLE_FRAMES (a one-frame pose included) is repeated to that length, i.e. a held pose.
-- Default steps (DEFAULT_STEPS): the DDIM count measured to finish a 10 s clip within 30 s
-  on the 2-core CPU (issue note has the numbers).
+- Default steps (DEFAULT_STEPS = 50 DDIM steps): on the 2-core CPU with the default
+  checkpoint a 10 s clip (300 frames) samples in 1.5 s (2.6 s for the whole command, one
+  thread); 11 s with two threads fighting a training run for the cores. So ~500 steps would
+  still fit in 30 s, but `umsd eval` stops moving past 50 (FMD 17.91 / 17.67 / 17.65 and
+  SRA 26.6 / 29.7 / 29.7 % at 10 / 50 / 200 steps): more steps buy nothing.
 """
 from __future__ import annotations
 
@@ -203,7 +206,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="trajectory: the content's path (default) or the model's own root track")
     p.add_argument("--seed", type=int, default=0, help="sampler noise seed")
     p.add_argument("--fps", type=float, help="output frame rate (default: the content file's)")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
+                        "and loses much when the cores are shared; 0 = torch default)")
 
 
 def run(args: argparse.Namespace) -> int:
