@@ -60,6 +60,8 @@ def test_viewer_in_headless_chromium(tmp_path):
     out.mkdir(parents=True, exist_ok=True)
 
     servers = [start_server(port, tmp_path / "live1.log")]
+    # the main job runs the committed streaming model, not the pass-through fallback
+    assert "stylizer = UMSD streaming model" in (tmp_path / "live1.log").read_text()
     node = subprocess.Popen([NODE, str(SCRIPT), f"http://127.0.0.1:{port}/", str(bvh), str(out), "--restart"],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     phases = {}
