@@ -14,7 +14,8 @@ from abc import abstractmethod
 import numpy as np
 
 from model.motion.bvh import read_bvh, write_bvh
-from model.motion.skeleton import Motion, SkeletonError, canonical_from_bvh, canonical_to_bvh
+from model.motion.skeleton import Motion, canonical_to_bvh
+from model.retarget import any_to_canonical
 from runtime.frames import PoseFrames
 
 from .base import OutFrame, Sink, Source, SourceClosed, now
@@ -82,18 +83,8 @@ class ClockedSource(Source):
 
 
 def load_canonical(path: str) -> Motion:
-    """Any BVH the foundation reads -> canonical Motion (Bandai directly, other rigs through
-    model.retarget when it is installed)."""
-    bvh = read_bvh(path)
-    try:
-        return canonical_from_bvh(bvh)
-    except SkeletonError as first:
-        try:
-            from model.retarget import retarget_to_canonical  # other rigs (issue 6)
-        except ImportError:
-            raise SkeletonError(f"{path}: not the canonical (Bandai) rig and no retargeting is "
-                                f"installed: {first}") from None
-        return retarget_to_canonical(bvh)
+    """Any BVH the foundation reads -> canonical Motion (Bandai directly, other rigs retargeted)."""
+    return any_to_canonical(read_bvh(path))
 
 
 class BvhReplaySource(ClockedSource):

@@ -332,21 +332,7 @@ class Stylizer:
 
 def style_clip_positions(path: str) -> np.ndarray:
     """An example clip (any rig the project reads) -> (S, 63) float32 root-relative positions."""
-    from model.motion.bvh import read_bvh
-    from model.motion.skeleton import SkeletonError, canonical_from_bvh
+    from model.eval.transfer import read_canonical, to_model_rate
 
-    m = read_bvh(path)
-    try:
-        mo = canonical_from_bvh(m)
-    except SkeletonError:
-        try:
-            from model.retarget import retarget_to_canonical
-        except ImportError:
-            raise
-        mo = retarget_to_canonical(m)
-    from model.motion.resample import nominal_fps, resample_motion
-
-    if nominal_fps(mo.fps) != MODEL_FPS:
-        mo = resample_motion(mo, MODEL_FPS)
-    pos = style_positions(encode(mo))  # (S, J, 3)
+    pos = style_positions(encode(to_model_rate(read_canonical(path))))  # (S, J, 3)
     return pos.reshape(pos.shape[0], -1)

@@ -10,10 +10,7 @@ result is written at the input's frame rate.
 from __future__ import annotations
 
 import json
-import os
 import time
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np
 
@@ -35,25 +32,12 @@ def add_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON summary")
 
 
-def load_input(path: str):
-    """A BVH -> canonical Motion (Bandai names directly, other rigs through retargeting)."""
-    from model.motion.bvh import read_bvh
-    from model.motion.skeleton import SkeletonError, canonical_from_bvh
-
-    m = read_bvh(path)
-    try:
-        return canonical_from_bvh(m)
-    except SkeletonError:
-        from model.retarget import retarget_to_canonical
-
-        return retarget_to_canonical(m)
-
-
 def run(args) -> int:
     import torch
 
-    from model.motion.bvh import BvhError, write_bvh
-    from model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
+    from model.eval.transfer import read_canonical
+    from model.motion.bvh import write_bvh
+    from model.motion.skeleton import Motion, canonical_to_bvh
 
     from .frames import PoseFrames
     from .stream import StreamSettings, Stylizer
@@ -64,11 +48,11 @@ def run(args) -> int:
                               lookahead=args.lookahead if args.lookahead is not None else d.lookahead,
                               steps=args.steps)
     try:
-        mo = load_input(args.input)
+        mo = read_canonical(args.input)
         sty = Stylizer.from_checkpoint(args.checkpoint, settings=settings)
         style = args.style or args.style_name or sty.default_style
         st = sty.init_state(style, seed=args.seed, strength=args.strength)
-    except (BvhError, SkeletonError, ValueError, OSError) as e:
+    except (ValueError, OSError) as e:  # TransferError, CheckpointError, bad style: all ValueErrors
         print(f"umsd stream: {e}")
         return 2
     from model.motion.resample import nominal_fps

@@ -37,7 +37,7 @@ import torch
 from model.motion.bvh import BvhError, read_bvh, write_bvh
 from model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
 from model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
-from model.motion.skeleton import Motion, SkeletonError, canonical_from_bvh, canonical_to_bvh
+from model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
 
 DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
@@ -61,17 +61,12 @@ def read_canonical(path: str | Path) -> Motion:
         raise TransferError(f"cannot read BVH: {e}") from None
     if bvh.num_frames < 1:
         raise TransferError(f"{path}: BVH has no frames")
+    from model.retarget import any_to_canonical
+
     try:
-        return canonical_from_bvh(bvh)
-    except SkeletonError as first:
-        try:
-            from model.retarget import retarget_to_canonical
-        except ImportError:
-            raise TransferError(str(first)) from None
-        try:
-            return retarget_to_canonical(bvh)
-        except (SkeletonError, ValueError) as e:
-            raise TransferError(f"{path}: not on the canonical skeleton, and retargeting it failed: {e}") from None
+        return any_to_canonical(bvh)
+    except (SkeletonError, ValueError) as e:
+        raise TransferError(f"{path}: not on the canonical skeleton, and retargeting it failed: {e}") from None
 
 
 def to_model_rate(m: Motion) -> Motion:

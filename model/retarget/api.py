@@ -144,6 +144,18 @@ def plan_to_canonical(skel: BvhSkeleton, source_profile=None, map_file=None,
     return make_plan(src, profile_rig("canonical"))
 
 
+def any_to_canonical(bvh_motion: BvhMotion) -> Motion:
+    """Any BVH -> canonical clip: the Bandai rig directly (exact, no plan to build), every other
+    humanoid rig through `retarget_to_canonical`. Raises SkeletonError (MappingError) naming
+    the joints that could not be placed."""
+    from model.motion.skeleton import SkeletonError, canonical_from_bvh
+
+    try:
+        return canonical_from_bvh(bvh_motion)
+    except SkeletonError:
+        return retarget_to_canonical(bvh_motion)
+
+
 def retarget_to_canonical(bvh_motion: BvhMotion, source_profile=None, map_file=None) -> Motion:
     """Any humanoid BVH -> a clip on the canonical skeleton (Hips rotation = world, cm)."""
     plan = plan_to_canonical(bvh_motion.skeleton, source_profile, map_file, where=bvh_motion.path)
