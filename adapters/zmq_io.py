@@ -35,7 +35,23 @@ def check_bind_endpoint(endpoint: str, bind_all: bool) -> str:
     return endpoint
 
 
-class ZmqPubSink(Sink):
+class _OwnedSocket:
+    """One ZeroMQ socket and, when this object created it, its context (closed together)."""
+
+    sock = None
+    ctx = None
+    _own_ctx = False
+
+    def _close_socket(self) -> None:
+        if self.sock is not None:
+            self.sock.close(linger=0)  # LINGER 0: never block shutdown on unsent frames
+            self.sock = None
+        if self._own_ctx:
+            self.ctx.term()
+            self._own_ctx = False
+
+
+class ZmqPubSink(_OwnedSocket, Sink):
     kind = "zmq"
 
     def __init__(self, endpoint: str, bind_all: bool = False, hwm: int = 32, skeleton_every_s: float = 2.0,
@@ -98,17 +114,13 @@ class ZmqPubSink(Sink):
         self._avatars.pop(avatar, None)
 
     def close(self) -> None:
-        if self.sock is not None:
-            self.sock.close(linger=0)
-            self.sock = None
-        if self._own_ctx:
-            self.ctx.term()
+        self._close_socket()
 
     def describe(self) -> str:
         return f"ZeroMQ PUB {self.endpoint} (topics pose.v1.<avatar>, skeleton.v1.<avatar>)"
 
 
-class ZmqSubSource(Source):
+class ZmqSubSource(_OwnedSocket, Source):
     """Frames of the project's pose schema from a ZeroMQ PUB (an engine or another tool).
 
     `endpoint` is connected to (the publisher binds). One avatar per source: `avatar` picks
@@ -183,11 +195,7 @@ class ZmqSubSource(Source):
 
     def stop(self) -> None:
         self._stopped = True
-        if self.sock is not None:
-            self.sock.close(linger=0)
-            self.sock = None
-        if self._own_ctx:
-            self.ctx.term()
+        self._close_socket()
 
     def describe(self) -> str:
         return f"zmq SUB {self.endpoint}" + (f" avatar {self.avatar}" if self.avatar else "")

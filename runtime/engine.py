@@ -23,16 +23,11 @@ import torch
 
 from model.net.attention import StyleCache
 from model.net.denoiser import DenoiserState, UMSDNet
-from model.net.diffusion import DDIMScheduler, NoiseSchedule
+from model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps  # noqa: F401 (re-export)
 from model.net.fast_step import FastDenoiser, FastStyle
 from model.net.ssm import SSMState
 
 NOISE_SALT = 1_000_003
-
-
-def default_timesteps(k: int, T: int = 1000) -> list[int]:
-    """K evenly spaced noise levels from T-1 down, without the useless t = 0 step."""
-    return [int(round((T - 1) * (1 - i / k))) for i in range(k)]
 
 
 def frame_noise(seed: int, f0: int, n: int, d: int) -> torch.Tensor:

@@ -29,15 +29,16 @@ from model.motion.features import D_STYLE, encode, style_positions
 from model.motion.quat import quat_identity, quat_mul, quat_normalize, quat_slerp
 from model.motion.skeleton import NUM_JOINTS, yaw_quat
 from model.net.attention import StyleCache
-from model.net.checkpoint import default_checkpoint_path, load_checkpoint, read_checkpoint
+from model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj
 from model.net.denoiser import UMSDNet
+
+from model.motion.resample import MODEL_FPS
 
 from .engine import EngineState, WindowEngine, default_timesteps
 from .frames import PoseFrames
 from .stream_io import (EncoderState, GridResampler, OffsetUpsampler, ResampleState, UpsampleState,
                         encode_frames, styled_offsets)
 
-MODEL_FPS = 30.0
 MAX_STRENGTH = 3.0
 
 
@@ -113,8 +114,7 @@ class Stylizer:
             path = student_checkpoint_path()
             if not Path(path).is_file():
                 path = default_checkpoint_path()
-        model, cfg, stats = load_checkpoint(path)
-        obj = read_checkpoint(path)
+        model, cfg, stats, obj = load_checkpoint_obj(path)
         bank = {k: v.float() for k, v in (obj.get("style_bank") or {}).items()}
         sched = obj.get("student_timesteps") or {}
         ts = sched.get(str(settings.steps)) if isinstance(sched, dict) else None
@@ -227,9 +227,10 @@ class Stylizer:
                 results[i] = e
                 continue
             self._ingest(frames, st)
-            live.append(i)
-        x0s = self.engine.run([items[i][1].engine for i in live])
-        for i, out in zip(live, self._finish([items[i][1] for i in live], x0s)):
+            live.append((i, frames))
+        x0s = self.engine.run([items[i][1].engine for i, _ in live])
+        done = self._finish([items[i][1] for i, _ in live], x0s, [f for _, f in live])
+        for (i, _), out in zip(live, done):
             results[i] = out
         return results
 
@@ -248,13 +249,8 @@ class Stylizer:
             bad = int(np.argwhere(norms < 0.5)[0][0])
             raise StreamInputError(f"stream {i}: frame {bad} has a zero-length rotation quaternion")
         # drop frames that do not move time forward (late or duplicated packets)
-        keep = np.ones(n, bool)
-        last = st.last_t
-        for k in range(n):
-            if last is not None and frames.t[k] <= last:
-                keep[k] = False
-            else:
-                last = float(frames.t[k])
+        prior = np.maximum.accumulate(np.concatenate(([-np.inf if st.last_t is None else st.last_t], frames.t)))
+        keep = frames.t > prior[:-1]
         if not keep.all():
             frames = PoseFrames(frames.t[keep], frames.rot[keep], frames.root_pos[keep])
         return frames
@@ -263,8 +259,6 @@ class Stylizer:
         if len(frames):
             st.last_t = float(frames.t[-1])
             st.frames_in += len(frames)
-            st.upsample.pending.extend((float(frames.t[k]), frames.rot[k], frames.root_pos[k])
-                                       for k in range(len(frames)))
         grid, st.resample = self.resampler.step(frames, st.resample)
         if not len(grid):
             return
@@ -273,9 +267,11 @@ class Stylizer:
             st.grid_in.append((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k])))
         self.engine.push(st.engine, self.stats.normalize_motion(torch.from_numpy(feats)))
 
-    def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], final: bool = False) -> list:
+    def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], inputs: list[PoseFrames] | None = None,
+                final: bool = False) -> list:
+        """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames)."""
         out = []
-        for st, x0 in zip(sts, x0s):
+        for k, (st, x0) in enumerate(zip(sts, x0s)):
             n = x0.shape[0]
             g_t = np.zeros(n)
             g_off = np.zeros((n, NUM_JOINTS, 4))
@@ -296,14 +292,8 @@ class Stylizer:
                 g_off = off.numpy()
                 g_dh = s * (feat[:, -1].numpy() - np.array([d[2][1] for d in done]))
                 g_off, g_dh = self._smooth(st, g_off, g_dh)
-            frames, st.upsample = self.upsampler.step(PoseFrames.empty(), g_t, g_off, g_dh, st.upsample)
-            if final and st.upsample.pending and st.upsample.grid:
-                # end of stream: frames after the last grid frame keep its offset
-                self.upsampler.hold, saved = True, self.upsampler.hold
-                rest, st.upsample = self.upsampler.step(PoseFrames.empty(), np.zeros(0), g_off[:0], g_dh[:0],
-                                                        st.upsample)
-                self.upsampler.hold = saved
-                frames = PoseFrames.concat([frames, rest])
+            new_in = inputs[k] if inputs is not None else PoseFrames.empty()
+            frames, st.upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
             st.frames_out += len(frames)
             out.append((frames, st))
         return out

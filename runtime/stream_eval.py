@@ -9,10 +9,6 @@ poses are encoded back to features for the same classifiers and metrics.
 """
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
 import numpy as np
 
 FPS = 30.0
@@ -73,7 +69,7 @@ def run(args) -> int:
     import torch
 
     from model.eval.classifiers import load_or_train
-    from model.eval.evaluate import classifier_summary, evaluate, format_table, write_json
+    from model.eval.evaluate import evaluate, report
     from model.motion.dataset import load_dataset
 
     from .stream import StreamSettings, Stylizer
@@ -92,9 +88,5 @@ def run(args) -> int:
                       not args.no_progress)
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
                    "lookahead": s.lookahead, "distilled": sty.distilled})
-    print(format_table(result["rows"]))
-    print(classifier_summary(models))
-    if args.json:
-        write_json(result, args.json)
-        print(f"wrote {args.json}")
+    report(result, models, args.json)
     return 0

@@ -3,10 +3,10 @@
 - `GridResampler`: input frames at any rate or with jittery timestamps -> frames on the
   model's fixed grid (slerp rotations, lerp positions). A regular input whose rate is a
   multiple of the model rate lands exactly on grid points, so it adds no waiting.
-- `FeatureEncoder`: canonical frames -> the model's per-frame feature vector (features.py),
-  frame by frame: heading-free Hips, continuous quaternion signs, backward-difference root
-  track. Identical to `features.encode` for every frame but the first (which has no
-  predecessor, so its velocity and yaw rate are 0 instead of copied from frame 1).
+- `encode_frames`: canonical frames -> the model's per-frame feature vector, by
+  `features.encode` continued across calls. Identical to encoding the whole clip for every
+  frame but the first (which has no predecessor, so its velocity and yaw rate are 0 instead
+  of copied from frame 1).
 - `OffsetUpsampler`: styled grid frames -> output at the input's timestamps. The style is
   carried as a per-joint rotation offset (styled = offset * input) interpolated between grid
   frames and applied to every input frame, so the input's own detail between grid points
@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from model.motion.features import D_MOTION
-from model.motion.quat import quat_conj, quat_mul, quat_rotate, quat_slerp
-from model.motion.skeleton import NUM_JOINTS, heading_angle, yaw_quat
+from model.motion.features import D_MOTION, encode
+from model.motion.quat import quat_conj, quat_mul, quat_slerp
+from model.motion.resample import MODEL_FPS
+from model.motion.skeleton import NUM_JOINTS, Motion, heading_angle
 
 from .frames import PoseFrames
 
@@ -81,40 +82,31 @@ class GridResampler:
 
 @dataclass
 class EncoderState:
-    prev_rot: np.ndarray | None = None  # (J, 4) last encoded heading-free rotations (sign reference)
-    prev_yaw: float | None = None
+    prev_rot: np.ndarray | None = None  # (J, 4) last grid frame as received (world Hips)
     prev_pos: np.ndarray | None = None  # (3,)
+    prev_enc: np.ndarray | None = None  # (J, 4) its encoded (heading-free, sign-continuous) rotations
 
 
 def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.ndarray, EncoderState]:
-    """Grid frames (N) -> features (N, D_MOTION) float32 and world yaw (N,) float64."""
+    """Grid frames (N) -> features (N, D_MOTION) float32 and world yaw (N,) float64.
+
+    `features.encode` itself, run over [previous frame, new frames] so the backward differences
+    and the quaternion signs continue across calls; the stream's first frame is its own
+    predecessor (zero velocity and yaw rate).
+    """
     n = len(frames)
-    feats = np.zeros((n, D_MOTION), np.float32)
-    yaws = np.zeros(n)
-    rot = torch.from_numpy(frames.rot.astype(np.float64))
-    yaw_all = heading_angle(rot[:, 0])  # (N,)
-    hips = quat_mul(quat_conj(yaw_quat(yaw_all)), rot[:, 0])
-    rot = rot.clone()
-    rot[:, 0] = hips
-    for i in range(n):
-        r = rot[i].numpy()
-        if st.prev_rot is not None:
-            flip = (r * st.prev_rot).sum(-1) < 0
-            r = np.where(flip[:, None], -r, r)
-        yaw = float(yaw_all[i])
-        pos = frames.root_pos[i].astype(np.float64)
-        vel = np.zeros(3)
-        rate = 0.0
-        if st.prev_yaw is not None:
-            d = pos - st.prev_pos
-            d[1] = 0.0
-            vel = quat_rotate(quat_conj(yaw_quat(torch.tensor(st.prev_yaw, dtype=torch.float64))),
-                              torch.from_numpy(d)).numpy()
-            rate = (yaw - st.prev_yaw + np.pi) % (2 * np.pi) - np.pi
-        feats[i, : 4 * NUM_JOINTS] = r.reshape(-1)
-        feats[i, 4 * NUM_JOINTS:] = (vel[0], vel[2], rate, pos[1])
-        yaws[i] = yaw
-        st.prev_rot, st.prev_yaw, st.prev_pos = r, yaw, pos
+    if n == 0:
+        return np.zeros((0, D_MOTION), np.float32), np.zeros(0), st
+    rot = frames.rot.astype(np.float64)
+    pos = frames.root_pos.astype(np.float64)
+    head_r, head_p = (rot[:1], pos[:1]) if st.prev_rot is None else (st.prev_rot[None], st.prev_pos[None])
+    f = encode(Motion(np.concatenate([head_r, rot]), np.concatenate([head_p, pos]), MODEL_FPS))
+    enc = f.rot[1:]
+    if st.prev_enc is not None:  # encode started its sign chain at the raw previous frame
+        enc = enc * np.where((f.rot[0] * st.prev_enc).sum(-1) < 0, -1.0, 1.0)[None, :, None]
+    feats = np.concatenate([enc.reshape(n, -1), f.root[1:]], -1).astype(np.float32)
+    yaws = heading_angle(torch.from_numpy(rot[:, 0])).numpy()
+    st.prev_rot, st.prev_pos, st.prev_enc = rot[-1], pos[-1], enc[-1]
     return feats, yaws, st
 
 
@@ -144,7 +136,8 @@ class OffsetUpsampler:
         self.hold = hold
 
     def step(self, inputs: PoseFrames, grid_t: np.ndarray, grid_off: np.ndarray, grid_dh: np.ndarray,
-             st: UpsampleState) -> tuple[PoseFrames, UpsampleState]:
+             st: UpsampleState, final: bool = False) -> tuple[PoseFrames, UpsampleState]:
+        """final=True (end of stream): frames after the last styled grid frame keep its offset."""
         for i in range(len(inputs)):
             st.pending.append((float(inputs.t[i]), inputs.rot[i], inputs.root_pos[i]))
         for k in range(len(grid_t)):
@@ -154,7 +147,7 @@ class OffsetUpsampler:
             t, r, p = st.pending[0]
             before = [g for g in st.grid if g[0] <= t + ON_GRID_TOL]
             after = [g for g in st.grid if g[0] > t + ON_GRID_TOL]
-            if before and (abs(before[-1][0] - t) <= ON_GRID_TOL or self.hold):
+            if before and (abs(before[-1][0] - t) <= ON_GRID_TOL or self.hold or (final and not after)):
                 off, dh = before[-1][1], before[-1][2]
             elif before and after:
                 g0, g1 = before[-1], after[0]

@@ -64,6 +64,31 @@ def test_golden_window_by_window_equals_whole_clip(tiny, hop, lookahead, steps, 
     assert (got - ref).abs().max().item() < 1e-4
 
 
+@pytest.mark.parametrize("sizes", [[1], [3, 7, 2], [50]])
+def test_streaming_encoder_equals_whole_clip_encode(data_dir, sizes):
+    from model.motion.features import encode
+    from model.motion.skeleton import heading_angle
+    from runtime.stream_io import EncoderState, encode_frames
+
+    c = canonical_from_bvh(read_bvh(data_dir / "bandai/dataset-2/dataset-2_walk-turn-left_normal_001.bvh"))
+    fr = PoseFrames(np.arange(c.num_frames) / 30.0, c.rot.astype(np.float32), c.root_pos.astype(np.float32))
+    ref = encode(c).vector()
+    st, parts, yaws, i, k = EncoderState(), [], [], 0, 0
+    while i < len(fr):
+        n = sizes[k % len(sizes)]
+        f, y, st = encode_frames(fr.slice(i, i + n), st)
+        parts.append(f)
+        yaws.append(y)
+        i, k = i + n, k + 1
+    got = np.concatenate(parts)
+    assert got.shape == ref.shape
+    assert np.abs(got[1:] - ref[1:]).max() < 1e-4  # float32 input frames
+    assert np.abs(got[0, :84] - ref[0, :84]).max() < 1e-4
+    assert np.all(got[0, 84:87] == 0)  # the first frame has no predecessor: no velocity, no yaw rate
+    yaw_ref = heading_angle(torch.from_numpy(c.rot[:, 0].astype(np.float32)).double()).numpy()
+    assert np.abs(np.concatenate(yaws) - yaw_ref).max() < 1e-6
+
+
 def test_noise_is_a_function_of_frame_index():
     a = frame_noise(3, 0, 10, 88)
     b = torch.cat([frame_noise(3, 0, 4, 88), frame_noise(3, 4, 6, 88)])

@@ -257,6 +257,15 @@ def evaluate(ds, models: EvalModels, transfers: list[tuple[str, TransferFn]], n_
                       "jerk": "m/s^3", "seam_jerk": "jerk at window boundaries / elsewhere"}}
 
 
+def report(result: dict, models: EvalModels, json_path: str | None) -> None:
+    """Print the table and the classifiers' own accuracy; write the JSON when asked."""
+    print(format_table(result["rows"]))
+    print(classifier_summary(models))
+    if json_path:
+        write_json(result, json_path)
+        print(f"wrote {json_path}")
+
+
 def write_json(result: dict, path: str) -> None:
     with open(path, "w") as f:
         json.dump(result, f, indent=1, default=lambda o: asdict(o) if hasattr(o, "__dataclass_fields__") else str(o))
@@ -395,14 +404,10 @@ def run(args) -> int:
     result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})
-    print(format_table(result["rows"]))
-    print(classifier_summary(models))
-    if args.json:
-        write_json(result, args.json)
-        print(f"wrote {args.json}")
+    report(result, models, args.json)
     return 0
 
 
 __all__ = ["TransferFn", "Pair", "make_pairs", "centre_crop", "identity_transfer", "copy_style_transfer",
            "score_outputs", "evaluate_transfer", "evaluate_real", "format_table", "classifier_summary",
-           "evaluate", "write_json", "FPS", "as_validation", "score_files", "add_arguments", "run"]
+           "evaluate", "report", "write_json", "FPS", "as_validation", "score_files", "add_arguments", "run"]

@@ -106,6 +106,12 @@ def load_checkpoint(path: str | Path | None = None, device: str | torch.device =
 
     expect: a config the caller needs; differing network keys raise CheckpointError naming them.
     """
+    return load_checkpoint_obj(path, device, expect)[:3]
+
+
+def load_checkpoint_obj(path: str | Path | None = None, device: str | torch.device = "cpu",
+                        expect: UMSDConfig | None = None) -> tuple[UMSDNet, UMSDConfig, Normalizer, dict]:
+    """`load_checkpoint` plus the checkpoint dict itself (extras such as a style bank), from one read."""
     path = Path(path) if path is not None else default_checkpoint_path()
     obj = read_checkpoint(path)
     cfg = config_of(obj, path)
@@ -119,7 +125,7 @@ def load_checkpoint(path: str | Path | None = None, device: str | torch.device =
         stats = Normalizer.from_dict(obj["stats"])
     except ValueError as e:
         raise CheckpointError(f"{path}: {e}") from None
-    return model.to(device).eval(), cfg, stats
+    return model.to(device).eval(), cfg, stats, obj
 
 
 def export_half(src: str | Path, dst: str | Path) -> dict:

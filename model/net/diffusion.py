@@ -35,6 +35,12 @@ def make_alpha_bar(steps: int = 1000, schedule: str = "cosine") -> torch.Tensor:
     return torch.cumprod(1 - betas, 0)
 
 
+def default_timesteps(k: int, T: int = 1000) -> list[int]:
+    """K evenly spaced noise levels from T-1 down, without the useless t = 0 step: the short
+    explicit timestep list of few-step sampling (the distilled student and the runtime)."""
+    return [int(round((T - 1) * (1 - i / k))) for i in range(k)]
+
+
 class NoiseSchedule:
     """The forward process q(x_t | x_0) = N(sqrt(ab_t) x0, (1 - ab_t) I)."""
 

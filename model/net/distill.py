@@ -22,12 +22,10 @@ clip per style from the training split) so the runtime needs no data.
 """
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
+import copy
 import json
 import math
+import os
 import shlex
 import sys
 import time
@@ -36,8 +34,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
-from .diffusion import DDIMScheduler, NoiseSchedule
+from .checkpoint import load_checkpoint, save_checkpoint
+from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
 from .losses import motion_positions
 
 KS = (1, 2, 4)
@@ -47,8 +45,6 @@ BANK_FRAMES = 90
 
 
 def student_timesteps(T: int = 1000) -> dict[str, list[int]]:
-    from runtime.engine import default_timesteps  # same rule the runtime uses
-
     return {str(k): default_timesteps(k, T) for k in KS}
 
 
@@ -165,8 +161,7 @@ def run(args) -> int:
         pool = build_pool(teacher, norm, ds, args.pool, args.window, args.teacher_steps, args.seed)
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
-    student, _, _ = load_checkpoint(args.teacher)
-    student.train()
+    student = copy.deepcopy(teacher).train()
     opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
     rng = np.random.default_rng(args.seed + 3)
     step, elapsed = 0, 0.0
