@@ -6,7 +6,14 @@ Everything is measured on the real student checkpoint and the real streaming pat
   - added latency per frame at 60 fps: a real-time server is simulated with the measured
     compute times (a tick starts when its frame has arrived and the previous tick is done;
     a frame's latency = end of the tick that released it - its arrival), so it includes the
-    hop and lookahead waits, the resampler and queueing when compute falls behind;
+    hop and lookahead waits, the resampler and queueing when compute falls behind. Three
+    numbers, because the runtime releases the performer's pose before its own style exists:
+      latency_ms: input frame -> the output frame carrying that pose (with hold, at hop 1,
+        styled by the latest offset available);
+      style_latency_ms: a model frame's input -> its own styled result (hop and lookahead
+        waits + compute, as simulated);
+      nominal_latency_ms_p99: the issue's definition, (hop + lookahead) model frames at
+        30 fps + window compute p99;
   - real-time factor and the largest number of 60 fps streams sustained (RTF >= 1 and p99
     latency within 100 ms);
   - the teacher's 1000-step ancestral sampling and DDIM-50 on the same window (speed ratio);
@@ -21,6 +28,7 @@ import time
 import numpy as np
 
 FPS_IN = 60.0
+from model.motion.resample import MODEL_FPS  # noqa: E402
 
 
 def add_arguments(p) -> None:
@@ -31,6 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
     p.add_argument("--long-minutes", type=float, default=10.0, help="length of the flatness run")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+    p.add_argument("--compile", action="store_true",
+                   help="also measure the torch.compile'd fast path (StreamSettings.compile)")
 
 
 def demo_frames(seconds: float):
@@ -79,6 +89,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     lat = []
     server_free = 0.0
     arrivals = {}
+    style_lat = []  # model frame j's own styled result: available at server_free, its input arrived at t_j
     done_before = states[0].engine.frames_done
     for i in range(T):
         f = frames.slice(i, i + 1)
@@ -99,13 +110,17 @@ def measure(sty, frames, n_streams: int) -> dict:
         if states[0].engine.frames_done != done_before:
             if scored:
                 win_cost.append(c)
+                for j in range(done_before, states[0].engine.frames_done):
+                    style_lat.append(server_free - j / MODEL_FPS)
             done_before = states[0].engine.frames_done
     w0 = int(WARMUP_S * FPS_IN)
     total = tick_cost[w0:].sum()
     stream_s = (T - w0) * dt
     T = T - w0
     lat = np.array(lat) * 1000
+    slat = np.array(style_lat) * 1000
     wc = np.array(win_cost) * 1000
+    h, la = sty.settings.hop, sty.settings.lookahead
     return {
         "streams": n_streams,
         "window_ms_median": round(float(np.median(wc)), 3) if len(wc) else None,
@@ -113,6 +128,10 @@ def measure(sty, frames, n_streams: int) -> dict:
         "amortized_ms_per_output_frame": round(1000 * total / (T * n_streams), 4),
         "latency_ms_median": round(float(np.median(lat)), 2),
         "latency_ms_p99": round(float(np.percentile(lat, 99)), 2),
+        "style_latency_ms_median": round(float(np.median(slat)), 2) if len(slat) else None,
+        "style_latency_ms_p99": round(float(np.percentile(slat, 99)), 2) if len(slat) else None,
+        "nominal_latency_ms_p99": round(1000 * (h + la) / MODEL_FPS + float(np.percentile(wc, 99)), 2)
+        if len(wc) else None,
         "realtime_factor": round(stream_s / total, 2),
         "sustained": bool(stream_s / total >= 1.0 and np.percentile(lat, 99) <= 100.0),
     }
@@ -172,7 +191,11 @@ def run(args) -> int:
     streams = [int(s) for s in args.streams.split(",")]
     threads = [int(s) for s in args.threads.split(",")]
     seconds = (2.0 if args.quick else args.seconds) + WARMUP_S
-    settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0)}
+    settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0),
+                "hop4": StreamSettings(hop=4, lookahead=2)}
+    if args.compile:
+        settings.update({"default+compile": StreamSettings(compile=True),
+                         "causal+compile": StreamSettings(lookahead=0, compile=True)})
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN, "runs": []}
     for th in threads:
@@ -182,7 +205,9 @@ def run(args) -> int:
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
+                warm = sty.warmup(n)  # tracing / compiling of this batch shape, before the clock runs
                 r = measure(sty, frames, n)
+                r["warmup_s"] = round(warm, 2)
                 r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps)
                 print(json.dumps(r), flush=True)
                 out["runs"].append(r)

@@ -92,18 +92,21 @@ def _cat_caches(caches: list[StyleCache]) -> StyleCache:
 class WindowEngine:
     """Stateless driver of one model; all per-stream data lives in EngineState."""
 
-    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True):
+    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True,
+                 compile: bool = False):
         """fast=True runs windows through FastDenoiser (model/net/fast_step.py, tested against
-        UMSDNet.step_window, its reference twin); fast=False through step_window itself."""
+        UMSDNet.step_window, its reference twin); fast=False through step_window itself.
+        compile=True: the fast path's per-shape graphs are torch.compile'd (see FastDenoiser)."""
         if hop < 1 or lookahead < 0:
             raise ValueError(f"hop must be >= 1 and lookahead >= 0, got hop={hop}, lookahead={lookahead}")
         self.model = model
-        self.fast = FastDenoiser(model) if fast and model.config.norm == "layer" else None
+        self.fast = FastDenoiser(model, compile=compile) if fast and model.config.norm == "layer" else None
         self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
         self.hop, self.lookahead = hop, lookahead
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
         self.sched.set_timesteps(timesteps=timesteps)
         self.K = len(timesteps)
+        self._coef = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
 
     def _fast_style(self, cache: StyleCache) -> FastStyle:
         got = self._fast_styles.get(id(cache))
@@ -158,20 +161,39 @@ class WindowEngine:
         else:
             style = _cat_caches([slot.cache for _, slot in rows])
             denoise = self.model.step_window
-        w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h)
         x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
-        row_stream = torch.tensor([si for si, _ in rows])
-        wsum = torch.zeros(len(sts), h).index_add_(0, row_stream, w).clamp_min(1e-8)
+        # one slot per stream at full weight (the common case): no per-frame mixing, no state cat/split
+        plain = R == len(sts) and all(slot.rate == 0.0 and slot.weight == 1.0 for _, slot in rows)
+        if not plain:
+            w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h), advances the ramps
+            row_stream = torch.tensor([si for si, _ in rows])
+            wsum = torch.zeros(len(sts), h).index_add_(0, row_stream, w).clamp_min(1e-8)
         x0 = x
-        for k in range(self.K):
+        if plain and self.fast is not None:  # all K steps in one graph call (FastDenoiser.sample_window)
+            ts = [int(t) for t in self.sched.timesteps]
+            if R == 1:
+                x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self._coef)
+            else:
+                dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
+                x0, news = self.fast.sample_window(x, cw, style, dens, ts, self._coef)
+                for k, dn in enumerate(news):
+                    for (_, slot), s in zip(rows, _split_state(dn, R)):
+                        slot.den[k] = s
+        for k in range(self.K if not (plain and self.fast is not None) else 0):
             t = torch.full((R,), int(self.sched.timesteps[k]), dtype=torch.long)
-            den = _cat_states([slot.den[k] for _, slot in rows])
-            x0_rows, den_new = denoise(x[row_stream], t, cw, style, den)  # (R, h, D)
-            for (_, slot), s in zip(rows, _split_state(den_new, R)):
-                slot.den[k] = s
-            # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
-            x0 = torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None]
-            x = self.sched.step(x0, k, x).prev_sample
+            if R == 1:
+                x0_rows, rows[0][1].den[k] = denoise(x, t, cw, style, rows[0][1].den[k])
+            else:
+                den = _cat_states([slot.den[k] for _, slot in rows])
+                x0_rows, den_new = denoise(x if plain else x[row_stream], t, cw, style, den)  # (R, h, D)
+                for (_, slot), s in zip(rows, _split_state(den_new, R)):
+                    slot.den[k] = s
+            if plain:
+                x0 = x0_rows
+            else:  # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
+                x0 = torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None]
+            c0, c1 = self._coef[k]  # == self.sched.step(x0, k, x).prev_sample
+            x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
         for st in sts:
             st.buf = st.buf[h:]
             st.frames_done += h

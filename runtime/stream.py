@@ -26,8 +26,8 @@ import numpy as np
 import torch
 
 from model.motion.features import D_STYLE, encode, style_positions
-from model.motion.quat import quat_identity, quat_mul, quat_normalize, quat_slerp
-from model.motion.skeleton import NUM_JOINTS, yaw_quat
+from model.motion import quat_np as qn
+from model.motion.skeleton import NUM_JOINTS
 from model.net.attention import StyleCache
 from model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj
 from model.net.denoiser import UMSDNet
@@ -40,6 +40,7 @@ from .stream_io import (EncoderState, GridResampler, OffsetUpsampler, ResampleSt
                         encode_frames, styled_offsets)
 
 MAX_STRENGTH = 3.0
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 class StreamInputError(ValueError):
@@ -59,9 +60,12 @@ class StreamSettings:
     steps: int = 2  # K sampling steps
     # release input frames between grid points with the latest style offset instead of
     # waiting for the next styled grid frame: at 60 fps input that saves 16.7 ms of latency
-    # and the offset (a slowly varying quantity) lags by at most one grid step
+    # and the offset (a slowly varying quantity) lags by at most one grid step (hop 1 only)
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
+    # torch.compile the fast path (~25 % less per window; each window shape compiles once, 15-30 s
+    # here, so call Stylizer.warmup before going live; falls back to the trace without a compiler)
+    compile: bool = False
     # time constant of a causal one-pole low-pass on the style offsets (0 = off). The few-step
     # student's windows are denoised from independent noise, so its raw output carries frame-
     # to-frame jitter (measured: 3.5x the input's jerk at hop 1) and steps at window seams.
@@ -94,12 +98,18 @@ class Stylizer:
                  timesteps: list[int] | None = None, settings: StreamSettings | None = None):
         self.model = model.eval()
         self.stats = stats
+        # the motion stats as float64 NumPy for the per-frame path (normalise in, de-normalise out)
+        self._mean = np.asarray(stats.motion_mean, np.float64).reshape(-1)
+        self._std = np.asarray(stats.motion_std, np.float64).reshape(-1)
         self.settings = settings or StreamSettings()
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
         self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
-                                   fast=self.settings.fast)
+                                   fast=self.settings.fast, compile=self.settings.compile)
         self.resampler = GridResampler(MODEL_FPS)
-        self.upsampler = OffsetUpsampler(hold=self.settings.hold)
+        # hold only at hop 1: with longer hops the held offset would stay put for a whole hop and
+        # then jump to the next window's (a staircase; measured: output jerk 11-16x the input's at
+        # hop 2-8 with hold, 1.0-1.2x without), so those frames wait for their window instead
+        self.upsampler = OffsetUpsampler(hold=self.settings.hold and self.settings.hop == 1)
         self.style_bank = dict(style_bank or {})
         self._caches: dict[str, StyleCache] = {}
         self.default_style = next(iter(self.style_bank), None)
@@ -125,6 +135,22 @@ class Stylizer:
             st.default_style = style
             st.style_cache(style)  # fail early on a bad style
         return st
+
+    def warmup(self, n_streams: int = 1, fps: float = 60.0) -> float:
+        """Run throw-away streams of a standing pose through every steady-state window shape, so
+        the first real frames do not pay tracing / compilation. Returns the seconds it took."""
+        import time
+
+        t0 = time.perf_counter()
+        n = int(fps * (self.settings.hop + self.settings.lookahead + 2) / MODEL_FPS) + 2
+        rot = np.zeros((n, NUM_JOINTS, 4), np.float32)
+        rot[..., 0] = 1.0
+        root = np.tile(np.array([0.0, 90.0, 0.0], np.float32), (n, 1))
+        frames = PoseFrames(np.arange(n) / fps, rot, root)
+        states = [self.init_state(seed=i) for i in range(n_streams)]
+        for i in range(n):
+            self.step_many([(frames.slice(i, i + 1), st) for st in states])
+        return time.perf_counter() - t0
 
     @property
     def styles(self) -> list[str]:
@@ -265,11 +291,13 @@ class Stylizer:
         feats, yaws, st.encoder = encode_frames(grid, st.encoder)
         for k in range(len(grid)):
             st.grid_in.append((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k])))
-        self.engine.push(st.engine, self.stats.normalize_motion(torch.from_numpy(feats)))
+        self.engine.push(st.engine, torch.from_numpy(((feats - self._mean) / self._std).astype(np.float32)))
 
     def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], inputs: list[PoseFrames] | None = None,
                 final: bool = False) -> list:
-        """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames)."""
+        """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames).
+        NumPy float64 throughout (model/motion/quat_np.py: per-frame torch ops cost more in
+        dispatch than in arithmetic here)."""
         out = []
         for k, (st, x0) in enumerate(zip(sts, x0s)):
             n = x0.shape[0]
@@ -278,26 +306,22 @@ class Stylizer:
             g_dh = np.zeros(n)
             if n:
                 done, st.grid_in = st.grid_in[:n], st.grid_in[n:]
-                feat = self.stats.denormalize_motion(x0.double())
-                rot = quat_normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
-                yaw = torch.tensor([d[3] for d in done], dtype=torch.float64)
-                rot[:, 0] = quat_mul(yaw_quat(yaw), rot[:, 0])
-                inp = np.stack([d[1] for d in done])
-                off = torch.from_numpy(styled_offsets(inp, rot.numpy()))
+                feat = x0.numpy().astype(np.float64) * self._std + self._mean  # (n, 88) de-normalised
+                rot = qn.normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
+                rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
+                off = styled_offsets(np.stack([d[1] for d in done]), rot)  # (n, J, 4)
                 s = st.strength
-                if s != 1.0:
-                    ident = quat_identity(off.shape[:-1], torch.float64)
-                    off = quat_slerp(ident, off, torch.full((*off.shape[:-1], 1), s, dtype=torch.float64))
+                if s != 1.0:  # geodesic scaling of the offset: slerp from identity by s
+                    off = qn.slerp(np.broadcast_to(IDENTITY, off.shape), off, s)
                 g_t = np.array([d[0] for d in done])
-                g_off = off.numpy()
-                g_dh = s * (feat[:, -1].numpy() - np.array([d[2][1] for d in done]))
+                g_off = off
+                g_dh = s * (feat[:, -1] - np.array([d[2][1] for d in done]))
                 g_off, g_dh = self._smooth(st, g_off, g_dh)
             new_in = inputs[k] if inputs is not None else PoseFrames.empty()
             frames, st.upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
             st.frames_out += len(frames)
             out.append((frames, st))
         return out
-
 
     def _smooth_alpha(self) -> float:
         tau = self.settings.smooth_s
@@ -313,8 +337,7 @@ class Stylizer:
             if st.smooth_off is None:
                 st.smooth_off, st.smooth_dh = off[k].copy(), float(dh[k])
             else:
-                st.smooth_off = quat_slerp(torch.from_numpy(st.smooth_off), torch.from_numpy(off[k]),
-                                           torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                st.smooth_off = qn.slerp(st.smooth_off, off[k], a)
                 st.smooth_dh = (1 - a) * st.smooth_dh + a * float(dh[k])
             out_o[k], out_h[k] = st.smooth_off, st.smooth_dh
         return out_o, out_h

@@ -3,8 +3,8 @@
 - `GridResampler`: input frames at any rate or with jittery timestamps -> frames on the
   model's fixed grid (slerp rotations, lerp positions). A regular input whose rate is a
   multiple of the model rate lands exactly on grid points, so it adds no waiting.
-- `encode_frames`: canonical frames -> the model's per-frame feature vector, by
-  `features.encode` continued across calls. Identical to encoding the whole clip for every
+- `encode_frames`: canonical frames -> the model's per-frame feature vector:
+  `features.encode` (its reference twin) continued across calls. Identical to encoding the whole clip for every
   frame but the first (which has no predecessor, so its velocity and yaw rate are 0 instead
   of copied from frame 1).
 - `OffsetUpsampler`: styled grid frames -> output at the input's timestamps. The style is
@@ -17,12 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 
-from model.motion.features import D_MOTION, encode
-from model.motion.quat import quat_conj, quat_mul, quat_slerp
+from model.motion import quat_np as qn
+from model.motion.features import D_MOTION
 from model.motion.resample import MODEL_FPS
-from model.motion.skeleton import NUM_JOINTS, Motion, heading_angle
 
 from .frames import PoseFrames
 
@@ -66,8 +64,7 @@ class GridResampler:
                     gr, gp = r, p
                 else:
                     a = (g - st.prev_t) / (t - st.prev_t)
-                    gr = quat_slerp(torch.from_numpy(st.prev_rot), torch.from_numpy(r),
-                                    torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                    gr = qn.slerp(st.prev_rot, r, a)
                     gp = (1 - a) * st.prev_root + a * p
                 out_t.append(g)
                 out_r.append(gr)
@@ -85,29 +82,43 @@ class EncoderState:
     prev_rot: np.ndarray | None = None  # (J, 4) last grid frame as received (world Hips)
     prev_pos: np.ndarray | None = None  # (3,)
     prev_enc: np.ndarray | None = None  # (J, 4) its encoded (heading-free, sign-continuous) rotations
+    prev_yaw: float = 0.0  # its heading (rad)
 
 
 def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.ndarray, EncoderState]:
     """Grid frames (N) -> features (N, D_MOTION) float32 and world yaw (N,) float64.
 
-    `features.encode` itself, run over [previous frame, new frames] so the backward differences
-    and the quaternion signs continue across calls; the stream's first frame is its own
-    predecessor (zero velocity and yaw rate).
+    `features.encode` (the reference; tests/test_stream_engine.py compares them) continued
+    across calls, in NumPy (see model/motion/quat_np.py for why): backward differences and
+    the quaternion signs continue from the previous call's last frame; the stream's first
+    frame is its own predecessor (zero velocity and yaw rate).
     """
     n = len(frames)
     if n == 0:
         return np.zeros((0, D_MOTION), np.float32), np.zeros(0), st
-    rot = frames.rot.astype(np.float64)
-    pos = frames.root_pos.astype(np.float64)
-    head_r, head_p = (rot[:1], pos[:1]) if st.prev_rot is None else (st.prev_rot[None], st.prev_pos[None])
-    f = encode(Motion(np.concatenate([head_r, rot]), np.concatenate([head_p, pos]), MODEL_FPS))
-    enc = f.rot[1:]
-    if st.prev_enc is not None:  # encode started its sign chain at the raw previous frame
-        enc = enc * np.where((f.rot[0] * st.prev_enc).sum(-1) < 0, -1.0, 1.0)[None, :, None]
-    feats = np.concatenate([enc.reshape(n, -1), f.root[1:]], -1).astype(np.float32)
-    yaws = heading_angle(torch.from_numpy(rot[:, 0])).numpy()
-    st.prev_rot, st.prev_pos, st.prev_enc = rot[-1], pos[-1], enc[-1]
-    return feats, yaws, st
+    rot = frames.rot.astype(np.float64)  # (N, J, 4)
+    pos = frames.root_pos.astype(np.float64)  # (N, 3)
+    first = st.prev_rot is None
+    prev_pos = pos[:1] if first else st.prev_pos[None]
+    prev_yaw = None if first else st.prev_yaw
+    yaw = qn.heading_angle(rot[:, 0])  # (N,)
+    yq = qn.yaw_quat(yaw)  # (N, 4)
+    enc = rot.copy()
+    enc[:, 0] = qn.mul(qn.conj(yq), rot[:, 0])
+    ref = st.prev_enc
+    for k in range(n):  # sign chain: each frame in the hemisphere of the previous encoded frame
+        if ref is not None:
+            enc[k] *= np.where((enc[k] * ref).sum(-1) < 0, -1.0, 1.0)[:, None]
+        ref = enc[k]
+    yaws_prev = np.concatenate(([yaw[0] if first else prev_yaw], yaw[:-1]))  # (N,)
+    d = pos - np.concatenate((prev_pos, pos[:-1]))  # (N, 3) backward differences
+    d[:, 1] = 0.0
+    vel = qn.rotate(qn.conj(qn.yaw_quat(yaws_prev)), d)
+    rate = np.remainder(yaw - yaws_prev + np.pi, 2 * np.pi) - np.pi
+    root = np.stack((vel[:, 0], vel[:, 2], rate, pos[:, 1]), -1)  # (N, 4)
+    feats = np.concatenate([enc.reshape(n, -1), root], -1).astype(np.float32)
+    st.prev_rot, st.prev_pos, st.prev_enc, st.prev_yaw = rot[-1], pos[-1], enc[-1], float(yaw[-1])
+    return feats, yaw, st
 
 
 @dataclass
@@ -118,9 +129,7 @@ class UpsampleState:
 
 def styled_offsets(inp_rot: np.ndarray, out_rot: np.ndarray) -> np.ndarray:
     """Per-joint offset o with out = o * inp: (N, J, 4) x 2 -> (N, J, 4) float64."""
-    o = quat_mul(torch.from_numpy(out_rot.astype(np.float64)),
-                 quat_conj(torch.from_numpy(inp_rot.astype(np.float64))))
-    return o.numpy()
+    return qn.mul(out_rot.astype(np.float64), qn.conj(inp_rot.astype(np.float64)))
 
 
 class OffsetUpsampler:
@@ -152,14 +161,13 @@ class OffsetUpsampler:
             elif before and after:
                 g0, g1 = before[-1], after[0]
                 a = (t - g0[0]) / (g1[0] - g0[0])
-                off = quat_slerp(torch.from_numpy(g0[1]), torch.from_numpy(g1[1]),
-                                 torch.full((NUM_JOINTS, 1), a, dtype=torch.float64)).numpy()
+                off = qn.slerp(g0[1], g1[1], a)
                 dh = (1 - a) * g0[2] + a * g1[2]
             elif not before and after:
                 off, dh = after[0][1], after[0][2]  # input older than any styled frame
             else:
                 break  # wait for the next styled grid frame
-            rr = quat_mul(torch.from_numpy(off), torch.from_numpy(r.astype(np.float64))).numpy()
+            rr = qn.mul(off, r.astype(np.float64))
             pp = p.astype(np.float64).copy()
             pp[1] += dh
             out_t.append(t)

@@ -270,3 +270,44 @@ def test_data_check_lists_bad_files(tmp_path, capsys, bandai_d1, bandai_d2, othe
 def test_data_check_missing_dir(tmp_path, capsys):
     assert umsd(["data", "check", "--data", str(tmp_path / "nope"), "--json"]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_xfer_pairs_are_the_inference_task(motion_dataset):
+    """Transfer pairs: content A, style example C (B's style, another content), target = B (A's
+    content in C's style) warped onto A's window, its root velocities scaled by the warp."""
+    from model.motion.sampler import MAX_WARP
+
+    ds, W = motion_dataset, 40
+    s = PairSampler(ds, "train", window=W, seed=3)
+    if not s.xfer_anchors:
+        pytest.skip("no content recorded in two styles at similar lengths in this data")
+    b = s.sample(48, "xfer")
+    assert (b.kind == 2).all() and torch.equal(b.target, b.style_motion)
+    for k in range(48):
+        a_i, c_i = int(b.content_clip[k]), int(b.style_clip[k])
+        a, c = ds.clips[a_i], ds.clips[c_i]
+        style = ds.styles[int(b.style_label[k])]
+        assert ds.contents[int(b.content_label[k])] == a.content
+        assert c.style == style != a.style
+        others = [j for j in s.idx if ds.clips[j].style == style and ds.clips[j].content != a.content]
+        if others:
+            assert c.content != a.content  # copying the style example cannot reproduce the target
+        # the target's first frame is B's frame at A's start, mapped by the length ratio
+        cands = [j for j in s.xfer_partners[a_i] if ds.clips[j].style == style]
+        a0, Ta = int(b.content_start[k]), ds.clips[a_i].num_frames
+        hits = []
+        for j in cands:
+            Tb = ds.clips[j].num_frames
+            assert 1 / MAX_WARP <= Tb / Ta <= MAX_WARP
+            r = (Tb - 1) / max(Ta - 1, 1)
+            row = ds.motion[int(ds.offsets[j]) + min(int(np.rint(a0 * r)), Tb - 1)].copy()
+            row[84:87] *= r
+            hits.append(np.abs(row - b.target[k, 0].numpy()).max() < 1e-6)
+        assert any(hits)
+        # the target mask follows A's window; the style mask follows C's crop
+        assert torch.equal(b.target_mask[k], torch.from_numpy(np.arange(a0, a0 + W) < Ta))
+    mixed = s.sample(300, "mixed", mix=(0.2, 0.3, 0.5))
+    counts = torch.bincount(mixed.kind, minlength=3).tolist()
+    assert 30 < counts[0] < 90 and 55 < counts[1] < 125 and 115 < counts[2] < 185
+    with pytest.raises(ValueError, match="non-negative"):
+        s.sample(4, "mixed", mix=(1, -1, 0))

@@ -87,3 +87,17 @@ def test_explicit_few_step_list_and_bad_lists():
         DDPMScheduler(NoiseSchedule()).set_timesteps(4).step(torch.zeros(2), 0, torch.zeros(2), None)
     with pytest.raises(ValueError, match="sampler"):
         make_scheduler("euler", NoiseSchedule())
+
+
+@pytest.mark.parametrize("ts", [[999], [999, 499], [999, 749, 499, 249]])
+def test_ddim_step_coefficients_equal_step(ts):
+    sched = DDIMScheduler(NoiseSchedule(1000, "cosine")).set_timesteps(timesteps=ts)
+    g = torch.Generator().manual_seed(0)
+    x0, x = torch.randn(3, 5, 88, generator=g), torch.randn(3, 5, 88, generator=g)
+    for i in range(len(ts)):
+        c0, c1 = sched.step_coefficients(i)
+        ref = sched.step(x0, i, x).prev_sample
+        assert (c0 * x0 + c1 * x - ref).abs().max().item() < 1e-5
+    assert sched.step_coefficients(len(ts) - 1) == (1.0, 0.0)
+    with pytest.raises(ValueError, match="eta = 0"):
+        DDIMScheduler(NoiseSchedule(1000, "cosine"), eta=1.0).set_timesteps(2).step_coefficients(0)

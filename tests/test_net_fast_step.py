@@ -215,3 +215,61 @@ def test_one_frame_window_depends_on_style(size, dtype):
         d_ref, d_fast = (ya_r - yb_r).abs().max().item(), (ya_f - yb_f).abs().max().item()
         assert d_ref > 1e-2 and d_fast > 1e-2, (d_ref, d_fast)  # float noise is <= 1e-6 here
         assert abs(d_ref - d_fast) < TOL[dtype] and (ya_f - ya_r).abs().max() < TOL[dtype]
+
+
+def test_compiled_fast_path_equals_reference():
+    """FastDenoiser(compile=True): torch.compile'd windows (or, without a C++ compiler, the
+    trace it falls back to) give the reference step_window's numbers."""
+    import warnings
+
+    from model.net.config import UMSDConfig
+    from model.net.denoiser import UMSDNet
+    from model.net.fast_step import FastDenoiser
+
+    torch.manual_seed(0)
+    m = UMSDNet(UMSDConfig(d_model=16, d_state=4, n_heads=2, d_time=8)).eval()
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        fast = FastDenoiser(m, compile=True)
+        g = torch.Generator().manual_seed(1)
+        cache = m.encode_style(torch.randn(1, 12, 63, generator=g))
+        fs = fast.prepare_style(cache)
+        st_ref, st_fast = m.zero_state(1), m.zero_state(1)
+        for i in range(4):
+            x = torch.randn(1, 1, 88, generator=g)
+            cw = torch.randn(1, 2, 88, generator=g)
+            t = torch.tensor([999 - 300 * (i % 2)])
+            ref, st_ref = m.step_window(x, t, cw, cache, st_ref)
+            got, st_fast = fast.step_window(x, t, cw, fs, st_fast)
+            assert (got - ref).abs().max().item() < 1e-4
+            assert all((a.h - b.h).abs().max().item() < 1e-4 for a, b in zip(st_fast.ssm, st_ref.ssm))
+    fell_back = [str(x.message) for x in w if "torch.compile failed" in str(x.message)]
+    print("compiled" if not fell_back else f"fell back to the trace: {fell_back[0]}")
+
+
+@pytest.mark.parametrize("jit", [False, True])
+@pytest.mark.parametrize("B,H,L,K", [(1, 1, 1, 2), (2, 2, 0, 4), (1, 4, 2, 1)])
+def test_sample_window_equals_k_step_windows(jit, B, H, L, K):
+    """FastDenoiser.sample_window (all K steps in one graph) == K step_window calls with the
+    DDIM update between them (its reference twin), over several windows with carried states."""
+    from model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
+
+    m = _net(TINY, torch.float32)
+    fd = FastDenoiser(m, trace=jit)
+    sched = DDIMScheduler(NoiseSchedule(1000, "cosine")).set_timesteps(timesteps=default_timesteps(K, 1000))
+    ts = [int(t) for t in sched.timesteps]
+    coefs = [sched.step_coefficients(k) for k in range(K)]
+    g = torch.Generator().manual_seed(3)
+    fs = FastStyle.cat([fd.prepare_style(c) for c in _styles(m, [20] * B, torch.float32, g)])
+    st_ref = [m.zero_state(B) for _ in range(K)]
+    st_got = [m.zero_state(B) for _ in range(K)]
+    for w in range(3):
+        z = torch.randn(B, H, 88, generator=g)
+        cw = torch.randn(B, H + L, 88, generator=g)
+        x = z
+        for k in range(K):
+            x0, st_ref[k] = fd.step_window(x, torch.full((B,), ts[k]), cw, fs, st_ref[k])
+            x = sched.step(x0, k, x).prev_sample
+        got, st_got = fd.sample_window(z, cw, fs, st_got, ts, coefs)
+        assert (got - x0).abs().max().item() < 1e-4
+        assert max(_max_state_diff(a, b) for a, b in zip(st_got, st_ref)) < 1e-4

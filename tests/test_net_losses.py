@@ -95,6 +95,7 @@ def test_padding_frames_do_not_count(clips):
     b = _batch(clips)
     b.content_mask[:, 30:] = False
     b.style_mask[:, 30:] = False
+    b.target_mask[:, 30:] = False  # the loss masks by the target's frames
     norm = _norm(clips)
     x0 = norm.norm_motion(b.target)
 

@@ -36,3 +36,25 @@ def test_sample_bad_inputs():
         sample_clip(m, st, c, s[:, :0], steps=2)
     with pytest.raises(ValueError, match="num_inference_steps"):
         sample_clip(m, st, c, s, steps=0)
+
+
+def test_style_guidance():
+    """w = 0 is plain sampling; w > 0 extrapolates away from the content-as-its-own-style result."""
+    from model.net.sample import guided_styles
+
+    m, st, c, s = _setup()
+    c = c.clone()
+    c[..., :84] = c[..., :84].reshape(2, 20, 21, 4).div(c[..., :84].reshape(2, 20, 21, 4).norm(dim=-1, keepdim=True)).reshape(2, 20, 84)
+    g = lambda: torch.Generator().manual_seed(5)  # noqa: E731
+    plain = sample_clip(m, st, c, s, steps=3, generator=g())
+    assert torch.equal(sample_clip(m, st, c, s, steps=3, generator=g(), guidance=0.0), plain)
+    guided = sample_clip(m, st, c, s, steps=3, generator=g(), guidance=1.5)
+    assert guided.shape == plain.shape and (guided - plain).abs().max() > 1e-3
+    rows, mask = guided_styles(c, s, None)
+    assert rows.shape == (4, 20, 63) and mask.shape == (4, 20)
+    assert mask[:2, :9].all() and not mask[:2, 9:].any() and mask[2:].all()
+    assert torch.equal(rows[:2, :9], s)
+    # with the content itself as the style example both conditionings agree: guidance changes nothing
+    own = rows[2:]
+    same = sample_clip(m, st, c, own, steps=3, generator=g())
+    assert (sample_clip(m, st, c, own, steps=3, generator=g(), guidance=2.0) - same).abs().max() < 1e-4

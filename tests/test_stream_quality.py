@@ -58,6 +58,22 @@ def test_default_stream_is_as_smooth_as_its_input(bandai_d2):
     assert max(ratios) <= 1.5, ratios
 
 
+def test_window_seams_at_hop_4(bandai_d2):
+    """Issue #4's seam check where windows have an inside: hop 4 (lookahead 2), streamed frame by
+    frame; mean jerk on the samples that straddle a window boundary within 15% of the rest
+    (model/eval/metrics.seam_jerk_ratio, the metric `umsd eval --mode stream` reports)."""
+    from model.eval.metrics import seam_jerk_ratio
+
+    sty = Stylizer.from_checkpoint(settings=StreamSettings(hop=4, lookahead=2))
+    ratios = []
+    for name in VAL_CLIPS:
+        fr = _frames(bandai_d2 / name)
+        pos = _world(_run(sty, fr, sty.init_state("old")))
+        ratios.append(seam_jerk_ratio(pos, list(range(4, len(fr), 4)), 30.0))  # 30 fps in: grid = input
+        print(f"seam jerk ratio hop 4 {name}: {ratios[-1]:.3f}")
+    assert max(ratios) <= 1.15, ratios
+
+
 def test_style_switch_has_no_jump(motion_dataset, bandai_d2):
     # the data's 99th percentile of per-frame joint speed (cm/s), over the training clips
     from model.motion.contacts import joint_speed

@@ -318,6 +318,8 @@ def add_arguments(p) -> None:
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
     p.add_argument("--pairs", type=int, default=64, help="validation transfer pairs (default 64)")
     p.add_argument("--seed", type=int, default=0, help="pair selection and sampler noise seed")
+    p.add_argument("--guidance", type=float, default=None,
+                   help="style guidance weight w (model/net/sample.py; default: umsd transfer's default)")
     p.add_argument("--mode", choices=("offline", "stream"), default="offline",
                    help="offline: one bidirectional span per clip; stream: the block-causal computation "
                         "of the streaming runtime (windows of --hop frames, --lookahead frames ahead)")
@@ -355,6 +357,9 @@ def run(args) -> int:
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     progress = not args.no_progress
+    if args.guidance is None:
+        from .transfer import DEFAULT_GUIDANCE
+        args.guidance = DEFAULT_GUIDANCE
     if args.pairs < 2:
         print("umsd eval: --pairs must be >= 2 (FMD needs a covariance)", file=sys.stderr)
         return 2
@@ -376,7 +381,9 @@ def run(args) -> int:
         else:
             label = f"UMSD offline, {args.steps} DDIM steps"
         roots = ("content", "model") if args.root == "both" else (args.root,)
-        fn = ModelTransfer(model, stats, args.steps, args.seed, roots[0], hop, la)
+        if args.guidance:
+            label += f", guidance {args.guidance:g}"
+        fn = ModelTransfer(model, stats, args.steps, args.seed, roots[0], hop, la, guidance=args.guidance)
         for r in roots:
             transfers.append((f"{label}, {r} root", fn if r == roots[0] else fn.with_root(r)))
     try:
@@ -401,7 +408,7 @@ def run(args) -> int:
         from pathlib import Path
 
         result["checkpoint_sha1"] = hashlib.sha1(Path(ckpt).read_bytes()).hexdigest()
-    result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "root": args.root,
+    result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "guidance": args.guidance, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})
     report(result, models, args.json)

@@ -41,6 +41,7 @@ from model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
 
 DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
+DEFAULT_GUIDANCE = 0.5  # style guidance weight (model/net/sample.py): chosen on the validation pairs, docs/eval/README.md
 ROOT_MODES = ("content", "model")
 
 
@@ -113,7 +114,8 @@ def apply_root(out: np.ndarray, content: np.ndarray, mode: str) -> np.ndarray:
 
 
 def sample_features(model, stats, content: np.ndarray, style_pos: np.ndarray, steps: int, seed: int = 0,
-                    hop: int | None = None, lookahead: int = 0, sampler: str = "ddim") -> np.ndarray:
+                    hop: int | None = None, lookahead: int = 0, sampler: str = "ddim",
+                    guidance: float = DEFAULT_GUIDANCE) -> np.ndarray:
     """content (T, 88) raw motion, style_pos (S, 63) raw -> stylised (T, 88) raw, root as the model made it.
 
     Applies the padding rules of the module docstring around model.net.sample.sample_clip.
@@ -136,7 +138,7 @@ def sample_features(model, stats, content: np.ndarray, style_pos: np.ndarray, st
     s = pad_frames(style_pos, MIN_STYLE_FRAMES)
     g = torch.Generator().manual_seed(int(seed))
     out = sample_clip(model, stats, torch.from_numpy(c)[None], torch.from_numpy(s)[None], steps=steps,
-                      sampler=sampler, hop=hop, lookahead=lookahead, generator=g)
+                      sampler=sampler, hop=hop, lookahead=lookahead, generator=g, guidance=guidance)
     return out[0, :T].numpy().astype(np.float32)
 
 
@@ -148,34 +150,36 @@ class ModelTransfer:
     """
 
     def __init__(self, model, stats, steps: int = DEFAULT_STEPS, seed: int = 0, root: str = "content",
-                 hop: int | None = None, lookahead: int = 0, sampler: str = "ddim"):
+                 hop: int | None = None, lookahead: int = 0, sampler: str = "ddim",
+                 guidance: float | None = None):
         if root not in ROOT_MODES:
             raise ValueError(f"root mode must be one of {ROOT_MODES}, got {root!r}")
         self.model, self.stats, self.steps, self.seed = model, stats, steps, seed
         self.root, self.hop, self.lookahead, self.sampler = root, hop, lookahead, sampler
+        self.guidance = DEFAULT_GUIDANCE if guidance is None else float(guidance)
         self.raw: dict[tuple[str, str], np.ndarray] = {}
 
     def __call__(self, content, style_pos, content_info, style_info) -> np.ndarray:
         key = (getattr(content_info, "path", ""), getattr(style_info, "path", ""))
         if key not in self.raw or self.raw[key].shape[0] != len(content):
             self.raw[key] = sample_features(self.model, self.stats, content, style_pos, self.steps, self.seed,
-                                            self.hop, self.lookahead, self.sampler)
+                                            self.hop, self.lookahead, self.sampler, self.guidance)
         return apply_root(self.raw[key], np.asarray(content, np.float32), self.root)
 
     def with_root(self, root: str) -> "ModelTransfer":
         other = ModelTransfer(self.model, self.stats, self.steps, self.seed, root, self.hop, self.lookahead,
-                              self.sampler)
+                              self.sampler, self.guidance)
         other.raw = self.raw  # shared on purpose: same samples, other root handling
         return other
 
 
 def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = DEFAULT_STEPS, seed: int = 0,
-                    root: str = "content", out_fps: float | None = None) -> Motion:
+                    root: str = "content", out_fps: float | None = None, guidance: float = DEFAULT_GUIDANCE) -> Motion:
     """Canonical content + style clips (any rate) -> the stylised clip at out_fps (default: content's rate)."""
     c30, s30 = to_model_rate(content), to_model_rate(style)
     cf, sf = encode(c30), encode(s30)
     sp = style_positions(sf).reshape(s30.num_frames, D_STYLE)
-    raw = sample_features(model, stats, cf.vector(), sp, steps, seed)
+    raw = sample_features(model, stats, cf.vector(), sp, steps, seed, guidance=guidance)
     x = apply_root(raw, cf.vector(), root)
     T = x.shape[0]
     feats = MotionFeatures(x[:, :D_ROT].reshape(T, -1, 4).astype(np.float64), x[:, D_ROT:].astype(np.float64),
@@ -200,6 +204,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--root", choices=ROOT_MODES, default="content",
                    help="trajectory: the content's path (default) or the model's own root track")
     p.add_argument("--seed", type=int, default=0, help="sampler noise seed")
+    p.add_argument("--guidance", type=float, default=DEFAULT_GUIDANCE,
+                   help=f"style guidance weight w (model/net/sample.py; default {DEFAULT_GUIDANCE}, 0 = off)")
     p.add_argument("--fps", type=float, help="output frame rate (default: the content file's)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
@@ -214,7 +220,8 @@ def run(args: argparse.Namespace) -> int:
         style = read_canonical(args.style)
         model, cfg, stats = load_model(args.checkpoint)
         t0 = time.perf_counter()
-        out = transfer_motion(model, stats, content, style, args.steps, args.seed, args.root, args.fps)
+        out = transfer_motion(model, stats, content, style, args.steps, args.seed, args.root, args.fps,
+                              args.guidance)
         dt = time.perf_counter() - t0
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_bvh(args.out, canonical_to_bvh(out))

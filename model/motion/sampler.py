@@ -12,6 +12,19 @@ another style in the split, e.g. not dataset-1 `kick`, which exists in `normal` 
 uniformly over A's partners. Everything comes from one numpy Generator seeded at
 construction, so a seed fixes the whole sequence of batches.
 
+Transfer pairs (kind "xfer", not in the paper; decision): the paper's two kinds never show
+the network the task it is used for. In L_dcc the style example shares A's style; in L_dsc
+the style example IS the target (same crop), so the network can learn "copy the style input
+when the contents match", a case that never occurs at inference, where content and style
+example differ in both content and style. An xfer item is the inference task with a real
+answer: A (content c, style s1) gives the content, an example C of style s2 with another
+content (where the split has one) gives the style, and the target is B, the same content c
+performed in style s2. A and B are different takes with their own timing, so B is linearly
+time-warped onto A's window (frame i of A's clip <-> frame i (Tb-1)/(Ta-1) of B's, nearest
+frame) and B's per-frame root velocities are scaled by the warp rate, so the target moves
+along A's timeline. The warp is approximate (step phases drift for cyclic motion); the
+position/velocity losses see the warped target too.
+
 Shapes: B batch, W window frames; features are raw (un-normalised; ds.stats normalises).
 """
 from __future__ import annotations
@@ -21,7 +34,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-KINDS = {"dcc": 0, "dsc": 1}
+KINDS = {"dcc": 0, "dsc": 1, "xfer": 2}
+MAX_WARP = 1.5  # xfer pairs: target clip length within [1/1.5, 1.5] x the content clip's
 
 
 def _to(obj, device):
@@ -34,15 +48,15 @@ class PairBatch:
     content_mask: torch.Tensor  # (B, W) bool, False on padding
     style_motion: torch.Tensor  # (B, W, 88) float32 style clip B's motion features (L_dsc target)
     style_pos: torch.Tensor  # (B, W, 63) float32 B's root-relative positions (style input)
-    style_mask: torch.Tensor  # (B, W) bool
+    style_mask: torch.Tensor  # (B, W) bool, False on the style input's padding
     contacts: torch.Tensor  # (B, W, 4) bool foot contacts of the target (A for dcc, B for dsc)
     target: torch.Tensor  # (B, W, 88) float32 the target: content where kind 0, style_motion where 1
     target_mask: torch.Tensor  # (B, W) bool
     content_label: torch.Tensor  # (B,) long A's content (= the output's content) in ds.contents
     style_label: torch.Tensor  # (B,) long B's style (= the output's style) in ds.styles
-    kind: torch.Tensor  # (B,) long 0 = dcc, 1 = dsc
+    kind: torch.Tensor  # (B,) long 0 = dcc, 1 = dsc, 2 = xfer
     content_clip: torch.Tensor  # (B,) long clip index of A
-    style_clip: torch.Tensor  # (B,) long clip index of B
+    style_clip: torch.Tensor  # (B,) long clip index of B (of the style example C for xfer)
     content_start: torch.Tensor  # (B,) long first frame of A's window
     style_start: torch.Tensor  # (B,) long first frame of B's window
 
@@ -103,9 +117,30 @@ class PairSampler(_Base):
         self.dsc_partners = {i: [j for j in by_content[clips[i].content] if clips[j].style != clips[i].style]
                              for i in self.idx}
         self.dsc_anchors = [i for i in self.idx if self.dsc_partners[i]]
+        self._len = {i: int(ds.offsets[i + 1] - ds.offsets[i]) for i in self.idx}
+        # xfer partners: dsc partners whose length is within MAX_WARP of A's (a 3x warp would turn
+        # a slow "old" walk into a 3x-speed target); anchors without one take no xfer items
+        ok = lambda a, b: 1 / MAX_WARP <= self._len[b] / self._len[a] <= MAX_WARP  # noqa: E731
+        self.xfer_partners = {i: [j for j in self.dsc_partners[i] if ok(i, j)] for i in self.dsc_anchors}
+        self.xfer_anchors = [i for i in self.dsc_anchors if self.xfer_partners[i]]
+
+    def _warped(self, a: int, a0: int, b: int):
+        """B's frames on A's window timeline (see module doc): motion, contacts, mask."""
+        W, Ta, Tb = self.window, self._len[a], self._len[b]
+        r = (Tb - 1) / max(Ta - 1, 1)  # B frames per A frame
+        ia = np.arange(a0, a0 + W)
+        mask = ia < Ta
+        rows = np.clip(np.rint(np.minimum(ia, Ta - 1) * r).astype(np.int64), 0, Tb - 1)
+        off = int(self.ds.offsets[b])
+        motion = self.ds.motion[rows + off].copy()
+        motion[:, 84:87] *= r  # vx, vz, yaw rate per frame follow the warp (height does not)
+        return motion, self.ds.contact_frames[rows + off], mask
 
     def _pick(self, kind: int) -> tuple[int, int]:
-        if kind == 1:
+        if kind == 2:
+            a = self.xfer_anchors[int(self.rng.integers(len(self.xfer_anchors)))]
+            ps = self.xfer_partners[a]
+        elif kind == 1:
             a = self.dsc_anchors[int(self.rng.integers(len(self.dsc_anchors)))]
             ps = self.dsc_partners[a]
         else:
@@ -113,14 +148,22 @@ class PairSampler(_Base):
             ps = self.dcc_partners[a]
         return a, ps[int(self.rng.integers(len(ps)))]
 
-    def sample(self, batch_size: int, kind: str = "mixed") -> PairBatch:
-        """kind "dcc", "dsc", or "mixed" (each item dcc or dsc with probability 1/2)."""
-        if kind not in ("dcc", "dsc", "mixed"):
-            raise ValueError(f"kind must be 'dcc', 'dsc' or 'mixed', got {kind!r}")
-        if kind != "dcc" and not self.dsc_anchors:
+    def sample(self, batch_size: int, kind: str = "mixed", mix: tuple[float, float, float] | None = None) -> PairBatch:
+        """kind "dcc", "dsc", "xfer", or "mixed": each item drawn with probabilities
+        mix = (p_dcc, p_dsc, p_xfer) (default (0.5, 0.5, 0), the paper's two kinds)."""
+        if kind not in ("dcc", "dsc", "xfer", "mixed"):
+            raise ValueError(f"kind must be 'dcc', 'dsc', 'xfer' or 'mixed', got {kind!r}")
+        mix = (0.5, 0.5, 0.0) if mix is None else tuple(float(p) for p in mix)
+        if len(mix) != 3 or min(mix) < 0 or sum(mix) <= 0:
+            raise ValueError(f"mix must be three non-negative probabilities (dcc, dsc, xfer), got {mix}")
+        if (kind == "dsc" or (kind == "mixed" and mix[1] > 0)) and not self.dsc_anchors:
             raise ValueError(f"split {self.split!r} has no content recorded in two styles: no dsc pairs")
+        if (kind == "xfer" or (kind == "mixed" and mix[2] > 0)) and not self.xfer_anchors:
+            raise ValueError(f"split {self.split!r} has no content recorded in two styles at similar "
+                             f"lengths (within {MAX_WARP}x): no xfer pairs")
         if kind == "mixed":
-            kinds = (self.rng.random(batch_size) < 0.5).astype(np.int64)
+            p = np.asarray(mix) / sum(mix)
+            kinds = self.rng.choice(3, size=batch_size, p=p).astype(np.int64)
         else:
             kinds = np.full(batch_size, KINDS[kind], np.int64)
         W = self.window
@@ -129,20 +172,29 @@ class PairSampler(_Base):
         sp = np.zeros((batch_size, W, 63), np.float32)
         cmask = np.zeros((batch_size, W), bool)
         smask = np.zeros((batch_size, W), bool)
+        tmask = np.zeros((batch_size, W), bool)
         ccon = np.zeros((batch_size, W, 4), bool)
         scon = np.zeros((batch_size, W, 4), bool)
         meta = np.zeros((6, batch_size), np.int64)  # content_label, style_label, a, b, a0, b0
         for k in range(batch_size):
             a, b = self._pick(int(kinds[k]))
             a0, cm[k], _, ccon[k], cmask[k] = self._crop(a)
+            if kinds[k] == 2:  # xfer: target B warped onto A's window, style from example C
+                sm[k], scon[k], tmask[k] = self._warped(a, a0, b)
+                cands = self.dcc_partners[b]  # b's style, another content where there is one
+                c = cands[int(self.rng.integers(len(cands)))]
+                b0, _, sp[k], _, smask[k] = self._crop(c)
+                meta[:, k] = (self._content[a], self._style[b], a, c, a0, b0)
+                continue
             b0, sm[k], sp[k], scon[k], smask[k] = self._crop(b)
+            tmask[k] = smask[k] if kinds[k] == 1 else cmask[k]
             meta[:, k] = (self._content[a], self._style[b], a, b, a0, b0)
-        is_dsc = kinds[:, None].astype(bool)  # (B, 1)
+        is_dsc = kinds[:, None] > 0  # (B, 1): the target is style_motion (dsc and xfer)
         target = np.where(is_dsc[..., None], sm, cm)
         t = torch.from_numpy
         return PairBatch(t(cm), t(cmask), t(sm), t(sp), t(smask),
                          t(np.where(is_dsc[..., None], scon, ccon)), t(target),
-                         t(np.where(is_dsc, smask, cmask)), *(t(m.copy()) for m in meta[:2]),
+                         t(tmask), *(t(m.copy()) for m in meta[:2]),
                          t(kinds), *(t(m.copy()) for m in meta[2:]))
 
 

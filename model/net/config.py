@@ -46,8 +46,13 @@ class UMSDConfig:
     hops: tuple[int, ...] = (8, 16, 30)
     lookaheads: tuple[int, ...] = (0, 4, 8)
     p_offline: float = 0.25  # share of batches run offline (hop=None, bidirectional over W)
+    # pair kinds per batch (model.motion.sampler): the paper's dcc/dsc, plus transfer pairs
+    p_dcc: float = 0.5
+    p_dsc: float = 0.5
+    p_xfer: float = 0.0
     w_dcc: float = 1.0
     w_dsc: float = 1.0
+    w_xfer: float = 1.0
     w_pos: float = 1.0
     w_vel: float = 1.0
     w_foot: float = 1.0

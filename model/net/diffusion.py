@@ -129,6 +129,17 @@ class DDIMScheduler(_Scheduler):
             prev = prev + sigma * noise
         return StepOutput(prev, x0)
 
+    def step_coefficients(self, t_index: int) -> tuple[float, float]:
+        """eta = 0: `step(x0, i, x).prev_sample == c_x0 * x0 + c_x * x` (same math, two ops instead
+        of ~15 for the streaming hot path; tests check it against `step`)."""
+        if self.eta != 0:
+            raise ValueError("step_coefficients is the deterministic (eta = 0) step only")
+        if t_index + 1 >= len(self.timesteps):
+            return 1.0, 0.0
+        a_t, a_p = (float(v) for v in self._abs(t_index, torch.float64, "cpu"))
+        c_x = math.sqrt(1 - a_p) / math.sqrt(1 - a_t)
+        return math.sqrt(a_p) - c_x * math.sqrt(a_t), c_x
+
 
 def make_scheduler(kind: str, schedule: NoiseSchedule, **kw) -> _Scheduler:
     if kind == "ddpm":

@@ -16,7 +16,10 @@ on a 2-core CPU that is out of reach, while one round of trajectory distillation
      with hop H in {1, 2, 4, 8} and lookahead L in {0, 1, 2, 4} (runtime/engine.py's windows),
      while the teacher saw whole windows offline. So distillation also teaches the windowed,
      causal student to match the offline teacher's output.
-Loss: L1 on normalised features + L1 on FK joint positions (dm), against the teacher.
+Loss: L1 on normalised features + L1 on FK joint positions (dm) + L1 on their frame-to-frame
+velocities (m/s), against the teacher. Optional style guidance (--guidance w): the pool holds
+the teacher's guided samples (model/net/sample.py), so the student learns the guided result
+and runs it at the cost of one conditioning.
 The exported student carries `student_timesteps` (K -> list) and a `style_bank` (one example
 clip per style from the training split) so the runtime needs no data.
 """
@@ -36,7 +39,7 @@ import torch
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
-from .losses import motion_positions
+from .losses import MODEL_FPS, motion_positions
 
 KS = (1, 2, 4)
 HOPS = (1, 2, 4, 8)
@@ -54,6 +57,9 @@ def add_arguments(p) -> None:
     p.add_argument("--steps", type=int, default=1500, help="student optimiser steps")
     p.add_argument("--pool", type=int, default=1024, help="teacher samples (windows) in the pool")
     p.add_argument("--teacher-steps", type=int, default=20, help="DDIM steps of the teacher")
+    p.add_argument("--guidance", type=float, default=0.0,
+                   help="style guidance weight of the teacher's samples (model/net/sample.py); the student "
+                        "learns the guided result, so guidance costs nothing at run time")
     p.add_argument("--window", type=int, default=60)
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-4)
@@ -66,20 +72,37 @@ def add_arguments(p) -> None:
 
 
 @torch.no_grad()
-def teacher_sample(model, content, style, style_mask, z, steps: int) -> torch.Tensor:
-    """Offline DDIM-M from noise z: all (B, W, 88) normalised -> x0 (B, W, 88)."""
+def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: float = 0.0,
+                   neg_style=None, neg_mask=None) -> torch.Tensor:
+    """Offline DDIM-M from noise z: all (B, W, 88) normalised -> x0 (B, W, 88).
+    guidance > 0: style guidance (model/net/sample.py) with neg_style (B, S', 63) normalised,
+    the content's own positions, as the negative condition."""
     sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
     sched.set_timesteps(steps)
+    B = z.shape[0]
+    if guidance:
+        S = max(style.shape[1], neg_style.shape[1])
+        pad = lambda x, n: torch.nn.functional.pad(x, (0, 0, 0, n - x.shape[1]))  # noqa: E731
+        style = torch.cat((pad(style, S), pad(neg_style, S)))
+        style_mask = torch.cat((torch.nn.functional.pad(style_mask, (0, S - style_mask.shape[1])),
+                                torch.nn.functional.pad(neg_mask, (0, S - neg_mask.shape[1]))))
+        content = torch.cat((content, content))
     cache = model.encode_style(style, style_mask)
     x = z
     for i, t in enumerate(sched.timesteps):
-        tt = torch.full((z.shape[0],), int(t), dtype=torch.long)
-        x0 = model(x, tt, content, cache)
+        if guidance:
+            tt = torch.full((2 * B,), int(t), dtype=torch.long)
+            x0c, x0n = model(torch.cat((x, x)), tt, content, cache).chunk(2)
+            x0 = x0c + guidance * (x0c - x0n)
+        else:
+            tt = torch.full((B,), int(t), dtype=torch.long)
+            x0 = model(x, tt, content, cache)
         x = sched.step(x0, i, x).prev_sample
     return x
 
 
-def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: int = 64) -> dict:
+def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: int = 64,
+               guidance: float = 0.0) -> dict:
     from tqdm import tqdm
 
     from model.motion.sampler import PairSampler
@@ -98,10 +121,19 @@ def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: 
         style = torch.where(swap[:, None, None], style[perm], style)
         smask = torch.where(swap[:, None], smask[perm], smask)
         z = torch.randn(content.shape, generator=g)
-        x0 = teacher_sample(model, content, style, smask, z, steps)
+        neg = norm.norm_style(own_positions(b.content.float()))  # the content as its own style example
+        x0 = teacher_sample(model, content, style, smask, z, steps, guidance, neg, b.content_mask.bool())
         for k, v in zip(parts, (content, style, smask, z, x0)):
             parts[k].append(v)
     return {k: torch.cat(v)[:n] for k, v in parts.items()}
+
+
+def own_positions(content_raw: torch.Tensor) -> torch.Tensor:
+    """Raw motion (B, W, 88) -> its root-relative joint positions (B, W, 63), the style input format."""
+    from model.motion.features import from_vector, local_positions
+
+    rot, root = from_vector(content_raw)
+    return local_positions(rot, root[..., 3]).reshape(*content_raw.shape[:2], -1)
 
 
 def build_style_bank(ds) -> dict[str, torch.Tensor]:
@@ -138,7 +170,12 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
     with torch.no_grad():
         pos_t, _ = motion_positions(norm.denorm_motion(batch["x0"]))
     l_pos = (pos_p - pos_t).abs().mean() / 10.0
-    return l_feat + l_pos, {"feat": l_feat.item(), "pos": l_pos.item(), "hop": hop, "lookahead": la}
+    # frame-to-frame joint velocity (m/s) against the teacher's: the streamed windows are
+    # denoised block by block, and matching velocities is what keeps their joins smooth
+    vel = lambda p: (p[:, 1:] - p[:, :-1]) * (MODEL_FPS / 100.0)  # noqa: E731
+    l_vel = (vel(pos_p) - vel(pos_t)).abs().mean()
+    return l_feat + l_pos + l_vel, {"feat": l_feat.item(), "pos": l_pos.item(), "vel": l_vel.item(),
+                                    "hop": hop, "lookahead": la}
 
 
 def run(args) -> int:
@@ -158,7 +195,8 @@ def run(args) -> int:
         pool = torch.load(pool_path, weights_only=True)
     else:
         t0 = time.time()
-        pool = build_pool(teacher, norm, ds, args.pool, args.window, args.teacher_steps, args.seed)
+        pool = build_pool(teacher, norm, ds, args.pool, args.window, args.teacher_steps, args.seed,
+                          guidance=args.guidance)
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
     student = copy.deepcopy(teacher).train()
@@ -212,7 +250,7 @@ def run(args) -> int:
         bank = build_style_bank(ds)
         save_checkpoint(args.export, student, cfg, norm.to_dict(), step, half=True,
                         student_timesteps=student_timesteps(cfg.diffusion_steps), style_bank=bank,
-                        distill={"teacher_steps": args.teacher_steps, "pool": n, "steps": step,
+                        distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "elapsed_s": elapsed, "hops": list(HOPS), "lookaheads": list(LOOKAHEADS)})
         print(f"exported student to {args.export} ({Path(args.export).stat().st_size / 1e6:.1f} MB), "
               f"styles: {', '.join(bank)}")

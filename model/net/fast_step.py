@@ -111,15 +111,20 @@ def _fold(W: torch.Tensor, b: torch.Tensor | None, g: torch.Tensor, beta: torch.
 class FastDenoiser:
     """Same semantics as `UMSDNet.step_window`, for short streaming windows (see module doc)."""
 
-    def __init__(self, model: UMSDNet, trace: bool = True):
+    def __init__(self, model: UMSDNet, trace: bool = True, compile: bool = False):
         """trace: run each input shape through a torch.jit.trace of `_core` (traced on the shape's
-        first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops."""
+        first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops.
+        compile: torch.compile (inductor, C++ kernels) of `_core` per input shape instead, which
+        fuses the elementwise ops (measured ~25 % less per call than the trace); the first call
+        of each shape pays the compilation (15-30 s here) and needs a C++ compiler: if it fails,
+        a warning is printed and the shape falls back to the trace."""
         c = model.config
         if c.norm != "layer":
             raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
         self.model = model
         self.version = 0
-        self.jit = trace
+        self.jit = trace or compile
+        self.compile = compile
         self.refresh()
 
     # ------------------------------------------------------------------ weight snapshot
@@ -328,20 +333,88 @@ class FastDenoiser:
         args = (x_t.to(self.dtype), cw.to(self.dtype), tb, sab, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in state.ssm for a in (st.h, st.conv)])
         if self.jit:
-            key = tuple((tuple(a.shape), a.dtype) for a in args)
-            fn = self._traced.get(key)
-            if fn is None:
-                if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
-                    self._traced.clear()
-                with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
-                    warnings.simplefilter("ignore")
-                    fn = torch.jit.trace(lambda *a: self._core(h, *a), args, check_trace=False)
-                self._traced[key] = fn
-            out = fn(*args)
+            # every argument's shape follows from these (state shapes are fixed by the config)
+            key = (B, h, W, fs.k1.shape[2], x_t.dtype, tb.dim(), sab.dim())
+            out = self._graph(key, lambda *a: self._core(h, *a), args)(*args)
         else:
             out = self._core(h, *args)
         n = len(self.msm)
         return out[0], DenoiserState(tuple(SSMState(out[1 + 2 * i], out[2 + 2 * i]) for i in range(n)))
+
+    @torch.no_grad()
+    def sample_window(self, x_t: torch.Tensor, content_window: torch.Tensor, fast_style: FastStyle,
+                      states: list[DenoiserState], timesteps: list[int],
+                      coefs: list[tuple[float, float]]) -> tuple[torch.Tensor, list[DenoiserState]]:
+        """All K sampling steps of one window in one graph (K `step_window` calls with the
+        deterministic DDIM update x <- c_x0 * x0 + c_x * x between them, coefs from
+        DDIMScheduler.step_coefficients): x_t (B, h, 88) initial noise, states[k] the step-k
+        states -> final x0 (B, h, 88), new states. One graph call instead of K saves the
+        per-call dispatch (and, compiled, K-1 guard checks)."""
+        B, h, dm = x_t.shape
+        cw = content_window
+        W = cw.shape[1]
+        K = len(timesteps)
+        if cw.shape[0] != B or W < h or len(states) != K or len(coefs) != K:
+            raise ValueError(f"sample_window: content_window {tuple(cw.shape)}, {len(states)} states, "
+                             f"{len(coefs)} coefficients for {K} steps of {h} frames")
+        if fast_style.version != self.version or fast_style.k1.shape[0] != B:
+            raise ValueError("sample_window: FastStyle is stale (refresh) or has another row count")
+        tbs = [self._time_bias(int(t)) for t in timesteps]
+        fs = fast_style
+        args = (x_t.to(self.dtype), cw.to(self.dtype), *[v for tb in tbs for v in tb], fs.k1, fs.v1, fs.q1t,
+                fs.zb, fs.yb, fs.bias, *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
+        co = tuple((float(a), float(b)) for a, b in coefs)
+
+        def run(*a):
+            x, cw_, rest = a[0], a[1], a[2:]
+            tb_sab, style, flat = rest[:2 * K], rest[2 * K:2 * K + 6], rest[2 * K + 6:]
+            per = 2 * len(self.msm)
+            x0, new = x, []
+            for k in range(K):
+                out = self._core(h, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *style, *flat[k * per:(k + 1) * per])
+                x0 = out[0]
+                new += list(out[1:])
+                c0, c1 = co[k]
+                x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
+            return (x0, *new)
+
+        if self.jit:
+            out = self._graph(("K", B, h, W, fs.k1.shape[2], tuple(int(t) for t in timesteps), co), run, args)(*args)
+        else:
+            out = run(*args)
+        n = len(self.msm)
+        news = [DenoiserState(tuple(SSMState(out[1 + 2 * (k * n + i)], out[2 + 2 * (k * n + i)]) for i in range(n)))
+                for k in range(K)]
+        return out[0], news
+
+    def _graph(self, key, fn, args):
+        """The traced (or compiled) graph of fn for this input shape, made on first use."""
+        g = self._traced.get(key)
+        if g is None:
+            if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
+                self._traced.clear()
+            g = self._compiled(fn, args) if self.compile else None
+            if g is None:
+                with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
+                    warnings.simplefilter("ignore")
+                    g = torch.jit.trace(fn, args, check_trace=False)
+            self._traced[key] = g
+        return g
+
+    def _compiled(self, fn, args: tuple):
+        """torch.compile of fn for this shape, checked against eager fn on `args`;
+        None (and a warning) when compilation or the check fails."""
+        try:
+            comp = torch.compile(fn, dynamic=False, fullgraph=True)
+            got, ref = comp(*args), fn(*args)
+            err = max(float((a - b).abs().max()) for a, b in zip(got, ref))
+            if not err < 1e-4:
+                raise RuntimeError(f"compiled window differs from the eager one by {err:.2e}")
+            return comp
+        except Exception as e:  # noqa: BLE001 - no compiler, unsupported op, ...: the trace still works
+            warnings.warn(f"FastDenoiser: torch.compile failed ({type(e).__name__}: {str(e).splitlines()[0][:200]}); "
+                          f"using torch.jit.trace for this shape")
+            return None
 
     def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
         """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...)."""

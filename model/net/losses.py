@@ -16,6 +16,8 @@ Decisions:
 - L_foot: the speed (m/s) of the foot joints in the world (the root track integrated over
   the window, so a planted foot must stay still while the body travels), on frames where the
   data's contact label (model.motion.contacts) says the joint is planted.
+- L_xfer (not in the paper): the same L1 on the transfer pairs of model.motion.sampler
+  (content A, style example C, target B = A's content in C's style, time-warped onto A).
 - Padding frames (masks) count nowhere.
 """
 from __future__ import annotations
@@ -30,7 +32,7 @@ from model.motion.skeleton import FOOT_JOINTS, yaw_quat
 
 from .diffusion import NoiseSchedule
 
-MODEL_FPS = 30.0
+from model.motion.resample import MODEL_FPS  # noqa: E402
 
 
 @dataclass
@@ -96,11 +98,10 @@ def world_feet(pos: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
 def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int | None, lookahead: int,
               weights: dict[str, float] | None = None, generator: torch.Generator | None = None) -> LossOutput:
     """One training loss (eq. 12) on a PairBatch; hop/lookahead pick the streaming structure."""
-    w = {"dcc": 1.0, "dsc": 1.0, "pos": 1.0, "vel": 1.0, "foot": 1.0, **(weights or {})}
-    is_dsc = batch.kind.bool()  # (B,)
-    sel = is_dsc[:, None, None]
-    target = torch.where(sel, batch.style_motion, batch.content).float()  # (B, W, 88) raw
-    mask = torch.where(is_dsc[:, None], batch.style_mask, batch.content_mask).bool()  # (B, W)
+    w = {"dcc": 1.0, "dsc": 1.0, "xfer": 1.0, "pos": 1.0, "vel": 1.0, "foot": 1.0, **(weights or {})}
+    kind = batch.kind  # (B,) 0 dcc, 1 dsc, 2 xfer
+    target = batch.target.float()  # (B, W, 88) raw: content (dcc) or style_motion (dsc, xfer)
+    mask = batch.target_mask.bool()  # (B, W)
     B = target.shape[0]
     x0 = norm.norm_motion(target)
     # drawn on the CPU generator (the same numbers on any device), then moved
@@ -112,8 +113,9 @@ def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int 
     pred = model(x_t, t, content, style, hop=hop, lookahead=lookahead, style_mask=batch.style_mask.bool())
 
     err = (pred - x0).abs()  # (B, W, 88)
-    l_dcc = _masked_mean(err, mask & ~is_dsc[:, None])  # eq. 10
-    l_dsc = _masked_mean(err, mask & is_dsc[:, None])  # eq. 11
+    l_dcc = _masked_mean(err, mask & (kind == 0)[:, None])  # eq. 10
+    l_dsc = _masked_mean(err, mask & (kind == 1)[:, None])  # eq. 11
+    l_xfer = _masked_mean(err, mask & (kind == 2)[:, None])  # transfer pairs (sampler.py)
 
     pos_p, root_p = motion_positions(norm.denorm_motion(pred))
     with torch.no_grad():
@@ -129,7 +131,7 @@ def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int 
     contact = batch.contacts[:, :-1].bool() & m2[..., None]
     l_foot = (speed * contact).sum() / contact.sum().clamp_min(1)
 
-    total = w["dcc"] * l_dcc + w["dsc"] * l_dsc + w["pos"] * l_pos + w["vel"] * l_vel + w["foot"] * l_foot
-    terms = {"total": total.item(), "dcc": l_dcc.item(), "dsc": l_dsc.item(), "pos": l_pos.item(),
+    total = w["dcc"] * l_dcc + w["dsc"] * l_dsc + w["xfer"] * l_xfer + w["pos"] * l_pos + w["vel"] * l_vel + w["foot"] * l_foot
+    terms = {"total": total.item(), "dcc": l_dcc.item(), "dsc": l_dsc.item(), "xfer": l_xfer.item(), "pos": l_pos.item(),
              "vel": l_vel.item(), "foot": l_foot.item()}
     return LossOutput(total, terms)

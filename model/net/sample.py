@@ -6,12 +6,20 @@
 Raw (de-normalised) features in and out; quaternions of the result are re-normalised.
 hop=None is the offline (bidirectional) model; hop=H, lookahead=L gives the numbers the
 streaming runtime computes window by window (the golden reference of issue #4).
+
+Style guidance (not in the paper; decision): classifier-free guidance needs an
+"unconditional" style, which this model never saw. It did learn (L_dcc) that a style example
+in the content's own style means "reproduce the content", so the content's own joint
+positions serve as the negative condition:
+    x0 = x0(style) + w * (x0(style) - x0(content as its own style))
+w = 0 is plain sampling; w > 0 pushes the result away from the input's style, towards the
+example's. Both conditionings run as one batch of 2B rows.
 """
 from __future__ import annotations
 
 import torch
 
-from model.motion.features import D_ROT
+from model.motion.features import D_ROT, from_vector, local_positions
 
 from .denoiser import UMSDNet
 from .diffusion import NoiseSchedule, make_scheduler
@@ -20,7 +28,8 @@ from .diffusion import NoiseSchedule, make_scheduler
 @torch.no_grad()
 def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.Tensor, steps: int = 20,
                 sampler: str = "ddim", hop: int | None = None, lookahead: int = 0,
-                generator: torch.Generator | None = None, style_mask: torch.Tensor | None = None) -> torch.Tensor:
+                generator: torch.Generator | None = None, style_mask: torch.Tensor | None = None,
+                guidance: float = 0.0) -> torch.Tensor:
     """content (B, T, 88) raw motion features, style_pos (B, S, 63) raw style positions -> stylised (B, T, 88) raw.
 
     stats: the checkpoint's Normalizer (or a NormStats). K = `steps` network calls.
@@ -35,16 +44,41 @@ def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.T
     c = model.config
     dev, dt = content.device, next(model.parameters()).dtype
     cn = stats.normalize_motion(content.to(dt))
+    B = cn.shape[0]
+    if guidance:
+        style_pos, style_mask = guided_styles(content.to(dt), style_pos.to(dt), style_mask)
+        cn2 = torch.cat((cn, cn))
     cache = model.encode_style(stats.normalize_style(style_pos.to(dt)), style_mask)
     sched = make_scheduler(sampler, NoiseSchedule(c.diffusion_steps, c.schedule)).set_timesteps(steps)
     x = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
-    B = cn.shape[0]
     for i, t in enumerate(sched.timesteps.tolist()):
-        tt = torch.full((B,), t, dtype=torch.long, device=dev)
-        x0 = model(x, tt, cn, cache, hop=hop, lookahead=lookahead)
+        if guidance:
+            tt = torch.full((2 * B,), t, dtype=torch.long, device=dev)
+            x0c, x0n = model(torch.cat((x, x)), tt, cn2, cache, hop=hop, lookahead=lookahead).chunk(2)
+            x0 = x0c + guidance * (x0c - x0n)
+        else:
+            tt = torch.full((B,), t, dtype=torch.long, device=dev)
+            x0 = model(x, tt, cn, cache, hop=hop, lookahead=lookahead)
         noise = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
         x = sched.step(x0, i, x, noise).prev_sample
     raw = stats.denormalize_motion(x)
     q = raw[..., :D_ROT].reshape(*raw.shape[:-1], -1, 4)
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-8)
     return torch.cat((q.reshape(*raw.shape[:-1], D_ROT), raw[..., D_ROT:]), -1)
+
+
+def guided_styles(content: torch.Tensor, style_pos: torch.Tensor, style_mask: torch.Tensor | None):
+    """Raw content (B, T, 88) and style (B, S, 63) -> the 2B style rows of style guidance
+    ([style; content's own positions], padded to a common length) and their mask (2B, S')."""
+    B, T = content.shape[:2]
+    rot, root = from_vector(content)
+    own = local_positions(rot, root[..., 3]).reshape(B, T, -1).to(style_pos.dtype)  # (B, T, 63)
+    S = style_pos.shape[1]
+    L = max(S, T)
+    m_s = style_mask if style_mask is not None else torch.ones(B, S, dtype=torch.bool, device=style_pos.device)
+    pad = lambda x, n: torch.nn.functional.pad(x, (0, 0, 0, n - x.shape[1]))  # noqa: E731
+    rows = torch.cat((pad(style_pos, L), pad(own, L)))
+    mask = torch.zeros(2 * B, L, dtype=torch.bool, device=style_pos.device)
+    mask[:B, :S] = m_s
+    mask[B:, :T] = True
+    return rows, mask

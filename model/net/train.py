@@ -1,7 +1,7 @@
 """`umsd train`: train the UMSD network on the shared data (AdamW, eq. 12), with resume.
 
     umsd train [--config F] [--steps N] [--out DIR] [--resume] [--seed S] [--threads N]
-               [--device cpu|cuda] [--batch-size B] [--data ROOT] [--export PATH]
+               [--device cpu|cuda] [--batch-size B] [--data ROOT] [--export PATH] [--init CKPT]
 
 Writes into --out (default runs/default): last.pt (training checkpoint: weights, AdamW state,
 step, every RNG state; every `ckpt_every_s` seconds and at the end), log.jsonl (one JSON
@@ -41,7 +41,7 @@ from .denoiser import UMSDNet
 from .diffusion import NoiseSchedule
 from .losses import Normalizer, umsd_loss
 
-TERMS = ("total", "dcc", "dsc", "pos", "vel", "foot")
+TERMS = ("total", "dcc", "dsc", "xfer", "pos", "vel", "foot")
 
 
 def add_arguments(p) -> None:
@@ -50,6 +50,8 @@ def add_arguments(p) -> None:
     p.add_argument("--batch-size", type=int, help="windows per batch (overrides the config)")
     p.add_argument("--out", default="runs/default", help="run folder (default runs/default)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--init", help="start from this checkpoint's weights (same network config; fine-tuning "
+                                  "with a fresh optimiser and step 0)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
@@ -78,7 +80,9 @@ def plot_curve(log_path: Path, png: Path) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     st = np.array([r["step"] for r in tr])
     for k in TERMS:
-        y = np.array([r[k] for r in tr])
+        y = np.array([r.get(k, np.nan) for r in tr])
+        if np.isnan(y).all():
+            continue
         n = max(1, len(y) // 50)  # moving average: single batches are noisy
         ys = np.convolve(y, np.ones(n) / n, mode="valid")
         ax[0].plot(st[len(st) - len(ys):], ys, label=k)
@@ -111,8 +115,8 @@ def summarize(log_path: Path) -> dict:
     va = [r for r in rows if "val" in r]
     if not tr:
         return {}
-    first = {k: float(np.mean([r[k] for r in tr[:10]])) for k in TERMS}
-    last = {k: float(np.mean([r[k] for r in tr[-10:]])) for k in TERMS}
+    first = {k: float(np.mean([r.get(k, np.nan) for r in tr[:10]])) for k in TERMS}
+    last = {k: float(np.mean([r.get(k, np.nan) for r in tr[-10:]])) for k in TERMS}
     sps = [r["s_per_step"] for r in tr[1:] if "s_per_step" in r]  # step 0 pays one-off allocations
     regimes: dict[str, list[float]] = {}
     for r in tr[1:]:
@@ -174,7 +178,8 @@ def run(args) -> int:
     stats = ds.stats.to_dict()
     norm = Normalizer.from_dict(stats)
     sampler = PairSampler(ds, "train", c.window, seed=args.seed)
-    val_batch = PairSampler(ds, "val", c.window, seed=999).sample(c.batch_size).to(dev)
+    val_sampler = PairSampler(ds, "val", c.window, seed=999)  # a fixed batch of every pair kind there is
+    val_batch = val_sampler.sample(c.batch_size, mix=(1, 1, 1 if val_sampler.xfer_anchors else 0)).to(dev)
     torch.manual_seed(args.seed)
     model = UMSDNet(c).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=c.lr, weight_decay=c.weight_decay)
@@ -205,13 +210,20 @@ def run(args) -> int:
         return 2
     else:
         log_path.write_text("")
+        if args.init:
+            obj = read_checkpoint(args.init)
+            diff = arch_mismatch(config_of(obj, args.init), c)
+            if diff:
+                raise CheckpointError(f"{args.init}: cannot initialise from it, network config differs: {'; '.join(diff)}")
+            load_state(model, {k: v.float() for k, v in obj["model"].items()}, args.init)
+            print(f"umsd train: initialised from {args.init} (its step {obj.get('step')})", file=sys.stderr)
     (out / "config.json").write_text(json.dumps(c.to_dict(), indent=1))
     (out / "command.txt").write_text("umsd train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
     n_params = sum(p.numel() for p in model.parameters())
     print(f"umsd train: {n_params} parameters, {len(sampler.idx)} training clips, batch {c.batch_size} x {c.window} "
           f"frames, steps {step}..{c.steps}, threads {torch.get_num_threads()}", file=sys.stderr)
 
-    weights = {k: getattr(c, f"w_{k}") for k in ("dcc", "dsc", "pos", "vel", "foot")}
+    weights = {k: getattr(c, f"w_{k}") for k in ("dcc", "dsc", "xfer", "pos", "vel", "foot")}
 
     def save():
         rs = {"torch": torch.get_rng_state(), "gen": gen.get_state(), "sampler": sampler.rng.bit_generator.state,
@@ -230,7 +242,7 @@ def run(args) -> int:
     try:
         while step < c.steps:
             t0 = time.perf_counter()
-            batch = sampler.sample(c.batch_size).to(dev)
+            batch = sampler.sample(c.batch_size, mix=(c.p_dcc, c.p_dsc, c.p_xfer)).to(dev)
             if rng.random() < c.p_offline:
                 hop, la = None, 0
             else:
@@ -278,6 +290,7 @@ def run(args) -> int:
         logf.close()
     save()
     summary = summarize(log_path)
+    summary["steps"] = step  # the log keeps every log_every-th step; this is the real count
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps({"steps": step, "elapsed_s": round(elapsed, 1), "n_params": n_params, **summary}))
     if args.export:

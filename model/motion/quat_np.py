@@ -1,0 +1,81 @@
+"""NumPy float64 twins of the quaternion helpers in quat.py / skeleton.py, for the stream's hot path.
+
+Why: the live stream handles one or two frames per call; on arrays that small each torch op
+costs ~5-10 us of dispatch while the same NumPy expression costs ~1 us, and the per-frame
+code around the model (encode, offsets, smoothing, upsampling) is dozens of such ops.
+Same conventions as quat.py (w, x, y, z; batched over leading dims); tests/test_motion_quat_np.py
+checks each against its torch reference on random input.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .skeleton import LEFT_HIP, OFFSETS, RIGHT_HIP
+
+_ACROSS = (OFFSETS[LEFT_HIP] - OFFSETS[RIGHT_HIP]).astype(np.float64)  # (3,) hips' left axis at rest
+
+
+def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a*b: (..., 4) x (..., 4) -> (..., 4)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack((aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw), -1)
+
+
+def conj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def normalize(q: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), eps)
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    uv = _cross(u, v)
+    return v + 2.0 * (w * uv + _cross(u, uv))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross over the last axis, written out (np.cross costs ~10x more on tiny arrays)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx), -1)
+
+
+def slerp(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
+    """Shorter-arc spherical interpolation a->b; t a scalar or broadcastable to (..., 1)."""
+    t = np.asarray(t, np.float64)
+    if t.ndim and t.shape[-1] != 1:
+        t = t[..., None]
+    d = (a * b).sum(-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.minimum(np.abs(d), 1.0)
+    theta = np.arccos(d)
+    sin_t = np.sin(theta)
+    small = sin_t < 1e-6
+    safe = np.maximum(sin_t, 1e-12)
+    wa = np.where(small, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(small, t, np.sin(t * theta) / safe)
+    return normalize(wa * a + wb * b)
+
+
+def yaw_quat(angle: np.ndarray) -> np.ndarray:
+    """Rotation about +Y by `angle` radians (...) -> (..., 4)."""
+    h = 0.5 * np.asarray(angle, np.float64)
+    z = np.zeros_like(h)
+    return np.stack((np.cos(h), z, np.sin(h), z), -1)
+
+
+def heading_angle(hips_rot: np.ndarray) -> np.ndarray:
+    """skeleton.heading_angle: facing yaw of Hips world rotations (..., 4) -> (...)."""
+    a = rotate(hips_rot, _ACROSS)
+    return np.arctan2(-a[..., 2], a[..., 0])
+
+
+__all__ = ["mul", "conj", "normalize", "rotate", "slerp", "yaw_quat", "heading_angle"]
