@@ -158,9 +158,24 @@ def teacher_ratio(sty, hop: int, lookahead: int) -> dict:
     t1000 = run(1000)
     t50 = min(run(50) for _ in range(3))
     tk = min(run(sty.engine.K) for _ in range(20))
-    return {"window_hop": hop, "lookahead": lookahead, "teacher_1000_ms": round(1000 * t1000, 1),
-            "ddim50_ms": round(1000 * t50, 2), "student_ms": round(1000 * tk, 3),
-            "speedup_vs_1000": round(t1000 / tk, 1), "speedup_vs_ddim50": round(t50 / tk, 1)}
+    out = {"window_hop": hop, "lookahead": lookahead, "teacher_1000_ms": round(1000 * t1000, 1),
+           "ddim50_ms": round(1000 * t50, 2), "student_ms": round(1000 * tk, 3),
+           "speedup_vs_1000": round(t1000 / tk, 1), "speedup_vs_ddim50": round(t50 / tk, 1),
+           "note": "all three on the same eager reference path (UMSDNet.step_window): the ratio is the sampling's"}
+    fast = sty.engine.fast
+    if fast is not None:  # what the runtime really runs: the K steps as one traced graph
+        fs = fast.prepare_style(cache)
+        ts = [int(t) for t in sty.engine.sched.timesteps]
+        states = [m.zero_state(1) for _ in ts]
+        for _ in range(5):
+            fast.sample_window(x, cw, fs, states, ts, sty.engine.coefs)
+        best = float("inf")
+        for _ in range(50):
+            t0 = time.perf_counter()
+            fast.sample_window(x, cw, fs, states, ts, sty.engine.coefs)
+            best = min(best, time.perf_counter() - t0)
+        out.update(student_fast_ms=round(1000 * best, 3), speedup_fast_vs_1000=round(t1000 / best, 1))
+    return out
 
 
 def flatness(sty, minutes: float) -> dict:
@@ -201,14 +216,18 @@ def run(args) -> int:
     for th in threads:
         torch.set_num_threads(th)
         for name, s in settings.items():
+            if s.compile and th != threads[0]:
+                continue  # each batch shape compiles for 10-40 s: the compiled path on one thread count only
             sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
+                if s.compile and n > 4:
+                    break
                 warm = sty.warmup(n)  # tracing / compiling of this batch shape, before the clock runs
                 r = measure(sty, frames, n)
                 r["warmup_s"] = round(warm, 2)
-                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps)
+                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps, compile=s.compile)
                 print(json.dumps(r), flush=True)
                 out["runs"].append(r)
                 if not r["sustained"] and n > 4:

@@ -106,7 +106,7 @@ class WindowEngine:
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
         self.sched.set_timesteps(timesteps=timesteps)
         self.K = len(timesteps)
-        self._coef = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
+        self.coefs = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
 
     def _fast_style(self, cache: StyleCache) -> FastStyle:
         got = self._fast_styles.get(id(cache))
@@ -153,52 +153,62 @@ class WindowEngine:
 
     def _window(self, sts: list[EngineState], h: int, l: int) -> list[torch.Tensor]:
         rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
-        R = len(rows)
         cw = torch.stack([sts[si].buf[: h + l] for si, _ in rows])  # (R, h+l, D)
+        x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
+        # one slot per stream at full weight (the common case): no per-frame mixing of slots
+        plain = len(rows) == len(sts) and all(slot.rate == 0.0 and slot.weight == 1.0 for _, slot in rows)
+        if plain and self.fast is not None:
+            x0 = self._sample_fused(rows, x, cw)
+        else:
+            x0 = self._sample_steps(rows, len(sts), h, x, cw, plain)
+        for st in sts:
+            st.buf = st.buf[h:]
+            st.frames_done += h
+            st.slots = [s for s in st.slots if not (s.rate == 0.0 and s.weight == 0.0)] or st.slots[:1]
+        return list(x0)
+
+    def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> torch.Tensor:
+        """All K steps in one graph call (FastDenoiser.sample_window); one row per stream."""
+        style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
+        ts = [int(t) for t in self.sched.timesteps]
+        if len(rows) == 1:  # no state cat/split for a single stream
+            x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self.coefs)
+            return x0
+        dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
+        x0, news = self.fast.sample_window(x, cw, style, dens, ts, self.coefs)
+        for k, dn in enumerate(news):
+            for (_, slot), s in zip(rows, _split_state(dn, len(rows))):
+                slot.den[k] = s
+        return x0
+
+    def _sample_steps(self, rows, B: int, h: int, x: torch.Tensor, cw: torch.Tensor, plain: bool) -> torch.Tensor:
+        """K single-step calls; the slots' x0 predictions are mixed per frame by their weights
+        (crossfades, blends) before each DDIM step. x (B, h, D) -> x0 (B, h, D)."""
+        R = len(rows)
         if self.fast is not None:
             style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
             denoise = self.fast.step_window
         else:
             style = _cat_caches([slot.cache for _, slot in rows])
             denoise = self.model.step_window
-        x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
-        # one slot per stream at full weight (the common case): no per-frame mixing, no state cat/split
-        plain = R == len(sts) and all(slot.rate == 0.0 and slot.weight == 1.0 for _, slot in rows)
         if not plain:
             w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h), advances the ramps
             row_stream = torch.tensor([si for si, _ in rows])
-            wsum = torch.zeros(len(sts), h).index_add_(0, row_stream, w).clamp_min(1e-8)
+            wsum = torch.zeros(B, h).index_add_(0, row_stream, w).clamp_min(1e-8)
         x0 = x
-        if plain and self.fast is not None:  # all K steps in one graph call (FastDenoiser.sample_window)
-            ts = [int(t) for t in self.sched.timesteps]
-            if R == 1:
-                x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self._coef)
-            else:
-                dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
-                x0, news = self.fast.sample_window(x, cw, style, dens, ts, self._coef)
-                for k, dn in enumerate(news):
-                    for (_, slot), s in zip(rows, _split_state(dn, R)):
-                        slot.den[k] = s
-        for k in range(self.K if not (plain and self.fast is not None) else 0):
+        for k in range(self.K):
             t = torch.full((R,), int(self.sched.timesteps[k]), dtype=torch.long)
-            if R == 1:
-                x0_rows, rows[0][1].den[k] = denoise(x, t, cw, style, rows[0][1].den[k])
-            else:
-                den = _cat_states([slot.den[k] for _, slot in rows])
-                x0_rows, den_new = denoise(x if plain else x[row_stream], t, cw, style, den)  # (R, h, D)
-                for (_, slot), s in zip(rows, _split_state(den_new, R)):
-                    slot.den[k] = s
+            den = _cat_states([slot.den[k] for _, slot in rows])
+            x0_rows, den_new = denoise(x if plain else x[row_stream], t, cw, style, den)  # (R, h, D)
+            for (_, slot), s in zip(rows, _split_state(den_new, R)):
+                slot.den[k] = s
             if plain:
                 x0 = x0_rows
             else:  # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
                 x0 = torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None]
-            c0, c1 = self._coef[k]  # == self.sched.step(x0, k, x).prev_sample
+            c0, c1 = self.coefs[k]  # == self.sched.step(x0, k, x).prev_sample
             x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
-        for st in sts:
-            st.buf = st.buf[h:]
-            st.frames_done += h
-            st.slots = [s for s in st.slots if not (s.rate == 0.0 and s.weight == 0.0)] or st.slots[:1]
-        return list(x0)
+        return x0
 
 
 @torch.no_grad()

@@ -19,10 +19,12 @@ def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a*b: (..., 4) x (..., 4) -> (..., 4)."""
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack((aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw), -1)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))  # filled in place: cheaper than np.stack
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def conj(q: np.ndarray) -> np.ndarray:
@@ -45,7 +47,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """np.cross over the last axis, written out (np.cross costs ~10x more on tiny arrays)."""
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx), -1)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = ay * bz - az * by
+    out[..., 1] = az * bx - ax * bz
+    out[..., 2] = ax * by - ay * bx
+    return out
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
@@ -68,8 +74,10 @@ def slerp(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
 def yaw_quat(angle: np.ndarray) -> np.ndarray:
     """Rotation about +Y by `angle` radians (...) -> (..., 4)."""
     h = 0.5 * np.asarray(angle, np.float64)
-    z = np.zeros_like(h)
-    return np.stack((np.cos(h), z, np.sin(h), z), -1)
+    out = np.zeros((*h.shape, 4))
+    out[..., 0] = np.cos(h)
+    out[..., 2] = np.sin(h)
+    return out
 
 
 def heading_angle(hips_rot: np.ndarray) -> np.ndarray:

@@ -34,7 +34,10 @@ S-sized projections. This module computes the very same numbers with:
     SDPA, whose kernel costs more than these small attentions; s2 runs channels first, so its
     heads are (hd, S) slices of one tensor and the (S, S) weights are never transposed;
   - ffn's exact GELU as u * (1 + erf(u)), the sqrt(2) factors folded into the weights;
-  - torch.jit.trace of the whole window call, one graph per input shape (trace=True, default).
+  - torch.jit.trace of the whole window call, one graph per input shape (trace=True, default);
+    `sample_window` traces all K sampling steps of a window (with the DDIM updates between
+    them) as one graph, so the runtime pays one call per window instead of K;
+  - optionally torch.compile (inductor) instead of the trace (compile=True, see __init__).
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it

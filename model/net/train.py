@@ -7,7 +7,10 @@ Writes into --out (default runs/default): last.pt (training checkpoint: weights,
 step, every RNG state; every `ckpt_every_s` seconds and at the end), log.jsonl (one JSON
 object per logged step, plus {"val": ...} rows), curve.png, config.json and command.txt.
 --resume continues from last.pt exactly where it stopped (same batches, same noise), and
-refuses a checkpoint whose network config differs, naming the keys. --export PATH writes the
+refuses a checkpoint whose network config differs, naming the keys. --init CKPT starts a new
+run from another run's weights (same network; fresh optimiser, step 0): the committed default
+is stage 1 (configs/default.toml) fine-tuned by stage 2 (configs/transfer.toml, transfer
+pairs) this way. --export PATH writes the
 float16 model-only checkpoint (and PATH.json with config, command and log summary) at the end.
 
 Streaming regime (decision): each batch is run with one structure drawn from the config:

@@ -1,0 +1,30 @@
+"""`umsd bench` runs end to end on the committed student and reports consistent numbers
+(the numbers themselves are measured in docs/bench, never asserted as timings here)."""
+import json
+
+import pytest
+
+from runtime.cli import main as umsd
+from runtime.stream import student_checkpoint_path
+
+pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
+
+
+def test_bench_quick_json(tmp_path):
+    out = tmp_path / "bench.json"
+    assert umsd(["bench", "--quick", "--streams", "1,4", "--threads", "1", "--long-minutes", "0.05",
+                 "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    runs = {(r["setting"], r["streams"]): r for r in d["runs"]}
+    assert {("default", 1), ("causal", 1), ("hop4", 4)} <= set(runs)
+    for r in d["runs"]:
+        assert r["amortized_ms_per_output_frame"] > 0 and r["realtime_factor"] > 0
+        assert r["window_ms_p99"] >= r["window_ms_median"] > 0
+        # the issue's formula: (hop + lookahead) model frames at 30 fps + window compute p99
+        nominal = 1000 * (r["hop"] + r["lookahead"]) / 30.0 + r["window_ms_p99"]
+        assert abs(r["nominal_latency_ms_p99"] - nominal) < 0.02
+        # a frame's own style waits for its lookahead frames (33.3 ms each at 30 fps) and its window
+        assert r["style_latency_ms_median"] >= 1000 * r["lookahead"] / 30.0 - 1.0
+    # the causal hop-1 setting styles a frame the moment it arrives: well under one model frame
+    assert runs[("causal", 1)]["style_latency_ms_median"] < 1000 / 30.0
+    assert d["speed_ratio"]["speedup_vs_1000"] > 1 and d["flatness"]["ratio_last_over_first"] > 0
