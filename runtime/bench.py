@@ -39,8 +39,6 @@ def add_arguments(p) -> None:
     p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
     p.add_argument("--long-minutes", type=float, default=10.0, help="length of the flatness run")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
-    p.add_argument("--compile", action="store_true",
-                   help="also measure the torch.compile'd fast path (StreamSettings.compile)")
 
 
 def demo_frames(seconds: float):
@@ -208,26 +206,20 @@ def run(args) -> int:
     seconds = (2.0 if args.quick else args.seconds) + WARMUP_S
     settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0),
                 "hop4": StreamSettings(hop=4, lookahead=2)}
-    if args.compile:
-        settings.update({"default+compile": StreamSettings(compile=True),
-                         "causal+compile": StreamSettings(lookahead=0, compile=True)})
+
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN, "runs": []}
     for th in threads:
         torch.set_num_threads(th)
         for name, s in settings.items():
-            if s.compile and th != threads[0]:
-                continue  # each batch shape compiles for 10-40 s: the compiled path on one thread count only
             sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
-                if s.compile and n > 4:
-                    break
-                warm = sty.warmup(n)  # tracing / compiling of this batch shape, before the clock runs
+                warm = sty.warmup(n)  # tracing of this batch shape, before the clock runs
                 r = measure(sty, frames, n)
                 r["warmup_s"] = round(warm, 2)
-                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps, compile=s.compile)
+                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps)
                 print(json.dumps(r), flush=True)
                 out["runs"].append(r)
                 if not r["sustained"] and n > 4:

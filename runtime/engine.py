@@ -92,15 +92,13 @@ def _cat_caches(caches: list[StyleCache]) -> StyleCache:
 class WindowEngine:
     """Stateless driver of one model; all per-stream data lives in EngineState."""
 
-    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True,
-                 compile: bool = False):
+    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True):
         """fast=True runs windows through FastDenoiser (model/net/fast_step.py, tested against
-        UMSDNet.step_window, its reference twin); fast=False through step_window itself.
-        compile=True: the fast path's per-shape graphs are torch.compile'd (see FastDenoiser)."""
+        UMSDNet.step_window, its reference twin); fast=False through step_window itself."""
         if hop < 1 or lookahead < 0:
             raise ValueError(f"hop must be >= 1 and lookahead >= 0, got hop={hop}, lookahead={lookahead}")
         self.model = model
-        self.fast = FastDenoiser(model, compile=compile) if fast and model.config.norm == "layer" else None
+        self.fast = FastDenoiser(model) if fast and model.config.norm == "layer" else None
         self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
         self.hop, self.lookahead = hop, lookahead
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))

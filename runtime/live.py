@@ -29,7 +29,7 @@ from .server import LiveConfig, LiveServer
 
 TOML_KEYS = {"inputs", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
-             "replay_speed", "loop_replay", "checkpoint", "passthrough", "compile"}
+             "replay_speed", "loop_replay", "checkpoint", "passthrough"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -51,9 +51,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", metavar="PATH", help="model checkpoint (default: the packaged one)")
     p.add_argument("--passthrough", action="store_true", default=None,
                    help="no model: output = input (measures the plumbing alone)")
-    p.add_argument("--compile", action="store_true", default=None,
-                   help="torch.compile the model's windows before starting (faster per frame; needs a C++ compiler, "
-                        "falls back to the trace without one)")
     p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
     p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
@@ -111,8 +108,7 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
             raise ValueError(f"--config {args.config}: unknown key(s) {', '.join(sorted(unknown))}; "
                              f"known: {', '.join(sorted(TOML_KEYS))}")
     for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
-                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s",
-                "compile"):
+                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s"):
         v = getattr(args, key, None)
         if v is not None:
             d[key] = v
@@ -129,15 +125,13 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
     for key in ("http_port", "osc_control_port"):
         if d.get(key) == 0:
             d[key] = None
-    extra = {"checkpoint": d.pop("checkpoint", None), "passthrough": bool(d.pop("passthrough", False)),
-             "compile": bool(d.pop("compile", False))}
+    extra = {"checkpoint": d.pop("checkpoint", None), "passthrough": bool(d.pop("passthrough", False))}
     return LiveConfig(**d), extra
 
 
-def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False):
+def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool):
     """The real streaming Stylizer when it is importable and a checkpoint exists, else the
-    pass-through. -> (stylizer, one-line reason). compile: torch.compile the model's windows
-    (StreamSettings.compile), compiled before the server starts."""
+    pass-through. -> (stylizer, one-line reason)."""
     if passthrough:
         return PassThroughStylizer(style=style), "pass-through (--passthrough): output = input"
     try:
@@ -149,20 +143,13 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     except ImportError:
         CheckpointError = FileNotFoundError
     try:
-        from runtime.stream import StreamSettings
-
-        st = Stylizer.from_checkpoint(path=checkpoint, style=style, settings=StreamSettings(compile=compile))
+        st = Stylizer.from_checkpoint(path=checkpoint, style=style)
     except (FileNotFoundError, CheckpointError) as e:
         # only a missing *default* checkpoint falls back; a named or corrupt one is an error
         if checkpoint or "not found" not in str(e):
             raise
         return PassThroughStylizer(style=style), f"pass-through: no default checkpoint yet ({e})"
-    why = f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
-    if compile:
-        print("umsd live: compiling the model's window graph (torch.compile; once per shape, can take 30 s) ...",
-              flush=True)
-        why += f", compiled in {st.warmup():.1f} s"
-    return st, why
+    return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
 
 
 def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
@@ -193,7 +180,7 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 
 
 async def _main(cfg: LiveConfig, extra: dict) -> int:
-    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], extra.get("compile", False))
+    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
     server = build_server(cfg, stylizer)

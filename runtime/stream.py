@@ -63,9 +63,6 @@ class StreamSettings:
     # and the offset (a slowly varying quantity) lags by at most one grid step (hop 1 only)
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
-    # torch.compile the fast path (~25 % less per window; each window shape compiles once, 15-30 s
-    # here, so call Stylizer.warmup before going live; falls back to the trace without a compiler)
-    compile: bool = False
     # time constant of a causal one-pole low-pass on the style offsets (0 = off). The few-step
     # student's windows are denoised from independent noise, so its raw output carries frame-
     # to-frame jitter (measured: 3.5x the input's jerk at hop 1) and steps at window seams.
@@ -104,7 +101,7 @@ class Stylizer:
         self.settings = settings or StreamSettings()
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
         self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
-                                   fast=self.settings.fast, compile=self.settings.compile)
+                                   fast=self.settings.fast)
         self.resampler = GridResampler(MODEL_FPS)
         # hold only at hop 1: with longer hops the held offset would stay put for a whole hop and
         # then jump to the next window's (a staircase; measured: output jerk 11-16x the input's at
@@ -138,11 +135,14 @@ class Stylizer:
 
     def warmup(self, n_streams: int = 1, fps: float = 60.0) -> float:
         """Run throw-away streams of a standing pose through every steady-state window shape, so
-        the first real frames do not pay tracing / compilation. Returns the seconds it took."""
+        the first real frames do not pay tracing and TorchScript's re-optimisation. Returns the
+        seconds it took."""
         import time
 
         t0 = time.perf_counter()
-        n = int(fps * (self.settings.hop + self.settings.lookahead + 2) / MODEL_FPS) + 2
+        # 80 windows: TorchScript re-optimises a graph once, about 65 calls after tracing it
+        # (measured: a one-off 55-65 ms call there), so warm-up runs past that point
+        n = int(fps * (80 * self.settings.hop + self.settings.lookahead) / MODEL_FPS) + 2
         rot = np.zeros((n, NUM_JOINTS, 4), np.float32)
         rot[..., 0] = 1.0
         root = np.tile(np.array([0.0, 90.0, 0.0], np.float32), (n, 1))

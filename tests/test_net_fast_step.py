@@ -217,36 +217,6 @@ def test_one_frame_window_depends_on_style(size, dtype):
         assert abs(d_ref - d_fast) < TOL[dtype] and (ya_f - ya_r).abs().max() < TOL[dtype]
 
 
-def test_compiled_fast_path_equals_reference():
-    """FastDenoiser(compile=True): torch.compile'd windows (or, without a C++ compiler, the
-    trace it falls back to) give the reference step_window's numbers."""
-    import warnings
-
-    from model.net.config import UMSDConfig
-    from model.net.denoiser import UMSDNet
-    from model.net.fast_step import FastDenoiser
-
-    torch.manual_seed(0)
-    m = UMSDNet(UMSDConfig(d_model=16, d_state=4, n_heads=2, d_time=8)).eval()
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always")
-        fast = FastDenoiser(m, compile=True)
-        g = torch.Generator().manual_seed(1)
-        cache = m.encode_style(torch.randn(1, 12, 63, generator=g))
-        fs = fast.prepare_style(cache)
-        st_ref, st_fast = m.zero_state(1), m.zero_state(1)
-        for i in range(4):
-            x = torch.randn(1, 1, 88, generator=g)
-            cw = torch.randn(1, 2, 88, generator=g)
-            t = torch.tensor([999 - 300 * (i % 2)])
-            ref, st_ref = m.step_window(x, t, cw, cache, st_ref)
-            got, st_fast = fast.step_window(x, t, cw, fs, st_fast)
-            assert (got - ref).abs().max().item() < 1e-4
-            assert all((a.h - b.h).abs().max().item() < 1e-4 for a, b in zip(st_fast.ssm, st_ref.ssm))
-    fell_back = [str(x.message) for x in w if "torch.compile failed" in str(x.message)]
-    print("compiled" if not fell_back else f"fell back to the trace: {fell_back[0]}")
-
-
 @pytest.mark.parametrize("jit", [False, True])
 @pytest.mark.parametrize("B,H,L,K", [(1, 1, 1, 2), (2, 2, 0, 4), (1, 4, 2, 1)])
 def test_sample_window_equals_k_step_windows(jit, B, H, L, K):

@@ -36,8 +36,7 @@ S-sized projections. This module computes the very same numbers with:
   - ffn's exact GELU as u * (1 + erf(u)), the sqrt(2) factors folded into the weights;
   - torch.jit.trace of the whole window call, one graph per input shape (trace=True, default);
     `sample_window` traces all K sampling steps of a window (with the DDIM updates between
-    them) as one graph, so the runtime pays one call per window instead of K;
-  - optionally torch.compile (inductor) instead of the trace (compile=True, see __init__).
+    them) as one graph, so the runtime pays one call per window instead of K.
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
@@ -114,20 +113,18 @@ def _fold(W: torch.Tensor, b: torch.Tensor | None, g: torch.Tensor, beta: torch.
 class FastDenoiser:
     """Same semantics as `UMSDNet.step_window`, for short streaming windows (see module doc)."""
 
-    def __init__(self, model: UMSDNet, trace: bool = True, compile: bool = False):
+    def __init__(self, model: UMSDNet, trace: bool = True):
         """trace: run each input shape through a torch.jit.trace of `_core` (traced on the shape's
         first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops.
-        compile: torch.compile (inductor, C++ kernels) of `_core` per input shape instead, which
-        fuses the elementwise ops (measured ~25 % less per call than the trace); the first call
-        of each shape pays the compilation (15-30 s here) and needs a C++ compiler: if it fails,
-        a warning is printed and the shape falls back to the trace."""
+        (torch.compile was tried instead of the trace and removed: with the K steps fused into one
+        graph it was no faster here (1.037 vs 1.026 ms per output frame, one stream) and each new
+        batch shape cost 6-32 s of compilation.)"""
         c = model.config
         if c.norm != "layer":
             raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
         self.model = model
         self.version = 0
-        self.jit = trace or compile
-        self.compile = compile
+        self.jit = trace
         self.refresh()
 
     # ------------------------------------------------------------------ weight snapshot
@@ -352,7 +349,7 @@ class FastDenoiser:
         deterministic DDIM update x <- c_x0 * x0 + c_x * x between them, coefs from
         DDIMScheduler.step_coefficients): x_t (B, h, 88) initial noise, states[k] the step-k
         states -> final x0 (B, h, 88), new states. One graph call instead of K saves the
-        per-call dispatch (and, compiled, K-1 guard checks)."""
+        per-call dispatch."""
         B, h, dm = x_t.shape
         cw = content_window
         W = cw.shape[1]
@@ -391,33 +388,16 @@ class FastDenoiser:
         return out[0], news
 
     def _graph(self, key, fn, args):
-        """The traced (or compiled) graph of fn for this input shape, made on first use."""
+        """The traced graph of fn for this input shape, made on first use."""
         g = self._traced.get(key)
         if g is None:
             if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
                 self._traced.clear()
-            g = self._compiled(fn, args) if self.compile else None
-            if g is None:
-                with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
-                    warnings.simplefilter("ignore")
-                    g = torch.jit.trace(fn, args, check_trace=False)
+            with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
+                warnings.simplefilter("ignore")
+                g = torch.jit.trace(fn, args, check_trace=False)
             self._traced[key] = g
         return g
-
-    def _compiled(self, fn, args: tuple):
-        """torch.compile of fn for this shape, checked against eager fn on `args`;
-        None (and a warning) when compilation or the check fails."""
-        try:
-            comp = torch.compile(fn, dynamic=False, fullgraph=True)
-            got, ref = comp(*args), fn(*args)
-            err = max(float((a - b).abs().max()) for a, b in zip(got, ref))
-            if not err < 1e-4:
-                raise RuntimeError(f"compiled window differs from the eager one by {err:.2e}")
-            return comp
-        except Exception as e:  # noqa: BLE001 - no compiler, unsupported op, ...: the trace still works
-            warnings.warn(f"FastDenoiser: torch.compile failed ({type(e).__name__}: {str(e).splitlines()[0][:200]}); "
-                          f"using torch.jit.trace for this shape")
-            return None
 
     def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
         """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...)."""
