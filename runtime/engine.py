@@ -105,6 +105,7 @@ class WindowEngine:
         self.sched.set_timesteps(timesteps=timesteps)
         self.K = len(timesteps)
         self.coefs = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
+        self.ts = [int(t) for t in self.sched.timesteps]
 
     def _fast_style(self, cache: StyleCache) -> FastStyle:
         got = self._fast_styles.get(id(cache))
@@ -147,7 +148,7 @@ class WindowEngine:
             for (h, l), idx in groups.items():
                 for i, x0 in zip(idx, self._window([states[i] for i in idx], h, l)):
                     outs[i].append(x0)
-        return [torch.cat(o) if o else torch.zeros(0, 88) for o in outs]
+        return [(o[0] if len(o) == 1 else torch.cat(o)) if o else torch.zeros(0, 88) for o in outs]
 
     def _window(self, sts: list[EngineState], h: int, l: int) -> list[torch.Tensor]:
         rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
@@ -168,7 +169,7 @@ class WindowEngine:
     def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> torch.Tensor:
         """All K steps in one graph call (FastDenoiser.sample_window); one row per stream."""
         style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
-        ts = [int(t) for t in self.sched.timesteps]
+        ts = self.ts
         if len(rows) == 1:  # no state cat/split for a single stream
             x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self.coefs)
             return x0

@@ -218,6 +218,7 @@ class FastDenoiser:
         self.sqrt_ab = m.sqrt_ab.to(self.dtype).clone()
         self._tbias: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
         self._traced: dict = {}
+        self._plans: dict = {}  # sample_window: key -> (time-bias tensors, window function)
         # --- MSM iterations: fwd and bwd blocks stacked on a leading axis of 2
         self.msm = []
         for it in m.msm:
@@ -359,16 +360,29 @@ class FastDenoiser:
                              f"{len(coefs)} coefficients for {K} steps of {h} frames")
         if fast_style.version != self.version or fast_style.k1.shape[0] != B:
             raise ValueError("sample_window: FastStyle is stale (refresh) or has another row count")
-        tbs = [self._time_bias(int(t)) for t in timesteps]
         fs = fast_style
-        args = (x_t.to(self.dtype), cw.to(self.dtype), *[v for tb in tbs for v in tb], fs.k1, fs.v1, fs.q1t,
-                fs.zb, fs.yb, fs.bias, *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
-        co = tuple((float(a), float(b)) for a, b in coefs)
+        key = ("K", B, h, W, fs.k1.shape[2], tuple(timesteps), tuple(coefs))
+        plan = self._plans.get(key)  # the per-step time-bias tensors and the graph, made once per key
+        if plan is None:
+            tb_flat = tuple(v for t in timesteps for v in self._time_bias(int(t)))
+            co = tuple((float(a), float(b)) for a, b in coefs)
+            plan = self._plans[key] = (tb_flat, self._window_fn(h, K, co))
+        tb_flat, run = plan
+        args = (x_t.to(self.dtype), cw.to(self.dtype), *tb_flat, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
+                *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
+        out = self._graph(key, run, args)(*args) if self.jit else run(*args)
+        n = len(self.msm)
+        news = [DenoiserState(tuple(SSMState(out[1 + 2 * (k * n + i)], out[2 + 2 * (k * n + i)]) for i in range(n)))
+                for k in range(K)]
+        return out[0], news
+
+    def _window_fn(self, h: int, K: int, co: tuple):
+        """The K-step window computation on plain tensors (traceable), for `sample_window`."""
+        per = 2 * len(self.msm)
 
         def run(*a):
             x, cw_, rest = a[0], a[1], a[2:]
             tb_sab, style, flat = rest[:2 * K], rest[2 * K:2 * K + 6], rest[2 * K + 6:]
-            per = 2 * len(self.msm)
             x0, new = x, []
             for k in range(K):
                 out = self._core(h, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *style, *flat[k * per:(k + 1) * per])
@@ -377,15 +391,7 @@ class FastDenoiser:
                 c0, c1 = co[k]
                 x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
             return (x0, *new)
-
-        if self.jit:
-            out = self._graph(("K", B, h, W, fs.k1.shape[2], tuple(int(t) for t in timesteps), co), run, args)(*args)
-        else:
-            out = run(*args)
-        n = len(self.msm)
-        news = [DenoiserState(tuple(SSMState(out[1 + 2 * (k * n + i)], out[2 + 2 * (k * n + i)]) for i in range(n)))
-                for k in range(K)]
-        return out[0], news
+        return run
 
     def _graph(self, key, fn, args):
         """The traced graph of fn for this input shape, made on first use."""
