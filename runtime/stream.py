@@ -140,8 +140,9 @@ class Stylizer:
         import time
 
         t0 = time.perf_counter()
-        # 80 windows: TorchScript re-optimises a graph once, about 65 calls after tracing it
-        # (measured: a one-off 55-65 ms call there), so warm-up runs past that point
+        # 80 windows: measured, one call about 65 windows after a graph is traced takes 55-65 ms
+        # (the same window in every run; most likely TorchScript re-optimising the graph), so
+        # the warm-up runs past that point
         n = int(fps * (80 * self.settings.hop + self.settings.lookahead) / MODEL_FPS) + 2
         rot = np.zeros((n, NUM_JOINTS, 4), np.float32)
         rot[..., 0] = 1.0
