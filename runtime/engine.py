@@ -100,6 +100,7 @@ class WindowEngine:
         self.model = model
         self.fast = FastDenoiser(model) if fast and model.config.norm == "layer" else None
         self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
+        self._batch: tuple[list[FastStyle], FastStyle] | None = None  # last rows' styles and their cat
         self.hop, self.lookahead = hop, lookahead
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
         self.sched.set_timesteps(timesteps=timesteps)
@@ -114,6 +115,17 @@ class WindowEngine:
                 self._fast_styles.clear()
             got = self._fast_styles[id(cache)] = (cache, self.fast.prepare_style(cache))
         return got[1]
+
+    def _batch_style(self, rows) -> FastStyle:
+        """The rows' FastStyles as one batch. The same avatars with the same styles come window
+        after window, so the padded concatenation is kept until the rows' styles change."""
+        styles = [self._fast_style(slot.cache) for _, slot in rows]
+        if len(styles) == 1:
+            return styles[0]
+        if self._batch is None or len(self._batch[0]) != len(styles) or \
+                any(a is not b for a, b in zip(self._batch[0], styles)):
+            self._batch = (styles, FastStyle.cat(styles))
+        return self._batch[1]
 
     def new_slot(self, name: str, cache: StyleCache, weight: float = 1.0) -> StyleSlot:
         return StyleSlot(name, cache, [self.model.zero_state(1) for _ in range(self.K)], weight, weight)
@@ -168,7 +180,7 @@ class WindowEngine:
 
     def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> torch.Tensor:
         """All K steps in one graph call (FastDenoiser.sample_window); one row per stream."""
-        style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
+        style = self._batch_style(rows)
         ts = self.ts
         if len(rows) == 1:  # no state cat/split for a single stream
             x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self.coefs)
@@ -185,7 +197,7 @@ class WindowEngine:
         (crossfades, blends) before each DDIM step. x (B, h, D) -> x0 (B, h, D)."""
         R = len(rows)
         if self.fast is not None:
-            style = FastStyle.cat([self._fast_style(slot.cache) for _, slot in rows])
+            style = self._batch_style(rows)
             denoise = self.fast.step_window
         else:
             style = _cat_caches([slot.cache for _, slot in rows])

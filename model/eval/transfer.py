@@ -151,12 +151,12 @@ class ModelTransfer:
 
     def __init__(self, model, stats, steps: int = DEFAULT_STEPS, seed: int = 0, root: str = "content",
                  hop: int | None = None, lookahead: int = 0, sampler: str = "ddim",
-                 guidance: float | None = None):
+                 guidance: float = DEFAULT_GUIDANCE):
         if root not in ROOT_MODES:
             raise ValueError(f"root mode must be one of {ROOT_MODES}, got {root!r}")
         self.model, self.stats, self.steps, self.seed = model, stats, steps, seed
         self.root, self.hop, self.lookahead, self.sampler = root, hop, lookahead, sampler
-        self.guidance = DEFAULT_GUIDANCE if guidance is None else float(guidance)
+        self.guidance = float(guidance)
         self.raw: dict[tuple[str, str], np.ndarray] = {}
 
     def __call__(self, content, style_pos, content_info, style_info) -> np.ndarray:

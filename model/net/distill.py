@@ -40,6 +40,7 @@ import torch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
 from .losses import MODEL_FPS, motion_positions
+from .sample import guided_styles, guided_x0
 
 KS = (1, 2, 4)
 HOPS = (1, 2, 4, 8)
@@ -72,32 +73,15 @@ def add_arguments(p) -> None:
 
 
 @torch.no_grad()
-def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: float = 0.0,
-                   neg_style=None, neg_mask=None) -> torch.Tensor:
-    """Offline DDIM-M from noise z: all (B, W, 88) normalised -> x0 (B, W, 88).
-    guidance > 0: style guidance (model/net/sample.py) with neg_style (B, S', 63) normalised,
-    the content's own positions, as the negative condition."""
+def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: float = 0.0) -> torch.Tensor:
+    """Offline DDIM-M from noise z: content, z (B, W, 88) normalised -> x0 (B, W, 88).
+    style (B, S, 63) normalised; with guidance > 0 the 2B rows of model.net.sample.guided_styles."""
     sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
     sched.set_timesteps(steps)
-    B = z.shape[0]
-    if guidance:
-        S = max(style.shape[1], neg_style.shape[1])
-        pad = lambda x, n: torch.nn.functional.pad(x, (0, 0, 0, n - x.shape[1]))  # noqa: E731
-        style = torch.cat((pad(style, S), pad(neg_style, S)))
-        style_mask = torch.cat((torch.nn.functional.pad(style_mask, (0, S - style_mask.shape[1])),
-                                torch.nn.functional.pad(neg_mask, (0, S - neg_mask.shape[1]))))
-        content = torch.cat((content, content))
     cache = model.encode_style(style, style_mask)
     x = z
-    for i, t in enumerate(sched.timesteps):
-        if guidance:
-            tt = torch.full((2 * B,), int(t), dtype=torch.long)
-            x0c, x0n = model(torch.cat((x, x)), tt, content, cache).chunk(2)
-            x0 = x0c + guidance * (x0c - x0n)
-        else:
-            tt = torch.full((B,), int(t), dtype=torch.long)
-            x0 = model(x, tt, content, cache)
-        x = sched.step(x0, i, x).prev_sample
+    for i, t in enumerate(sched.timesteps.tolist()):
+        x = sched.step(guided_x0(model, x, t, content, cache, guidance), i, x).prev_sample
     return x
 
 
@@ -113,27 +97,23 @@ def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: 
     for _ in tqdm(range(-(-n // bs)), desc="teacher pool", unit="batch"):
         b = sampler.sample(bs, kind="mixed")
         content = norm.norm_motion(b.content.float())
-        style = norm.norm_style(b.style_pos.float())
+        style_raw = b.style_pos.float()
         smask = b.style_mask.bool()
         # half the rows get another row's style clip: arbitrary (content, style) pairs, the runtime's case
         perm = torch.randperm(bs, generator=g)
         swap = torch.rand(bs, generator=g) < 0.5
-        style = torch.where(swap[:, None, None], style[perm], style)
+        style_raw = torch.where(swap[:, None, None], style_raw[perm], style_raw)
         smask = torch.where(swap[:, None], smask[perm], smask)
+        style = norm.norm_style(style_raw)
         z = torch.randn(content.shape, generator=g)
-        neg = norm.norm_style(own_positions(b.content.float()))  # the content as its own style example
-        x0 = teacher_sample(model, content, style, smask, z, steps, guidance, neg, b.content_mask.bool())
+        if guidance:  # the content as its own style example is the negative condition
+            rows, rmask = guided_styles(b.content.float(), style_raw, smask, b.content_mask.bool())
+            x0 = teacher_sample(model, content, norm.norm_style(rows), rmask, z, steps, guidance)
+        else:
+            x0 = teacher_sample(model, content, style, smask, z, steps)
         for k, v in zip(parts, (content, style, smask, z, x0)):
             parts[k].append(v)
     return {k: torch.cat(v)[:n] for k, v in parts.items()}
-
-
-def own_positions(content_raw: torch.Tensor) -> torch.Tensor:
-    """Raw motion (B, W, 88) -> its root-relative joint positions (B, W, 63), the style input format."""
-    from model.motion.features import from_vector, local_positions
-
-    rot, root = from_vector(content_raw)
-    return local_positions(rot, root[..., 3]).reshape(*content_raw.shape[:2], -1)
 
 
 def build_style_bank(ds) -> dict[str, torch.Tensor]:

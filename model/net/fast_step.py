@@ -317,12 +317,7 @@ class FastDenoiser:
         B, h, dm = x_t.shape
         cw = content_window
         W = cw.shape[1]
-        if cw.shape[0] != B or W < h:
-            raise ValueError(f"content_window {tuple(cw.shape)} must cover the window's {h} frames")
-        if fast_style.version != self.version:
-            raise ValueError("FastStyle was prepared before FastDenoiser.refresh(); prepare it again")
-        if fast_style.k1.shape[0] != B:
-            raise ValueError(f"fast_style has {fast_style.k1.shape[0]} rows, the window {B}")
+        self._check(B, h, cw, fast_style)
         ts = t.tolist()
         if all(v == ts[0] for v in ts):
             tb, sab = self._time_bias(int(ts[0]))  # (2D,), scalar
@@ -355,11 +350,9 @@ class FastDenoiser:
         cw = content_window
         W = cw.shape[1]
         K = len(timesteps)
-        if cw.shape[0] != B or W < h or len(states) != K or len(coefs) != K:
-            raise ValueError(f"sample_window: content_window {tuple(cw.shape)}, {len(states)} states, "
-                             f"{len(coefs)} coefficients for {K} steps of {h} frames")
-        if fast_style.version != self.version or fast_style.k1.shape[0] != B:
-            raise ValueError("sample_window: FastStyle is stale (refresh) or has another row count")
+        self._check(B, h, cw, fast_style)
+        if len(states) != K or len(coefs) != K:
+            raise ValueError(f"sample_window: {len(states)} states and {len(coefs)} coefficients for {K} steps")
         fs = fast_style
         key = ("K", B, h, W, fs.k1.shape[2], tuple(timesteps), tuple(coefs))
         plan = self._plans.get(key)  # the per-step time-bias tensors and the graph, made once per key
@@ -375,6 +368,14 @@ class FastDenoiser:
         news = [DenoiserState(tuple(SSMState(out[1 + 2 * (k * n + i)], out[2 + 2 * (k * n + i)]) for i in range(n)))
                 for k in range(K)]
         return out[0], news
+
+    def _check(self, B: int, h: int, cw: torch.Tensor, fs: FastStyle) -> None:
+        if cw.shape[0] != B or cw.shape[1] < h:
+            raise ValueError(f"content_window {tuple(cw.shape)} must cover the window's {h} frames")
+        if fs.version != self.version:
+            raise ValueError("FastStyle was prepared before FastDenoiser.refresh(); prepare it again")
+        if fs.k1.shape[0] != B:
+            raise ValueError(f"fast_style has {fs.k1.shape[0]} rows, the window {B}")
 
     def _window_fn(self, h: int, K: int, co: tuple):
         """The K-step window computation on plain tensors (traceable), for `sample_window`."""

@@ -44,21 +44,13 @@ def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.T
     c = model.config
     dev, dt = content.device, next(model.parameters()).dtype
     cn = stats.normalize_motion(content.to(dt))
-    B = cn.shape[0]
     if guidance:
         style_pos, style_mask = guided_styles(content.to(dt), style_pos.to(dt), style_mask)
-        cn2 = torch.cat((cn, cn))
     cache = model.encode_style(stats.normalize_style(style_pos.to(dt)), style_mask)
     sched = make_scheduler(sampler, NoiseSchedule(c.diffusion_steps, c.schedule)).set_timesteps(steps)
     x = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
     for i, t in enumerate(sched.timesteps.tolist()):
-        if guidance:
-            tt = torch.full((2 * B,), t, dtype=torch.long, device=dev)
-            x0c, x0n = model(torch.cat((x, x)), tt, cn2, cache, hop=hop, lookahead=lookahead).chunk(2)
-            x0 = x0c + guidance * (x0c - x0n)
-        else:
-            tt = torch.full((B,), t, dtype=torch.long, device=dev)
-            x0 = model(x, tt, cn, cache, hop=hop, lookahead=lookahead)
+        x0 = guided_x0(model, x, t, cn, cache, guidance, hop, lookahead)
         noise = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
         x = sched.step(x0, i, x, noise).prev_sample
     raw = stats.denormalize_motion(x)
@@ -67,18 +59,37 @@ def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.T
     return torch.cat((q.reshape(*raw.shape[:-1], D_ROT), raw[..., D_ROT:]), -1)
 
 
-def guided_styles(content: torch.Tensor, style_pos: torch.Tensor, style_mask: torch.Tensor | None):
+def guided_x0(model: UMSDNet, x: torch.Tensor, t: int, content: torch.Tensor, cache, guidance: float = 0.0,
+              hop: int | None = None, lookahead: int = 0) -> torch.Tensor:
+    """One x0 prediction at timestep t: x (B, T, 88) and content (B, T, 88) normalised. With
+    guidance w > 0 the style cache holds the 2B rows of `guided_styles`, both conditionings run
+    as one batch and x0 = x0(style) + w (x0(style) - x0(own style))."""
+    B = x.shape[0]
+    if not guidance:
+        return model(x, torch.full((B,), t, dtype=torch.long, device=x.device), content, cache,
+                     hop=hop, lookahead=lookahead)
+    tt = torch.full((2 * B,), t, dtype=torch.long, device=x.device)
+    x0c, x0n = model(torch.cat((x, x)), tt, torch.cat((content, content)), cache, hop=hop,
+                     lookahead=lookahead).chunk(2)
+    return x0c + guidance * (x0c - x0n)
+
+
+def guided_styles(content: torch.Tensor, style_pos: torch.Tensor, style_mask: torch.Tensor | None,
+                  content_mask: torch.Tensor | None = None):
     """Raw content (B, T, 88) and style (B, S, 63) -> the 2B style rows of style guidance
-    ([style; content's own positions], padded to a common length) and their mask (2B, S')."""
+    ([style; content's own positions], padded to a common length) and their mask (2B, S');
+    content_mask (B, T) marks the content's padding frames, which the own-style rows leave out."""
     B, T = content.shape[:2]
     rot, root = from_vector(content)
     own = local_positions(rot, root[..., 3]).reshape(B, T, -1).to(style_pos.dtype)  # (B, T, 63)
     S = style_pos.shape[1]
     L = max(S, T)
-    m_s = style_mask if style_mask is not None else torch.ones(B, S, dtype=torch.bool, device=style_pos.device)
+    dev = style_pos.device
+    m_s = style_mask if style_mask is not None else torch.ones(B, S, dtype=torch.bool, device=dev)
+    m_c = content_mask if content_mask is not None else torch.ones(B, T, dtype=torch.bool, device=dev)
     pad = lambda x, n: torch.nn.functional.pad(x, (0, 0, 0, n - x.shape[1]))  # noqa: E731
     rows = torch.cat((pad(style_pos, L), pad(own, L)))
-    mask = torch.zeros(2 * B, L, dtype=torch.bool, device=style_pos.device)
+    mask = torch.zeros(2 * B, L, dtype=torch.bool, device=dev)
     mask[:B, :S] = m_s
-    mask[B:, :T] = True
+    mask[B:, :T] = m_c
     return rows, mask

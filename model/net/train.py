@@ -191,12 +191,17 @@ def run(args) -> int:
     rng = np.random.default_rng(args.seed + 2)  # (hop, lookahead) draws
     step, elapsed = 0, 0.0
 
-    if args.resume and ckpt_path.is_file():
-        obj = read_checkpoint(ckpt_path)
-        diff = arch_mismatch(config_of(obj, ckpt_path), c)
+    def load_weights(path, what: str) -> dict:
+        """Read a checkpoint whose network config equals this run's into the model."""
+        obj = read_checkpoint(path)
+        diff = arch_mismatch(config_of(obj, path), c)
         if diff:
-            raise CheckpointError(f"{ckpt_path}: cannot resume, network config differs: {'; '.join(diff)}")
-        load_state(model, obj["model"], ckpt_path)
+            raise CheckpointError(f"{path}: cannot {what}, network config differs: {'; '.join(diff)}")
+        load_state(model, obj["model"], path)  # casts (an fp16 export into the fp32 model)
+        return obj
+
+    if args.resume and ckpt_path.is_file():
+        obj = load_weights(ckpt_path, "resume")
         opt.load_state_dict(obj["optimizer"])
         step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
         r = obj["rng"]
@@ -214,11 +219,7 @@ def run(args) -> int:
     else:
         log_path.write_text("")
         if args.init:
-            obj = read_checkpoint(args.init)
-            diff = arch_mismatch(config_of(obj, args.init), c)
-            if diff:
-                raise CheckpointError(f"{args.init}: cannot initialise from it, network config differs: {'; '.join(diff)}")
-            load_state(model, {k: v.float() for k, v in obj["model"].items()}, args.init)
+            obj = load_weights(args.init, "initialise from it")
             print(f"umsd train: initialised from {args.init} (its step {obj.get('step')})", file=sys.stderr)
     (out / "config.json").write_text(json.dumps(c.to_dict(), indent=1))
     (out / "command.txt").write_text("umsd train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
