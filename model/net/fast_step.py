@@ -326,14 +326,17 @@ class FastDenoiser:
             tb = torch.stack([r[0] for r in rows]).repeat_interleave(W, 0)  # (BW, 2D)
             sab = torch.stack([r[1] for r in rows]).view(B, 1, 1)
         fs = fast_style
+        # made here, not in _core: under the tracer shapes are tensors, the (W, B) cache would miss
+        # and the sinusoid would be recomputed inside the graph on every call
+        pos = self._pos_bias(W, B)
         args = (x_t.to(self.dtype), cw.to(self.dtype), tb, sab, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in state.ssm for a in (st.h, st.conv)])
         if self.jit:
             # every argument's shape follows from these (state shapes are fixed by the config)
             key = (B, h, W, fs.k1.shape[2], x_t.dtype, tb.dim(), sab.dim())
-            out = self._graph(key, lambda *a: self._core(h, *a), args)(*args)
+            out = self._graph(key, lambda *a: self._core(B, h, W, pos, *a), args)(*args)
         else:
-            out = self._core(h, *args)
+            out = self._core(B, h, W, pos, *args)
         n = len(self.msm)
         return out[0], DenoiserState(tuple(SSMState(out[1 + 2 * i], out[2 + 2 * i]) for i in range(n)))
 
@@ -359,7 +362,7 @@ class FastDenoiser:
         if plan is None:
             tb_flat = tuple(v for t in timesteps for v in self._time_bias(int(t)))
             co = tuple((float(a), float(b)) for a, b in coefs)
-            plan = self._plans[key] = (tb_flat, self._window_fn(h, K, co))
+            plan = self._plans[key] = (tb_flat, self._window_fn(B, h, W, K, co, self._pos_bias(W, B)))
         tb_flat, run = plan
         args = (x_t.to(self.dtype), cw.to(self.dtype), *tb_flat, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
@@ -377,7 +380,7 @@ class FastDenoiser:
         if fs.k1.shape[0] != B:
             raise ValueError(f"fast_style has {fs.k1.shape[0]} rows, the window {B}")
 
-    def _window_fn(self, h: int, K: int, co: tuple):
+    def _window_fn(self, B: int, h: int, W: int, K: int, co: tuple, pos: torch.Tensor):
         """The K-step window computation on plain tensors (traceable), for `sample_window`."""
         per = 2 * len(self.msm)
 
@@ -385,8 +388,12 @@ class FastDenoiser:
             x, cw_, rest = a[0], a[1], a[2:]
             tb_sab, style, flat = rest[:2 * K], rest[2 * K:2 * K + 6], rest[2 * K + 6:]
             x0, new = x, []
+            # the UMSD attention's content half depends on the content window and the style only, not
+            # on x_t or t: computed once for all K steps (explicitly; the graph optimiser's CSE would
+            # merge the K copies only while no view-returning op like split sits in between)
+            zc = self._content(B, W, pos, cw_, *style)
             for k in range(K):
-                out = self._core(h, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *style, *flat[k * per:(k + 1) * per])
+                out = self._denoise(B, h, W, zc, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *flat[k * per:(k + 1) * per])
                 x0 = out[0]
                 new += list(out[1:])
                 c0, c1 = co[k]
@@ -406,34 +413,42 @@ class FastDenoiser:
             self._traced[key] = g
         return g
 
-    def _core(self, h: int, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
-        """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...)."""
+    def _core(self, B: int, h: int, W: int, pos: torch.Tensor, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
+        """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...).
+        B, h, W as Python ints (under the tracer a tensor's shape is a traced value and every
+        size and product would become graph ops); slices as narrow / split / unbind, one graph op
+        each (an indexing slice traces one op per indexed dimension)."""
+        return self._denoise(B, h, W, self._content(B, W, pos, cw, k1, v1, q1s, zb, yb, sbias), x_t, cw, tb, sab, *st)
+
+    def _content(self, B: int, W: int, pos, cw, k1, v1, q1s, zb, yb, sbias):
+        """UMSD attention, content half of Z_out (attention.py), window of W frames: -> (BW, D)."""
+        zc1 = torch.addmm(pos, cw.reshape(B * W, cw.shape[-1]), self.Wc)  # (BW, D); pos: _pos_bias(W, B)
+        return self._zout(zc1, B, W, k1, v1, q1s, zb, yb, sbias)
+
+    def _denoise(self, B: int, h: int, W: int, zc, x_t, cw, tb, sab, *st):
+        """One denoiser step given the content half zc (BW, D): -> (x0 (B, h, 88), h_0, conv_0, ...)."""
         D, nh, hd, eps = self.D, self.nh, self.hd, self.eps
-        B, W, dm = cw.shape
+        dm = cw.shape[-1]
         BW = B * W
-        # ---- UMSD attention, content half of Z_out (attention.py), window of W frames
-        zc1 = torch.addmm(self._pos_bias(W, B), cw.reshape(BW, dm), self.Wc)  # (BW, D)
-        zc = self._zout(zc1, B, W, k1, v1, q1s, zb, yb, sbias)
         # ---- denoiser input (eq. 6): lookahead frames get sqrt(alpha_bar_t) * content
-        xw = torch.cat((x_t, sab * cw[:, h:]), 1).reshape(BW, dm)
-        d01 = torch.addmm(tb, torch.cat((xw, zc), 1), self.W_in)  # (BW, 2D): [lin0 | lin_res]
-        d = d01[:, :D]
+        xw = torch.cat((x_t, sab * cw.narrow(1, h, W - h)), 1).reshape(BW, dm)
+        d, d_lin_res = torch.addmm(tb, torch.cat((xw, zc), 1), self.W_in).split(D, 1)  # (BW, D) each: lin0, lin_res
         new_ssm = []
         for i, lay in enumerate(self.msm):
             d, s_new = self._msm(lay, d, SSMState(st[2 * i], st[2 * i + 1]), B, W, h)
             new_ssm += [s_new.h, s_new.conv]
-        d_res = d01[:, D:] + d
-        ab = torch.addmm(self.b_ab, d_res, self.W_ab).view(B, W, 2 * D)
+        d_res = d_lin_res + d
+        a_, b_ = torch.addmm(self.b_ab, d_res, self.W_ab).view(B, W, 2 * D).split(D, 2)  # lin_a, lin_b
         # eq. 8: the window MHA (queries: the h hop frames only; keys: all W frames)
         if W == 1:  # one key: the attention is its value
-            mha = torch.addmm(self.b1_mha, F.layer_norm(ab[:, 0, D:], (D,), eps=eps), self.W1_mha)
+            mha = torch.addmm(self.b1_mha, F.layer_norm(b_.reshape(B, D), (D,), eps=eps), self.W1_mha)
         else:
-            qkv = (F.layer_norm(ab[..., D:], (D,), eps=eps) @ self.W_mha + self.b_mha).view(B, W, 3, nh, hd)
-            qkv = qkv.permute(2, 0, 3, 1, 4)
+            qkv = (F.layer_norm(b_, (D,), eps=eps) @ self.W_mha + self.b_mha).view(B, W, 3, nh, hd)
+            q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)  # (B, nh, W, hd) each
             # matmul + softmax: SDPA's kernel costs more than the whole (h x W) attention here
-            mha = torch.softmax(qkv[0][:, :, :h] @ qkv[1].transpose(-1, -2), -1) @ qkv[2]  # (B, nh, h, hd)
+            mha = torch.softmax(q.narrow(2, 0, h) @ k.transpose(-1, -2), -1) @ v  # (B, nh, h, hd)
             mha = torch.addmm(self.bo_mha, mha.transpose(1, 2).reshape(B * h, D), self.Wo_mha)
-        sigma = F.layer_norm(ab[:, :h, :D].reshape(B * h, D), (D,), *self.ln_a, eps) + mha
+        sigma = F.layer_norm(a_.narrow(1, 0, h).reshape(B * h, D), (D,), *self.ln_a, eps) + mha
         # eq. 9 and the head: head(ffn(sigma) + LN(sigma)), ffn's last Linear folded into the head
         u = torch.addmm(self.b_f1, sigma, self.W_f1)  # pre-activation / sqrt(2)
         f1 = torch.addcmul(u, u, torch.erf(u))  # sqrt(2) * gelu(pre-activation)
@@ -451,31 +466,30 @@ class FastDenoiser:
         # s2 projection (before the 1/sigma scaling) yb + sum P (Uc @ W_qkv)
         # (channels first: (B, D, S), so s2's heads come out as (hd, S) slices that bmm takes as they are)
         if W == 1:  # one key: P = 1 for every head
-            p1 = torch.addmm(self.b_zc1_1, n1, self.W_zc1_1)  # (B, 5D): [c1 q | sum Uc | sum Uc @ W_qkv]
-            q1 = p1[:, :D]
-            zs2 = zb + p1[:, D:2 * D, None]  # (B, D, S) Z_s2 - mean
-            base = yb + p1[:, 2 * D:, None]  # (B, 3D, S)
+            q1, uc, uw = torch.addmm(self.b_zc1_1, n1, self.W_zc1_1).split((D, D, 3 * D), 1)  # c1 q | sum Uc | sum Uc @ W_qkv
+            zs2 = zb + uc.unsqueeze(2)  # (B, D, S) Z_s2 - mean
+            base = yb + uw.unsqueeze(2)  # (B, 3D, S)
         else:
-            p1 = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + 4 * nh * D)
-            q1 = p1[..., :D].reshape(BW, D)
-            ks = p1[..., D:2 * D].reshape(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
+            q1, ks, uc, uw = torch.addmm(self.b_zc1, n1, self.W_zc1).view(B, W, 2 * D + 4 * nh * D).split(
+                (D, D, nh * D, 3 * nh * D), 2)
+            ks = ks.reshape(B, W, nh, hd).transpose(1, 2)  # (B, nh, W, hd) s1 keys
             # softmax over the W window frames (on dim 2: a softmax over a last dim of 2 is ~10x slower)
             P = torch.softmax(ks @ q1s, 2)  # (B, nh, W, S)
             Pm = P.transpose(1, 2).reshape(B, W * nh, S)  # (B, W*nh, S), rows (frame, head)
-            Uc = p1[..., 2 * D:2 * D + nh * D].reshape(B, W * nh, D).transpose(1, 2)  # (B, D, W*nh)
-            UW = p1[..., 2 * D + nh * D:].reshape(B, W * nh, 3 * D).transpose(1, 2)  # (B, 3D, W*nh)
+            Uc = uc.reshape(B, W * nh, D).transpose(1, 2)  # (B, D, W*nh)
+            UW = uw.reshape(B, W * nh, 3 * D).transpose(1, 2)  # (B, 3D, W*nh)
             zs2 = torch.baddbmm(zb, Uc, Pm)  # (B, D, S) Z_s2 - mean
             base = torch.baddbmm(yb, UW, Pm)  # (B, 3D, S) W_qkv(s2)^T (Z_s2 - mean)
         rs = torch.rsqrt(zs2.square().mean(1, keepdim=True) + eps)  # (B, 1, S) 1/sigma of LayerNorm(Z_s2)
         # ---- s2: style self-attention, Z_s3 = Z_s2 + s2(Z_s2) (the row means cancel in LayerNorm(Z_s3))
-        qkv = torch.addcmul(self.c_s2, base, rs).view(B * nh, 3, hd, S)  # per head [q k v], (hd, S) each
-        att = torch.softmax(torch.baddbmm(sbias.reshape(B * nh, 1, S), qkv[:, 0].transpose(1, 2), qkv[:, 1]), -1)
+        q2, k2, v2 = torch.addcmul(self.c_s2, base, rs).view(B * nh, 3, hd, S).unbind(1)  # per head, (hd, S) each
+        att = torch.softmax(torch.baddbmm(sbias.reshape(B * nh, 1, S), q2.transpose(1, 2), k2), -1)
         # values as (S, hd): the transposed operand is the small one, never the (S, S) attention
-        y2 = torch.bmm(att, qkv[:, 2].transpose(1, 2)).view(B, nh, S, hd).transpose(1, 2).reshape(B, S, D)
+        y2 = torch.bmm(att, v2.transpose(1, 2)).view(B, nh, S, hd).transpose(1, 2).reshape(B, S, D)
         zs3 = torch.baddbmm(torch.add(zs2.transpose(1, 2), self.bo_s2), y2, self.Wo_s2.expand(B, D, D))  # (B, S, D)
         n3 = F.layer_norm(zs3, (D,), eps=eps)  # (B, S, D) LayerNorm(Z_s3), affine folded into c3
         # ---- c1: the window queries the style (cached keys / values), Z_c2 = Z_c1 + c1(.)
-        q1 = q1.view(B, W, nh, hd).transpose(1, 2).reshape(B * nh, W, hd)
+        q1 = q1.reshape(B, W, nh, hd).transpose(1, 2).reshape(B * nh, W, hd)
         a1 = torch.softmax(torch.baddbmm(sbias.reshape(B * nh, 1, S), q1, k1.view(B * nh, S, hd).transpose(1, 2)), -1)
         y1 = torch.bmm(a1, v1.view(B * nh, S, hd)).view(B, nh, W, hd).transpose(1, 2).reshape(BW, D)
         zc2 = torch.addmm(zc1 + self.bo_c1, y1, self.Wo_c1)
@@ -484,13 +498,13 @@ class FastDenoiser:
         if W == 1:  # one key: the attention is its value
             zc3 = torch.addmm(zc2 + self.b1_c2, n2, self.W1_c2)
         else:
-            qkv = torch.addmm(self.b_c2, n2, self.W_c2).view(B, W, 3, nh, hd).permute(2, 0, 3, 1, 4)
-            y = torch.softmax(qkv[0] @ qkv[1].transpose(-1, -2), -1) @ qkv[2]  # (B, nh, W, hd), no mask
+            q, k, v = torch.addmm(self.b_c2, n2, self.W_c2).view(B, W, 3, nh, hd).permute(2, 0, 3, 1, 4).unbind(0)
+            y = torch.softmax(q @ k.transpose(-1, -2), -1) @ v  # (B, nh, W, hd), no mask
             zc3 = torch.addmm(zc2 + self.bo_c2, y.transpose(1, 2).reshape(BW, D), self.Wo_c2)
         # ---- c3 with keys folded onto the queries (rows (frame, head)), values + output + eq. 5's
         # Linear folded (G3); Z_out = Z_c1 + Linear(Z_c3 + c3(.))
         qk = torch.addmm(self.b_q3, F.layer_norm(zc3, (D,), eps=eps), self.W_q3).view(B, W * nh, D)
-        p3 = torch.softmax(torch.baddbmm(sbias[:, 0], qk, n3.transpose(1, 2)), -1)  # (B, W*nh, S)
+        p3 = torch.softmax(torch.baddbmm(sbias.select(1, 0), qk, n3.transpose(1, 2)), -1)  # (B, W*nh, S)
         pooled = torch.bmm(p3, n3).view(BW, nh * D)
         zo = torch.addmm(zc1 + self.g3, pooled, self.G3)
         return torch.addmm(zo, zc3, self.Wout)  # (BW, D) content half of Z_out
@@ -499,27 +513,29 @@ class FastDenoiser:
         """One MSM iteration (eq. 7) on d (BW, D): fwd SSM from the carried state, bwd SSM over the
         window reversed from zero; returns the new d and the fwd state after hop frame h-1."""
         E, N, K = lay["E"], lay["N"], lay["K"]
-        p = torch.addmm(lay["b_in"], d, lay["W_in"]).view(B, W, 4 * E + self.D)  # [x_f, x_b, z_f, z_b, skip]
+        xf, xb, zg, skip = torch.addmm(lay["b_in"], d, lay["W_in"]).view(B, W, 4 * E + self.D).split(
+            (E, E, 2 * E, self.D), 2)  # x_f, x_b, [z_f | z_b], skip
         # causal conv inputs: carried tail then the window (fwd); zeros then the reversed window (bwd,
         # which runs in its own reversed time)
-        xp = torch.stack((torch.cat((st.conv.transpose(1, 2), p[..., :E]), 1),
-                          F.pad(p[..., E:2 * E].flip(1), (0, 0, K - 1, 0))))  # (2, B, K-1+W, E)
-        xc = F.silu((xp.unfold(2, K, 1) * lay["convw"]).sum(-1) + lay["convb"])  # (2, B, W, E)
-        prm = torch.baddbmm(lay["bx"], xc.reshape(2, B * W, E), lay["Wx"]).view(2, B, W, E + 2 * N)
-        delta = F.softplus(prm[..., :E])  # (2, B, W, E)
-        Bm, Cm = prm[..., E:E + N], prm[..., E + N:]
-        dA = (delta[..., None] * lay["A"]).clamp_(min=-DA_MAX).exp_()  # (2, B, W, E, N)
-        bx = (delta * xc)[..., None] * Bm[..., None, :]
+        xp = torch.stack((torch.cat((st.conv.transpose(1, 2), xf), 1),
+                          F.pad(xb.flip(1), (0, 0, K - 1, 0))))  # (2, B, K-1+W, E)
+        xc = F.silu(torch.add((xp.unfold(2, K, 1) * lay["convw"]).sum(-1), lay["convb"]))  # (2, B, W, E)
+        dpre, Bm, Cm = torch.baddbmm(lay["bx"], xc.reshape(2, B * W, E), lay["Wx"]).view(
+            2, B, W, E + 2 * N).split((E, N, N), 3)
+        delta = F.softplus(dpre)  # (2, B, W, E)
+        dA = torch.exp(torch.clamp(delta.unsqueeze(4) * lay["A"], min=-DA_MAX))  # (2, B, W, E, N)
+        bx = (delta * xc).unsqueeze(4) * Bm.unsqueeze(3)
         hcur = st.h * lay["fwd_only"]  # (2, B, E, N): the carried state (fwd), zeros (bwd)
         hs = []
-        for s in range(W):  # the closed-form per-frame recurrence (ssm.py's step)
-            hcur = torch.addcmul(bx[:, :, s], dA[:, :, s], hcur)
+        for dA_s, bx_s in zip(dA.unbind(2), bx.unbind(2)):  # the closed-form per-frame recurrence (ssm.py's step)
+            hcur = torch.addcmul(bx_s, dA_s, hcur)
             hs.append(hcur)
-        y = torch.addcmul((torch.stack(hs, 2) @ Cm[..., None])[..., 0], lay["Dk"], xc)  # (2, B, W, E)
-        g = torch.cat((y[0], y[1].flip(1)), -1) * F.silu(p[..., 2 * E:4 * E])  # bwd back to window time, gated
+        y = torch.addcmul((torch.stack(hs, 2) * Cm.unsqueeze(3)).sum(4), lay["Dk"], xc)  # (2, B, W, E)
+        yf, yb = y.unbind(0)
+        g = torch.cat((yf, yb.flip(1)), 2) * F.silu(zg)  # bwd back to window time, gated
         out = torch.addmm(lay["b_out"], g.view(B * W, 2 * E), lay["W_out"])  # Phi+ + Phi-
         gs, bs, gr, br, e = lay["ln"]
-        d_new = F.layer_norm(p[..., 4 * E:].reshape(B * W, self.D), (self.D,), gs, bs, e) + \
+        d_new = F.layer_norm(skip.reshape(B * W, self.D), (self.D,), gs, bs, e) + \
             F.layer_norm(out, (self.D,), gr, br, e)
-        new = SSMState(hs[h - 1][0], xp[0, :, h:h + K - 1].transpose(1, 2))
+        new = SSMState(hs[h - 1].select(0, 0), xp.select(0, 0).narrow(1, h, K - 1).transpose(1, 2))
         return d_new, new
