@@ -59,12 +59,14 @@ def demo_frames(seconds: float):
             mo.fps = 30.0
     except Exception:  # noqa: BLE001 - any failure falls back to the synthetic walk
         mo = None
-    if mo is None:
-        from adapters.demo import demo_walk_motion  # built-in procedural walk (test signal)
-
-        mo = demo_walk_motion(seconds=10.0, fps=30.0)
-    mo = resample_motion(mo, FPS_IN)
     n = int(seconds * FPS_IN)
+    if mo is None:  # no data here: the built-in procedural walk (a test signal), sampled at 60 fps
+        from adapters.demo import DemoWalk
+
+        walk = DemoWalk()
+        poses = [walk.pose(i / FPS_IN) for i in range(n)]
+        return PoseFrames(np.arange(n) / FPS_IN, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]))
+    mo = resample_motion(mo, FPS_IN)
     idx = np.arange(n) % mo.num_frames  # loop; the resampler/encoder treat the jump as motion
     # keep the loop continuous in root position by offsetting each repetition
     reps = np.arange(n) // mo.num_frames
@@ -89,6 +91,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     arrivals = {}
     style_lat = []  # model frame j's own styled result: available at server_free, its input arrived at t_j
     done_before = states[0].engine.frames_done
+    window_ticks = []
     for i in range(T):
         f = frames.slice(i, i + 1)
         t0 = time.perf_counter()
@@ -106,6 +109,7 @@ def measure(sty, frames, n_streams: int) -> dict:
             if a >= WARMUP_S:
                 lat.append(server_free - a)
         if states[0].engine.frames_done != done_before:
+            window_ticks.append(i)
             if scored:
                 win_cost.append(c)
                 for j in range(done_before, states[0].engine.frames_done):
@@ -113,6 +117,10 @@ def measure(sty, frames, n_streams: int) -> dict:
             done_before = states[0].engine.frames_done
     w0 = int(WARMUP_S * FPS_IN)
     total = tick_cost[w0:].sum()
+    # robust twin of the mean: per window cycle (a window tick up to the next one) the cost per
+    # output frame, median over cycles; the mean also carries the VM's stalls (machine_noise)
+    wt = [i for i in window_ticks if i >= w0]
+    cyc = [tick_cost[a:b].sum() / (b - a) for a, b in zip(wt[:-1], wt[1:])]
     stream_s = (T - w0) * dt
     T = T - w0
     lat = np.array(lat) * 1000
@@ -124,6 +132,7 @@ def measure(sty, frames, n_streams: int) -> dict:
         "window_ms_median": round(float(np.median(wc)), 3) if len(wc) else None,
         "window_ms_p99": round(float(np.percentile(wc, 99)), 3) if len(wc) else None,
         "amortized_ms_per_output_frame": round(1000 * total / (T * n_streams), 4),
+        "amortized_ms_per_output_frame_median": round(1000 * float(np.median(cyc)) / n_streams, 4) if cyc else None,
         "latency_ms_median": round(float(np.median(lat)), 2),
         "latency_ms_p99": round(float(np.percentile(lat, 99)), 2),
         "style_latency_ms_median": round(float(np.median(slat)), 2) if len(slat) else None,
@@ -196,6 +205,29 @@ def flatness(sty, minutes: float) -> dict:
             "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3)}
 
 
+def machine_noise(seconds: float = 5.0) -> dict:
+    """The machine's own stalls, measured in the same run as a baseline: a pure-Python busy loop
+    that should never pause; every gap over 2 ms is time the VM took away (it hits any code)."""
+    gaps, t_end = [], time.perf_counter() + seconds
+    last = time.perf_counter()
+    while last < t_end:
+        now = time.perf_counter()
+        if now - last > 0.002:
+            gaps.append(now - last)
+        last = now
+    g = np.array(gaps) * 1000
+    return {"seconds": seconds, "stalls_over_2ms": len(g), "stalled_fraction": round(float(g.sum()) / (1000 * seconds), 4),
+            "longest_ms": round(float(g.max()), 1) if len(g) else 0.0,
+            "stalls_over_20ms_per_s": round(float((g > 20).sum()) / seconds, 2)}
+
+
+def _runner(sty, threads: int):
+    """threads = worker threads (runtime/workers.py), each with one intra-op thread."""
+    from .workers import StylizerPool
+
+    return sty if threads == 1 else StylizerPool(sty, threads)
+
+
 def run(args) -> int:
     import torch
 
@@ -208,11 +240,15 @@ def run(args) -> int:
                 "hop4": StreamSettings(hop=4, lookahead=2)}
 
     frames = demo_frames(seconds)
-    out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN, "runs": []}
+    out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN,
+           "threads_mean": "worker threads (runtime/workers.py: streams split into shards, one batch per "
+                           "worker), each with 1 torch intra-op thread",
+           "machine_noise_before": machine_noise(1.0 if args.quick else 5.0), "runs": []}
+    print(json.dumps({"machine_noise_before": out["machine_noise_before"]}), flush=True)
+    torch.set_num_threads(1)
     for th in threads:
-        torch.set_num_threads(th)
         for name, s in settings.items():
-            sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
+            sty = _runner(Stylizer.from_checkpoint(args.checkpoint, settings=s), th)
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
@@ -224,25 +260,38 @@ def run(args) -> int:
                 out["runs"].append(r)
                 if not r["sustained"] and n > 4:
                     break
-    torch.set_num_threads(threads[0])
+            if th > 1:
+                sty.close()
+    # the alternative use of 2 threads, for comparison: one batch, torch's 2 intra-op threads
+    if 2 in threads:
+        torch.set_num_threads(2)
+        sty = Stylizer.from_checkpoint(args.checkpoint)
+        n = 4 if args.quick else 16
+        sty.warmup(n)
+        r = measure(sty, frames, n)
+        r.update(threads=2, workers=1, intra_op_threads=2, setting="default")
+        out["intra_op_2_threads"] = r
+        print(json.dumps({"intra_op_2_threads": r}), flush=True)
+        torch.set_num_threads(1)
     sty = Stylizer.from_checkpoint(args.checkpoint)
     out["speed_ratio"] = teacher_ratio(sty, sty.settings.hop, sty.settings.lookahead)
     print(json.dumps(out["speed_ratio"]), flush=True)
-    # largest sustained 60 fps stream count on 2 threads, default setting
+    # largest sustained 60 fps stream count on 2 threads (2 workers), default setting
     if 2 in threads:
-        torch.set_num_threads(2)
-        sty2 = Stylizer.from_checkpoint(args.checkpoint)
+        sty2 = _runner(Stylizer.from_checkpoint(args.checkpoint), 2)
         best, n = 0, 4
         while n <= (8 if args.quick else 64):
+            sty2.warmup(n)
             r = measure(sty2, frames, n)
             print(json.dumps({"search_streams": n, **r}), flush=True)
             if not r["sustained"]:
                 break
             best, n = n, n * 2 if n < 16 else n + 8
         out["max_streams_60fps_2_threads"] = best
-    torch.set_num_threads(threads[0])
+        sty2.close()
     out["flatness"] = flatness(sty, 0.5 if args.quick else args.long_minutes)
     print(json.dumps(out["flatness"]), flush=True)
+    out["machine_noise_after"] = machine_noise(1.0 if args.quick else 5.0)
     text = json.dumps(out, indent=1)
     if args.json:
         with open(args.json, "w") as f:

@@ -27,7 +27,7 @@ from adapters.zmq_io import ZmqPubSink, ZmqSubSource
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
 
-TOML_KEYS = {"inputs", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
+TOML_KEYS = {"inputs", "workers", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
              "replay_speed", "loop_replay", "checkpoint", "passthrough"}
 
@@ -53,6 +53,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="no model: output = input (measures the plumbing alone)")
     p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
     p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="stylizer worker threads, each serving a share of the avatars (default 1; "
+                        "2 on a 2-core machine for many avatars: runtime/workers.py)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 
@@ -108,7 +111,7 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
             raise ValueError(f"--config {args.config}: unknown key(s) {', '.join(sorted(unknown))}; "
                              f"known: {', '.join(sorted(TOML_KEYS))}")
     for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
-                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s"):
+                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers"):
         v = getattr(args, key, None)
         if v is not None:
             d[key] = v
@@ -181,6 +184,11 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 
 async def _main(cfg: LiveConfig, extra: dict) -> int:
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
+    if cfg.workers > 1 and hasattr(stylizer, "fork"):  # the pass-through has nothing to share out
+        from .workers import StylizerPool
+
+        stylizer = StylizerPool(stylizer, cfg.workers)
+        why += f", {cfg.workers} worker threads"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
     server = build_server(cfg, stylizer)
@@ -210,6 +218,8 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         await server.serve()
     finally:
         await server.shutdown()
+        if cfg.workers > 1 and hasattr(stylizer, "shards"):
+            stylizer.close()
     return 0
 
 

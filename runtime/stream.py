@@ -153,6 +153,13 @@ class Stylizer:
             self.step_many([(frames.slice(i, i + 1), st) for st in states])
         return time.perf_counter() - t0
 
+    def fork(self) -> "Stylizer":
+        """Another Stylizer on the same model, weights, traced graphs, style bank and style caches,
+        with its own engine caches: one per worker thread (runtime/workers.py)."""
+        other = copy.copy(self)
+        other.engine = self.engine.fork()
+        return other
+
     @property
     def styles(self) -> list[str]:
         return sorted(self.style_bank)
@@ -241,14 +248,15 @@ class Stylizer:
         """End of stream: denoise the remaining frames with whatever lookahead exists."""
         return self._finish([st], [self.engine.run([st.engine], final=True)[0]], final=True)[0]
 
-    def step_many(self, items: list[tuple[PoseFrames, StreamState]]) -> list:
+    def step_many(self, items: list[tuple[PoseFrames, StreamState]], first_index: int = 0) -> list:
         """Several streams in one batched pass. A stream with bad input gets a StreamInputError
-        in its slot of the result (its state untouched); the others are processed normally."""
+        in its slot of the result (its state untouched); the others are processed normally.
+        first_index: the first item's stream number in error messages (a worker's shard)."""
         results: list = [None] * len(items)
         live: list[int] = []
         for i, (frames, st) in enumerate(items):
             try:
-                frames = self._validate(frames, st, i)
+                frames = self._validate(frames, st, first_index + i)
             except StreamInputError as e:
                 st.rejected += 1
                 results[i] = e

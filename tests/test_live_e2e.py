@@ -189,3 +189,40 @@ def test_vmc_input_on_the_vmc_output_port_is_refused():
                         "--duration", "1", "--http-port", "0", "--osc-control-port", "0", "--zmq-pub", "off",
                         "--passthrough"], cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "feed back" in r.stderr
+
+
+def test_two_worker_threads_serve_two_avatars(tmp_path):
+    """`--workers 2` with the real model: both avatars' styled poses arrive, in order, from one process."""
+    port = free_port()
+    endpoint = f"tcp://127.0.0.1:{port}"
+    log = tmp_path / "live.log"
+    ctx = zmq.Context()
+    s = sub(ctx, endpoint)
+    proc = start_live(["--input", "demo", "--input", "demo", "--workers", "2", "--duration", "4", "--zmq-pub", endpoint,
+                       "--http-port", "0", "--osc-control-port", "0", "--vmc-out", "off"], log)
+    seqs: dict[str, list[int]] = {}
+    try:
+        wait_for_text(log, "running", proc, timeout=60)
+        t_run = time.monotonic()
+        while proc.poll() is None or s.poll(0):
+            if s.poll(100):
+                parts = s.recv_multipart()
+                if parts[0].startswith(b"pose.v1."):
+                    m = decode_pose(parts)
+                    assert np.isfinite(m.rot).all() and np.abs(np.linalg.norm(m.rot, axis=-1) - 1).max() < 1e-3
+                    seqs.setdefault(parts[0].decode().rsplit(".", 1)[-1], []).append(m.seq)
+            if time.monotonic() - t_run > 40:
+                raise AssertionError("server did not stop at --duration")
+        rc = proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        s.close()
+        ctx.term()
+    out = log.read_text()
+    assert rc == 0, out
+    assert "UMSD streaming model" in out and "2 worker threads" in out, out
+    assert set(seqs) == {"a0", "a1"}, seqs.keys()
+    for name, q in seqs.items():
+        assert len(q) >= 4 * 60 * 0.5, f"{name}: only {len(q)} poses in 4 s at 60 fps"
+        assert np.all(np.diff(q) == 1), name

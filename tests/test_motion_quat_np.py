@@ -20,6 +20,9 @@ def test_ops_match_torch(shape):
     v = rng.normal(size=(*shape, 3))
     T = torch.from_numpy
     assert np.abs(nq.mul(a, b) - tq.quat_mul(T(a), T(b)).numpy()).max() < 1e-12
+    # broadcasting over leading dims (one quaternion against many), as the stream uses it
+    assert np.abs(nq.mul(a[:1], b) - tq.quat_mul(T(a[:1]).expand(*shape, 4), T(b)).numpy()).max() < 1e-12
+    assert np.abs(nq.rotate(a[:1], v) - tq.quat_rotate(T(a[:1]).expand(*shape, 4), T(v)).numpy()).max() < 1e-12
     assert np.abs(nq.conj(a) - tq.quat_conj(T(a)).numpy()).max() == 0
     assert np.abs(nq.rotate(a, v) - tq.quat_rotate(T(a), T(v)).numpy()).max() < 1e-12
     assert np.abs(nq.normalize(3 * a) - tq.quat_normalize(T(3 * a)).numpy()).max() < 1e-12

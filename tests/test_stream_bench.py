@@ -12,13 +12,20 @@ pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason=
 
 def test_bench_quick_json(tmp_path):
     out = tmp_path / "bench.json"
-    assert umsd(["bench", "--quick", "--streams", "1,4", "--threads", "1", "--long-minutes", "0.05",
+    assert umsd(["bench", "--quick", "--streams", "1,4", "--threads", "1,2", "--long-minutes", "0.05",
                  "--json", str(out)]) == 0
     d = json.loads(out.read_text())
-    runs = {(r["setting"], r["streams"]): r for r in d["runs"]}
+    runs = {(r["setting"], r["streams"]): r for r in d["runs"] if r["threads"] == 1}
     assert {("default", 1), ("causal", 1), ("hop4", 4)} <= set(runs)
+    # 2 threads = 2 worker threads over shards of the streams (runtime/workers.py)
+    assert {("default", 4), ("causal", 4)} <= {(r["setting"], r["streams"]) for r in d["runs"] if r["threads"] == 2}
+    assert d["intra_op_2_threads"]["intra_op_threads"] == 2 and d["intra_op_2_threads"]["realtime_factor"] > 0
+    assert d["max_streams_60fps_2_threads"] in (0, 4, 8)
+    for key in ("machine_noise_before", "machine_noise_after"):
+        assert 0 <= d[key]["stalled_fraction"] < 1 and d[key]["stalls_over_2ms"] >= 0
     for r in d["runs"]:
         assert r["amortized_ms_per_output_frame"] > 0 and r["realtime_factor"] > 0
+        assert r["amortized_ms_per_output_frame_median"] > 0
         assert r["window_ms_p99"] >= r["window_ms_median"] > 0
         # the formula: (hop + lookahead) model frames at 30 fps + window compute p99
         nominal = 1000 * (r["hop"] + r["lookahead"]) / 30.0 + r["window_ms_p99"]
