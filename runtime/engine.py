@@ -29,6 +29,7 @@ from model.net.fast_step import FastDenoiser, FastStyle
 from model.net.ssm import SSMState
 
 NOISE_SALT = 1_000_003
+_NO_FRAMES = torch.zeros(0, 88)  # shared, read-only: "no frames completed" for a stream
 
 
 def frame_noise(seed: int, f0: int, n: int, d: int) -> torch.Tensor:
@@ -153,10 +154,15 @@ class WindowEngine:
             return h, min(self.lookahead, n - h)
         return None
 
-    @torch.no_grad()
     def run(self, states: list[EngineState], final: bool = False) -> list[torch.Tensor]:
         """Denoise every ready window of every stream, batching streams whose windows have the
         same shape. Returns per stream the x0 of all frames completed now, (n_i, D) normalised."""
+        if not any(self.ready(st, final) for st in states):  # most 60 fps ticks: no window, no torch
+            return [_NO_FRAMES] * len(states)
+        with torch.no_grad():
+            return self._run(states, final)
+
+    def _run(self, states: list[EngineState], final: bool) -> list[torch.Tensor]:
         outs: list[list[torch.Tensor]] = [[] for _ in states]
         while True:
             groups: dict[tuple[int, int], list[int]] = {}
@@ -169,12 +175,16 @@ class WindowEngine:
             for (h, l), idx in groups.items():
                 for i, x0 in zip(idx, self._window([states[i] for i in idx], h, l)):
                     outs[i].append(x0)
-        return [(o[0] if len(o) == 1 else torch.cat(o)) if o else torch.zeros(0, 88) for o in outs]
+        return [(o[0] if len(o) == 1 else torch.cat(o)) if o else _NO_FRAMES for o in outs]
 
     def _window(self, sts: list[EngineState], h: int, l: int) -> list[torch.Tensor]:
         rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
-        cw = torch.stack([sts[si].buf[: h + l] for si, _ in rows])  # (R, h+l, D)
-        x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
+        if len(rows) == 1:  # one stream, one style: views, no copies
+            cw = sts[0].buf[: h + l][None]  # (1, h+l, D)
+            x = frame_noise(sts[0].seed, sts[0].frames_done, h, cw.shape[-1])[None]  # (1, h, D)
+        else:
+            cw = torch.stack([sts[si].buf[: h + l] for si, _ in rows])  # (R, h+l, D)
+            x = torch.stack([frame_noise(st.seed, st.frames_done, h, cw.shape[-1]) for st in sts])  # (B, h, D)
         # one slot per stream at full weight (the common case): no per-frame mixing of slots
         plain = len(rows) == len(sts) and all(slot.rate == 0.0 and slot.weight == 1.0 for _, slot in rows)
         if plain and self.fast is not None:
@@ -185,7 +195,7 @@ class WindowEngine:
             st.buf = st.buf[h:]
             st.frames_done += h
             st.slots = [s for s in st.slots if not (s.rate == 0.0 and s.weight == 0.0)] or st.slots[:1]
-        return list(x0)
+        return x0.unbind(0)
 
     def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> torch.Tensor:
         """All K steps in one graph call (FastDenoiser.sample_window); one row per stream."""

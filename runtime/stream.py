@@ -275,14 +275,19 @@ class Stylizer:
         n = len(frames)
         if frames.rot.shape != (n, NUM_JOINTS, 4) or frames.root_pos.shape != (n, 3):
             raise StreamInputError(f"stream {i}: bad shapes rot {frames.rot.shape}, root_pos {frames.root_pos.shape}")
+        if not n:
+            return frames
         for name, a in (("t", frames.t), ("rot", frames.rot), ("root_pos", frames.root_pos)):
-            if n and not np.isfinite(a).all():
+            if not np.isfinite(a).all():
                 bad = int(np.argwhere(~np.isfinite(a.reshape(n, -1)))[0][0])
                 raise StreamInputError(f"stream {i}: frame {bad} has NaN/inf in {name}")
-        norms = np.linalg.norm(frames.rot, axis=-1)
-        if n and (norms < 0.5).any():
-            bad = int(np.argwhere(norms < 0.5)[0][0])
+        short = (frames.rot * frames.rot).sum(-1) < 0.25  # |q| < 0.5
+        if short.any():
+            bad = int(np.argwhere(short)[0][0])
             raise StreamInputError(f"stream {i}: frame {bad} has a zero-length rotation quaternion")
+        t = frames.t
+        if (st.last_t is None or t[0] > st.last_t) and (n == 1 or (t[1:] > t[:-1]).all()):
+            return frames  # the common case: time moves forward
         # drop frames that do not move time forward (late or duplicated packets)
         prior = np.maximum.accumulate(np.concatenate(([-np.inf if st.last_t is None else st.last_t], frames.t)))
         keep = frames.t > prior[:-1]
@@ -315,10 +320,15 @@ class Stylizer:
             g_dh = np.zeros(n)
             if n:
                 done, st.grid_in = st.grid_in[:n], st.grid_in[n:]
-                feat = x0.numpy().astype(np.float64) * self._std + self._mean  # (n, 88) de-normalised
+                feat = x0.numpy() * self._std + self._mean  # (n, 88) de-normalised, float64
                 rot = qn.normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
-                rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
-                off = styled_offsets(np.stack([d[1] for d in done]), rot)  # (n, J, 4)
+                if n == 1:  # the common case (hop 1): no stacking of one-element lists
+                    d0 = done[0]
+                    rot[:, 0] = qn.mul(qn.yaw_quat(d0[3]), rot[:, 0])
+                    off = styled_offsets(d0[1][None], rot)  # (1, J, 4)
+                else:
+                    rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
+                    off = styled_offsets(np.stack([d[1] for d in done]), rot)  # (n, J, 4)
                 s = st.strength
                 if s != 1.0:  # geodesic scaling of the offset: slerp from identity by s
                     off = qn.slerp(np.broadcast_to(IDENTITY, off.shape), off, s)

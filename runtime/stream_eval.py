@@ -17,8 +17,8 @@ FPS = 30.0
 class StreamTransfer:
     """A model.eval TransferFn backed by the streaming runtime."""
 
-    def __init__(self, sty, seed: int = 0, chunk: int = 1):
-        self.sty, self.seed, self.chunk = sty, seed, chunk
+    def __init__(self, sty, seed: int = 0, chunk: int = 1, strength: float = 1.0):
+        self.sty, self.seed, self.chunk, self.strength = sty, seed, chunk, strength
         self.boundaries_hop = sty.settings.hop
 
     def __call__(self, content: np.ndarray, style_pos: np.ndarray, content_info=None, style_info=None) -> np.ndarray:
@@ -36,7 +36,7 @@ class StreamTransfer:
         mo = decode(f)
         name = f"__eval_style_{id(style_pos)}"
         self.sty.add_style(name, torch.from_numpy(np.asarray(style_pos, np.float32)))
-        st = self.sty.init_state(name, seed=self.seed)
+        st = self.sty.init_state(name, seed=self.seed, strength=self.strength)
         frames = PoseFrames(np.arange(T) / FPS, mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
         outs = []
         for a in range(0, T, self.chunk):
@@ -56,6 +56,7 @@ def add_arguments(p) -> None:
     p.add_argument("--steps", type=int, default=2, choices=(1, 2, 4))
     p.add_argument("--hop", type=int, default=None)
     p.add_argument("--lookahead", type=int, default=None)
+    p.add_argument("--strength", type=float, default=1.0, help="style strength (0 = input, 1 = full)")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=240)
@@ -81,12 +82,13 @@ def run(args) -> int:
     sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
     ds = load_dataset(args.data, progress=not args.no_progress)
     models = load_or_train(ds, progress=not args.no_progress)
-    fn = StreamTransfer(sty, args.seed)
-    label = f"UMSD streaming student K={s.steps} H={s.hop} L={s.lookahead}" + ("" if sty.distilled else " (undistilled)")
+    fn = StreamTransfer(sty, args.seed, strength=Stylizer._check_strength(args.strength))
+    label = f"UMSD streaming student K={s.steps} H={s.hop} L={s.lookahead}" + ("" if sty.distilled else " (undistilled)") \
+        + (f" strength {args.strength:g}" if args.strength != 1.0 else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
                       not args.no_progress)
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
-                   "lookahead": s.lookahead, "distilled": sty.distilled})
+                   "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength})
     report(result, models, args.json)
     return 0

@@ -73,6 +73,8 @@ class GridResampler:
             st.prev_t, st.prev_rot, st.prev_root = t, r, p
         if not out_t:
             return PoseFrames.empty(), st
+        if len(out_t) == 1:
+            return PoseFrames(np.array(out_t), out_r[0][None].astype(np.float32), out_p[0][None].astype(np.float32)), st
         return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
                           np.stack(out_p).astype(np.float32)), st
 
@@ -129,7 +131,7 @@ class UpsampleState:
 
 def styled_offsets(inp_rot: np.ndarray, out_rot: np.ndarray) -> np.ndarray:
     """Per-joint offset o with out = o * inp: (N, J, 4) x 2 -> (N, J, 4) float64."""
-    return qn.mul(out_rot.astype(np.float64), qn.conj(inp_rot.astype(np.float64)))
+    return qn.mul(out_rot, qn.conj(inp_rot))  # conj promotes to float64; mul computes in float64
 
 
 class OffsetUpsampler:
@@ -154,8 +156,9 @@ class OffsetUpsampler:
         out_t, out_r, out_p = [], [], []
         while st.pending and st.grid:
             t, r, p = st.pending[0]
-            before = [g for g in st.grid if g[0] <= t + ON_GRID_TOL]
-            after = [g for g in st.grid if g[0] > t + ON_GRID_TOL]
+            before, after = [], []
+            for g in st.grid:  # grid times increase: split once
+                (before if g[0] <= t + ON_GRID_TOL else after).append(g)
             if before and (abs(before[-1][0] - t) <= ON_GRID_TOL or self.hold or (final and not after)):
                 off, dh = before[-1][1], before[-1][2]
             elif before and after:
@@ -167,8 +170,8 @@ class OffsetUpsampler:
                 off, dh = after[0][1], after[0][2]  # input older than any styled frame
             else:
                 break  # wait for the next styled grid frame
-            rr = qn.mul(off, r.astype(np.float64))
-            pp = p.astype(np.float64).copy()
+            rr = qn.mul(off, r)
+            pp = p.astype(np.float64)  # a copy
             pp[1] += dh
             out_t.append(t)
             out_r.append(rr)
@@ -178,5 +181,7 @@ class OffsetUpsampler:
                 st.grid = [g for g in st.grid if g[0] >= before[-1][0]]
         if not out_t:
             return PoseFrames.empty(), st
+        if len(out_t) == 1:
+            return PoseFrames(np.array(out_t), out_r[0][None].astype(np.float32), out_p[0][None].astype(np.float32)), st
         return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
                           np.stack(out_p).astype(np.float32)), st

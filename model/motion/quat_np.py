@@ -31,7 +31,8 @@ def conj(q: np.ndarray) -> np.ndarray:
 
 
 def normalize(q: np.ndarray, eps: float = 1e-12) -> np.ndarray:
-    return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), eps)
+    # sqrt of the summed squares: np.linalg.norm costs ~4x more on one frame's (J, 4)
+    return q / np.maximum(np.sqrt((q * q).sum(-1, keepdims=True)), eps)
 
 
 # cross product as a matrix: u x v = [u]x @ v with [u]x[i, j] = SIGN[i, j] * u[IDX[i, j]] (zero diagonal)

@@ -48,6 +48,34 @@ LOOKAHEADS = (0, 1, 2, 4)
 BANK_FRAMES = 90
 
 
+def make_student(teacher, n_msm: int | None = None):
+    """The student network, initialised from the teacher: a copy, or (n_msm below the teacher's)
+    the same network with n_msm MSM iterations taken from the teacher's, evenly spaced with the
+    first and the last kept (each iteration is a residual refinement of the same stream, so a
+    subset is a sensible start), everything else copied."""
+    from .denoiser import UMSDNet
+
+    tn = teacher.config.n_msm
+    if n_msm is None or n_msm == tn:
+        return copy.deepcopy(teacher)
+    if not 1 <= n_msm < tn:
+        raise ValueError(f"--student-msm must be in [1, {tn}] (the teacher has {tn} MSM iterations), got {n_msm}")
+    import dataclasses
+
+    student = UMSDNet(dataclasses.replace(teacher.config, n_msm=n_msm))
+    keep = [int(round(i * (tn - 1) / max(n_msm - 1, 1))) for i in range(n_msm)]
+    sd = {}
+    for k, v in teacher.state_dict().items():
+        if k.startswith("msm."):
+            _, i, rest = k.split(".", 2)
+            if int(i) in keep:
+                sd[f"msm.{keep.index(int(i))}.{rest}"] = v.clone()
+        else:
+            sd[k] = v.clone()
+    student.load_state_dict(sd)
+    return student
+
+
 def student_timesteps(T: int = 1000) -> dict[str, list[int]]:
     return {str(k): default_timesteps(k, T) for k in KS}
 
@@ -70,6 +98,9 @@ def add_arguments(p) -> None:
     p.add_argument("--data")
     p.add_argument("--export", help="write the fp16 student here (e.g. model/checkpoints/student.pt)")
     p.add_argument("--ckpt-every-s", type=float, default=180.0)
+    p.add_argument("--student-msm", type=int, default=None,
+                   help="MSM iterations of the student (default: the teacher's); fewer = a faster runtime "
+                        "step, initialised from evenly spaced teacher iterations")
 
 
 @torch.no_grad()
@@ -179,7 +210,7 @@ def run(args) -> int:
                           guidance=args.guidance)
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
-    student = copy.deepcopy(teacher).train()
+    student = make_student(teacher, args.student_msm).train()
     opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
     rng = np.random.default_rng(args.seed + 3)
     step, elapsed = 0, 0.0
@@ -228,9 +259,10 @@ def run(args) -> int:
     if args.export:
         student.eval()
         bank = build_style_bank(ds)
-        save_checkpoint(args.export, student, cfg, norm.to_dict(), step, half=True,
+        save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
                         student_timesteps=student_timesteps(cfg.diffusion_steps), style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
+                                 "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,
                                  "elapsed_s": elapsed, "hops": list(HOPS), "lookaheads": list(LOOKAHEADS)})
         print(f"exported student to {args.export} ({Path(args.export).stat().st_size / 1e6:.1f} MB), "
               f"styles: {', '.join(bank)}")
