@@ -98,6 +98,9 @@ def add_arguments(p) -> None:
     p.add_argument("--data")
     p.add_argument("--export", help="write the fp16 student here (e.g. model/checkpoints/student.pt)")
     p.add_argument("--ckpt-every-s", type=float, default=180.0)
+    p.add_argument("--stop-at", type=int, default=None,
+                   help="stop (with a checkpoint) after this many steps, as an interruption would; "
+                        "--resume continues on the same schedule")
     p.add_argument("--student-msm", type=int, default=None,
                    help="MSM iterations of the student (default: the teacher's); fewer = a faster runtime "
                         "step, initialised from evenly spaced teacher iterations")
@@ -233,7 +236,8 @@ def run(args) -> int:
 
     t_last = time.time()
     bar = tqdm(total=args.steps, initial=step, desc="distill", unit="step")
-    while step < args.steps:
+    stop = min(args.steps, args.stop_at) if args.stop_at else args.steps
+    while step < stop:
         t0 = time.time()
         for gparam in opt.param_groups:
             gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))

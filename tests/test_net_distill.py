@@ -1,0 +1,106 @@
+"""`umsd distill` on a handful of real clips with a tiny teacher: the pool, the loss terms,
+exact resume, the exported fp16 student (K-step schedules, style bank) that the runtime loads,
+and a student with fewer MSM iterations than its teacher (--student-msm)."""
+import argparse
+
+import pytest
+import torch
+
+from model.motion.dataset import data_root
+from model.net import distill, train
+from model.net.checkpoint import load_checkpoint, load_checkpoint_obj
+from model.net.config import UMSDConfig
+from model.net.denoiser import UMSDNet
+from model.net.distill import make_student
+
+torch.set_num_threads(1)
+FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
+TINY = """
+d_model = 16
+d_state = 4
+n_heads = 2
+d_time = 8
+window = 30
+batch_size = 4
+warmup = 5
+steps = 2
+log_every = 1
+hops = [8]
+lookaheads = [0]
+"""
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory):
+    root = tmp_path_factory.mktemp("distill")
+    d = root / "data" / "bandai" / "dataset-2"
+    d.mkdir(parents=True)
+    src = data_root() / "bandai" / "dataset-2"
+    for f in FILES:  # links to the real files: no data is copied
+        (d / f).symlink_to(src / f)
+    (root / "tiny.toml").write_text(TINY)
+    p = argparse.ArgumentParser()
+    train.add_arguments(p)
+    args = p.parse_args(["--config", str(root / "tiny.toml"), "--out", str(root / "t"), "--data", str(root / "data"),
+                         "--threads", "1", "--no-progress", "--export", str(root / "teacher.pt")])
+    assert train.run(args) == 0
+    return root
+
+
+def _distill(root, out, *extra):
+    p = argparse.ArgumentParser()
+    distill.add_arguments(p)
+    args = p.parse_args(["--teacher", str(root / "teacher.pt"), "--out", str(out), "--data", str(root / "data"),
+                         "--pool", "6", "--teacher-steps", "2", "--window", "30", "--batch-size", "3",
+                         "--threads", "1", *extra])
+    return distill.run(args)
+
+
+def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path, monkeypatch):
+    monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
+    assert _distill(teacher, tmp_path / "a", "--steps", "3", "--student-msm", "2") == 0
+    assert _distill(teacher, tmp_path / "b", "--steps", "3", "--stop-at", "2", "--student-msm", "2") == 0
+    assert torch.load(tmp_path / "b" / "last.pt", weights_only=True)["step"] == 2
+    assert _distill(teacher, tmp_path / "b", "--steps", "3", "--student-msm", "2", "--resume",
+                    "--export", str(tmp_path / "student.pt")) == 0
+    a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
+    assert a["step"] == b["step"] == 3
+    for k, v in a["model"].items():  # interrupted + resumed == uninterrupted (same pool, same batches)
+        assert torch.equal(v, b["model"][k]), k
+    model, cfg, stats, obj = load_checkpoint_obj(tmp_path / "student.pt")
+    assert cfg.n_msm == 2 and len(model.msm) == 2 and cfg.d_model == 16
+    assert set(obj["student_timesteps"]) == {"1", "2", "4"} and obj["distill"]["student_msm"] == 2
+    assert obj["distill"]["teacher_msm"] == 3 and set(obj["style_bank"]) == {"normal", "old"}
+    # the runtime runs it
+    import numpy as np
+
+    from runtime.bench import demo_frames
+    from runtime.stream import Stylizer
+
+    sty = Stylizer.from_checkpoint(tmp_path / "student.pt", style="old")
+    assert sty.distilled
+    fr = demo_frames(1.0)
+    st = sty.init_state()
+    outs = [sty.step(fr.slice(i, i + 1), st)[0] for i in range(len(fr))]
+    n = sum(len(o) for o in outs)
+    assert n >= len(fr) - 2 and all(np.isfinite(o.rot).all() for o in outs)
+
+
+def test_make_student_keeps_first_and_last_iterations():
+    torch.manual_seed(0)
+    t = UMSDNet(UMSDConfig(d_model=16, d_state=4, n_heads=2, d_time=8, n_msm=3)).eval()
+    s = make_student(t, 2)
+    assert s.config.n_msm == 2 and t.config.n_msm == 3
+    ts, ss = t.state_dict(), s.state_dict()
+    for k, v in ss.items():
+        if k.startswith("msm.0."):
+            assert torch.equal(v, ts[k]), k
+        elif k.startswith("msm.1."):
+            assert torch.equal(v, ts["msm.2." + k[len("msm.1."):]]), k
+        else:
+            assert torch.equal(v, ts[k]), k
+    assert make_student(t).config.n_msm == 3  # default: a copy of the teacher
+    for bad in (0, 4, -1):
+        with pytest.raises(ValueError, match="student-msm"):
+            make_student(t, bad)
