@@ -114,10 +114,14 @@ def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.
         ref = enc[k]
     yaws_prev = np.concatenate(([yaw[0] if first else prev_yaw], yaw[:-1]))  # (N,)
     d = pos - np.concatenate((prev_pos, pos[:-1]))  # (N, 3) backward differences
-    d[:, 1] = 0.0
-    vel = qn.rotate(qn.conj(qn.yaw_quat(yaws_prev)), d)
-    rate = np.remainder(yaw - yaws_prev + np.pi, 2 * np.pi) - np.pi
-    root = np.stack((vel[:, 0], vel[:, 2], rate, pos[:, 1]), -1)  # (N, 4)
+    # ground velocity in the previous frame's heading: the rotation by -yaw about +Y written out
+    # (== quat_rotate(conj(yaw_quat(yaw_prev)), d) with d_y = 0; fewer NumPy calls per frame)
+    c, s = np.cos(yaws_prev), np.sin(yaws_prev)
+    root = np.empty((n, 4))  # [vx, vz, yaw rate, height]
+    root[:, 0] = c * d[:, 0] - s * d[:, 2]
+    root[:, 1] = s * d[:, 0] + c * d[:, 2]
+    root[:, 2] = np.remainder(yaw - yaws_prev + np.pi, 2 * np.pi) - np.pi
+    root[:, 3] = pos[:, 1]
     feats = np.concatenate([enc.reshape(n, -1), root], -1).astype(np.float32)
     st.prev_rot, st.prev_pos, st.prev_enc, st.prev_yaw = rot[-1], pos[-1], enc[-1], float(yaw[-1])
     return feats, yaw, st
