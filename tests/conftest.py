@@ -55,3 +55,19 @@ def motion_dataset(data_dir, dataset_cache_dir):
     from model.motion.dataset import load_dataset
 
     return load_dataset(data_dir, cache_dir=dataset_cache_dir, use_cache=True, progress=False)
+
+
+WALK_FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
+
+
+def link_walk_clips(root: Path) -> Path:
+    """A small data folder under root: links to six real dataset-2 walks (normal and elderly,
+    takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
+    from model.motion.dataset import data_root
+
+    d = root / "bandai" / "dataset-2"
+    d.mkdir(parents=True)
+    src = data_root() / "bandai" / "dataset-2"
+    for f in WALK_FILES:
+        (d / f).symlink_to(src / f)
+    return root

@@ -6,15 +6,15 @@ import argparse
 import pytest
 import torch
 
-from model.motion.dataset import data_root
 from model.net import distill, train
-from model.net.checkpoint import load_checkpoint, load_checkpoint_obj
+from model.net.checkpoint import load_checkpoint_obj
 from model.net.config import UMSDConfig
 from model.net.denoiser import UMSDNet
 from model.net.distill import make_student
 
+from conftest import link_walk_clips
+
 torch.set_num_threads(1)
-FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
 TINY = """
 d_model = 16
 d_state = 4
@@ -33,11 +33,7 @@ lookaheads = [0]
 @pytest.fixture(scope="module")
 def teacher(tmp_path_factory):
     root = tmp_path_factory.mktemp("distill")
-    d = root / "data" / "bandai" / "dataset-2"
-    d.mkdir(parents=True)
-    src = data_root() / "bandai" / "dataset-2"
-    for f in FILES:  # links to the real files: no data is copied
-        (d / f).symlink_to(src / f)
+    link_walk_clips(root / "data")
     (root / "tiny.toml").write_text(TINY)
     p = argparse.ArgumentParser()
     train.add_arguments(p)

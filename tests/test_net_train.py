@@ -5,12 +5,12 @@ import json
 import pytest
 import torch
 
-from model.motion.dataset import data_root
 from model.net import train
 from model.net.checkpoint import CheckpointError, load_checkpoint
 
+from conftest import link_walk_clips
+
 torch.set_num_threads(1)
-FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
 TINY = """
 d_model = 16
 d_state = 4
@@ -29,14 +29,10 @@ p_offline = 0.3
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    d = tmp_path_factory.mktemp("data") / "bandai" / "dataset-2"
-    d.mkdir(parents=True)
-    src = data_root() / "bandai" / "dataset-2"
-    for f in FILES:  # links to the real files: no data is copied
-        (d / f).symlink_to(src / f)
-    cfg = d.parent.parent / "tiny.toml"
+    root = link_walk_clips(tmp_path_factory.mktemp("data"))
+    cfg = root / "tiny.toml"
     cfg.write_text(TINY)
-    return d.parent.parent, cfg
+    return root, cfg
 
 
 def _run(out, data, cfg, *extra, monkeypatch=None):
