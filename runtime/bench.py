@@ -78,6 +78,11 @@ def demo_frames(seconds: float):
 WARMUP_S = 1.0  # the first second is not scored: FastDenoiser traces each new window shape once
 
 
+def _frames_done(st) -> int:
+    """Model frames a stream has denoised (a StreamState, or a ProcessPool's RemoteState)."""
+    return st.engine.frames_done if hasattr(st, "engine") else st.frames_done
+
+
 def measure(sty, frames, n_streams: int) -> dict:
     """Feed n streams one frame per tick; return compute and simulated real-time latency
     (scored after WARMUP_S of stream time)."""
@@ -90,7 +95,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     server_free = 0.0
     arrivals = {}
     style_lat = []  # model frame j's own styled result: available at server_free, its input arrived at t_j
-    done_before = states[0].engine.frames_done
+    done_before = _frames_done(states[0])
     window_ticks = []
     for i in range(T):
         f = frames.slice(i, i + 1)
@@ -108,13 +113,16 @@ def measure(sty, frames, n_streams: int) -> dict:
             a = arrivals.pop(float(tt))
             if a >= WARMUP_S:
                 lat.append(server_free - a)
-        if states[0].engine.frames_done != done_before:
+        if _frames_done(states[0]) != done_before:
             window_ticks.append(i)
             if scored:
                 win_cost.append(c)
-                for j in range(done_before, states[0].engine.frames_done):
+                for j in range(done_before, _frames_done(states[0])):
                     style_lat.append(server_free - j / MODEL_FPS)
-            done_before = states[0].engine.frames_done
+            done_before = _frames_done(states[0])
+    if hasattr(sty, "close_state"):  # a ProcessPool keeps its streams until told
+        for st in states:
+            sty.close_state(st)
     w0 = int(WARMUP_S * FPS_IN)
     total = tick_cost[w0:].sum()
     # robust twin of the mean: per window cycle (a window tick up to the next one) the cost per
@@ -221,11 +229,14 @@ def machine_noise(seconds: float = 5.0) -> dict:
             "stalls_over_20ms_per_s": round(float((g > 20).sum()) / seconds, 2)}
 
 
-def _runner(sty, threads: int):
-    """threads = worker threads (runtime/workers.py), each with one intra-op thread."""
-    from .workers import StylizerPool
+def _runner(checkpoint, settings, threads: int):
+    """threads = worker processes (runtime/procpool.py), each with one torch intra-op thread."""
+    from .procpool import ProcessPool
+    from .stream import Stylizer
 
-    return sty if threads == 1 else StylizerPool(sty, threads)
+    if threads == 1:
+        return Stylizer.from_checkpoint(checkpoint, settings=settings)
+    return ProcessPool(checkpoint, settings=settings, workers=threads)
 
 
 def run(args) -> int:
@@ -241,14 +252,14 @@ def run(args) -> int:
 
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN,
-           "threads_mean": "worker threads (runtime/workers.py: streams split into shards, one batch per "
-                           "worker), each with 1 torch intra-op thread",
+           "threads_mean": "1 = one process; N > 1 = N worker processes (runtime/procpool.py: each owns a "
+                           "share of the streams and batches them), each with 1 torch intra-op thread",
            "machine_noise_before": machine_noise(1.0 if args.quick else 5.0), "runs": []}
     print(json.dumps({"machine_noise_before": out["machine_noise_before"]}), flush=True)
     torch.set_num_threads(1)
     for th in threads:
         for name, s in settings.items():
-            sty = _runner(Stylizer.from_checkpoint(args.checkpoint, settings=s), th)
+            sty = _runner(args.checkpoint, s, th)
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
@@ -262,8 +273,19 @@ def run(args) -> int:
                     break
             if th > 1:
                 sty.close()
-    # the alternative use of 2 threads, for comparison: one batch, torch's 2 intra-op threads
+    # the alternative uses of 2 threads, for comparison (16 streams, default setting): one batch on
+    # torch's 2 intra-op threads, and 2 worker threads in one process (runtime/workers.py)
     if 2 in threads:
+        from .workers import StylizerPool
+
+        n = 4 if args.quick else 16
+        tp = StylizerPool(Stylizer.from_checkpoint(args.checkpoint), 2)
+        tp.warmup(n)
+        r = measure(tp, frames, n)
+        tp.close()
+        r.update(threads=2, worker_threads=2, intra_op_threads=1, setting="default")
+        out["worker_threads_2"] = r
+        print(json.dumps({"worker_threads_2": r}), flush=True)
         torch.set_num_threads(2)
         sty = Stylizer.from_checkpoint(args.checkpoint)
         n = 4 if args.quick else 16
@@ -278,7 +300,7 @@ def run(args) -> int:
     print(json.dumps(out["speed_ratio"]), flush=True)
     # largest sustained 60 fps stream count on 2 threads (2 workers), default setting
     if 2 in threads:
-        sty2 = _runner(Stylizer.from_checkpoint(args.checkpoint), 2)
+        sty2 = _runner(args.checkpoint, None, 2)
         best, n = 0, 4
         while n <= (8 if args.quick else 64):
             sty2.warmup(n)

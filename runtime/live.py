@@ -54,8 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
     p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="stylizer worker threads, each serving a share of the avatars (default 1; "
-                        "2 on a 2-core machine for many avatars: runtime/workers.py)")
+                   help="stylizer worker processes, each serving a share of the avatars (default 1; "
+                        "2 on a 2-core machine for many avatars: runtime/procpool.py)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 
@@ -185,10 +185,10 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 async def _main(cfg: LiveConfig, extra: dict) -> int:
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
     if cfg.workers > 1 and hasattr(stylizer, "fork"):  # the pass-through has nothing to share out
-        from .workers import StylizerPool
+        from .procpool import ProcessPool
 
-        stylizer = StylizerPool(stylizer, cfg.workers)
-        why += f", {cfg.workers} worker threads"
+        stylizer = ProcessPool(extra["checkpoint"], workers=cfg.workers, style=cfg.style)
+        why += f", {cfg.workers} worker processes"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
     server = build_server(cfg, stylizer)
@@ -218,7 +218,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         await server.serve()
     finally:
         await server.shutdown()
-        if cfg.workers > 1 and hasattr(stylizer, "shards"):
+        if cfg.workers > 1 and hasattr(stylizer, "close_state"):  # a ProcessPool: stop its workers
             stylizer.close()
     return 0
 

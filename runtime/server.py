@@ -52,11 +52,11 @@ class LiveConfig:
     replay_speed: float = 1.0
     loop_replay: bool = True
     web_dir: str = WEB_VIEWER_DIR
-    workers: int = 1  # stylizer worker threads (runtime/workers.py)
+    workers: int = 1  # stylizer worker processes (runtime/procpool.py)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 16:
-            raise ValueError(f"workers must be an integer in [1, 16], got {self.workers!r}")
+        if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:
+            raise ValueError(f"workers must be an integer in [1, 8], got {self.workers!r}")
         if self.bind_all and self.host == "127.0.0.1":
             self.host = "0.0.0.0"
 

@@ -191,8 +191,9 @@ def test_vmc_input_on_the_vmc_output_port_is_refused():
     assert r.returncode == 2 and "feed back" in r.stderr
 
 
-def test_two_worker_threads_serve_two_avatars(tmp_path):
-    """`--workers 2` with the real model: both avatars' styled poses arrive, in order, from one process."""
+def test_two_worker_processes_serve_two_avatars(tmp_path):
+    """`--workers 2` with the real model: both avatars' styled poses arrive, in order, and the
+    server exits cleanly at --duration."""
     port = free_port()
     endpoint = f"tcp://127.0.0.1:{port}"
     log = tmp_path / "live.log"
@@ -221,7 +222,7 @@ def test_two_worker_threads_serve_two_avatars(tmp_path):
         ctx.term()
     out = log.read_text()
     assert rc == 0, out
-    assert "UMSD streaming model" in out and "2 worker threads" in out, out
+    assert "UMSD streaming model" in out and "2 worker processes" in out, out
     assert set(seqs) == {"a0", "a1"}, seqs.keys()
     for name, q in seqs.items():
         assert len(q) >= 4 * 60 * 0.5, f"{name}: only {len(q)} poses in 4 s at 60 fps"

@@ -1,0 +1,78 @@
+"""ProcessPool (runtime/procpool.py): the stylizer in worker processes gives the same frames as
+in-process, keeps bad input and a dead worker to their own streams, and forwards controls."""
+import numpy as np
+import pytest
+
+from runtime.bench import demo_frames
+from runtime.frames import PoseFrames
+from runtime.procpool import ProcessPool
+from runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
+
+pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
+
+
+@pytest.fixture(scope="module")
+def pool():
+    p = ProcessPool(workers=2)
+    yield p
+    p.close()
+
+
+def _feed(stepper, states, fr):
+    outs = [[] for _ in states]
+    for i in range(len(fr)):
+        for k, r in enumerate(stepper([(fr.slice(i, i + 1), s) for s in states])):
+            outs[k].append(r[0])
+    return [PoseFrames.concat(o) for o in outs]
+
+
+def test_pool_equals_in_process_stylizer(pool):
+    fr = demo_frames(1.5)
+    remote = [pool.init_state(style=s, seed=i) for i, s in enumerate(("old", "angry", "proud"))]
+    assert {st.worker for st in remote} == {0, 1}  # the streams are spread over both workers
+    got = _feed(pool.step_many, remote, fr)
+    sty = Stylizer.from_checkpoint()
+    local = [sty.init_state(style=s, seed=i) for i, s in enumerate(("old", "angry", "proud"))]
+    ref = _feed(sty.step_many, local, fr)
+    for g, r, st in zip(got, ref, remote):
+        assert len(g) == len(r) > 80 and st.frames_out == len(g) and st.frames_done > 40
+        np.testing.assert_allclose(g.t, r.t)
+        assert np.abs(g.rot - r.rot).max() < 1e-5 and np.abs(g.root_pos - r.root_pos).max() < 1e-3
+    assert np.abs(got[0].rot - got[1].rot).max() > 1e-3  # different styles: the check has teeth
+
+
+def test_bad_input_and_controls(pool):
+    fr = demo_frames(1.0)
+    a, b = pool.init_state(seed=1), pool.init_state(seed=2)
+    assert a.worker != b.worker
+    broken = PoseFrames(fr.t[:3].copy(), fr.rot[:3].copy(), fr.root_pos[:3].copy())
+    broken.rot[2, 4, 1] = np.nan
+    res = pool.step_many([(fr.slice(0, 3), a), (broken, b)])
+    assert isinstance(res[1], StreamInputError) and str(res[1]).startswith("stream 1: frame 2") and b.rejected == 1
+    assert not isinstance(res[0], Exception) and b.frames_in == 0
+    with pytest.raises(ValueError, match="unknown style"):
+        pool.set_style(a, "no-such-style")
+    with pytest.raises(ValueError, match="strength"):
+        pool.set_strength(a, 7.0)
+    # strength 0 in the worker: the input comes back
+    c = pool.init_state(seed=3, strength=0.0)
+    out = _feed(pool.step_many, [c], fr)[0]
+    n = len(out)
+    assert n > 50 and np.abs(np.abs((out.rot * fr.rot[:n]).sum(-1)) - 1).max() < 1e-4
+
+
+def test_a_dead_worker_leaves_the_others_running():
+    p = ProcessPool(workers=2)
+    try:
+        fr = demo_frames(0.5)
+        a, b = p.init_state(seed=1), p.init_state(seed=2)
+        p.step_many([(fr.slice(0, 1), a), (fr.slice(0, 1), b)])
+        p._procs[b.worker].kill()
+        p._procs[b.worker].join(5)
+        res = p.step_many([(fr.slice(1, 2), a), (fr.slice(1, 2), b)])
+        assert isinstance(res[1], RuntimeError) and "worker" in str(res[1])
+        assert not isinstance(res[0], Exception)
+        res = p.step_many([(fr.slice(2, 3), a)])  # and it keeps going
+        assert not isinstance(res[0], Exception) and a.frames_in == 3
+    finally:
+        p.close()
