@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing as mp
+import threading
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -68,16 +69,23 @@ def _worker_main(conn, checkpoint, settings: dict, style) -> None:
                 conn.send(("ok",))
                 return
             if op == "step":  # [(sid, t, rot, root), ...] -> per item ("ok", t, rot, root, counters) | ("err", msg, counters)
-                items = [(PoseFrames(t, rot, root), states[sid]) for sid, t, rot, root in msg[1]]
-                res = sty.step_many(items)
-                out = []
-                for j, ((sid, *_), r) in enumerate(zip(msg[1], res)):
-                    st = states[sid]
+                out: list = [None] * len(msg[1])
+                known = []
+                for j, (sid, t, rot, root) in enumerate(msg[1]):
+                    if sid not in states:
+                        out[j] = ("err", "no such stream in its worker (closed?)", (0, 0, 0, 0))
+                        continue
+                    try:
+                        known.append((j, PoseFrames(t, rot, root), states[sid]))
+                    except ValueError as e:  # shapes that do not make frames
+                        out[j] = ("err", str(e), counters(states[sid]))
+                res = sty.step_many([(fr, st) for _, fr, st in known])
+                for i, ((j, _, st), r) in enumerate(zip(known, res)):
                     if isinstance(r, Exception):  # the parent puts back its own stream number
-                        out.append(("err", str(r).removeprefix(f"stream {j}: "), counters(st)))
+                        out[j] = ("err", str(r).removeprefix(f"stream {i}: "), counters(st))
                     else:
                         fr = r[0]
-                        out.append(("ok", fr.t, fr.rot, fr.root_pos, counters(st)))
+                        out[j] = ("ok", fr.t, fr.rot, fr.root_pos, counters(st))
                 conn.send(("ok", out))
             elif op == "flush":
                 fr, st = sty.flush(states[msg[1]])
@@ -122,6 +130,9 @@ class ProcessPool:
         _, self._styles, self.default_style, self.checkpoint_path, self.distilled = ready[0]
         self._ids = itertools.count()
         self._load = [0] * workers  # streams per worker
+        # one request/answer exchange at a time per pool: a server may step in an executor thread
+        # while its event loop releases a removed avatar's state
+        self._lock = threading.RLock()
 
     # ------------------------------------------------------------------ plumbing
     def _reply(self, i: int):
@@ -137,6 +148,10 @@ class ProcessPool:
         return msg
 
     def _call(self, i: int, *msg):
+        with self._lock:
+            return self._exchange(i, msg)
+
+    def _exchange(self, i: int, msg):
         try:
             self._conns[i].send(msg)
         except (BrokenPipeError, OSError):
@@ -177,6 +192,10 @@ class ProcessPool:
 
     def step_many(self, items: list[tuple[PoseFrames, RemoteState]]) -> list:
         """As Stylizer.step_many; every worker with streams in `items` runs its share at once."""
+        with self._lock:
+            return self._step_many(items)
+
+    def _step_many(self, items: list) -> list:
         per: dict[int, list[int]] = {}
         for k, (fr, st) in enumerate(items):
             per.setdefault(st.worker, []).append(k)
@@ -230,9 +249,10 @@ class ProcessPool:
         """Every worker warms up its share of n_streams (in parallel). Returns the slowest's seconds."""
         shares = [n_streams // self.workers + (1 if i < n_streams % self.workers else 0) for i in range(self.workers)]
         live = [i for i, n in enumerate(shares) if n]
-        for i in live:
-            self._conns[i].send(("warmup", shares[i]))
-        return max(self._reply(i)[1] for i in live) if live else 0.0
+        with self._lock:
+            for i in live:
+                self._conns[i].send(("warmup", shares[i]))
+            return max(self._reply(i)[1] for i in live) if live else 0.0
 
     def close(self) -> None:
         for i, c in enumerate(self._conns):

@@ -162,6 +162,12 @@ class LiveServer:
                 pass
         for s in self.all_sinks:
             s.avatar_removed(name)
+        close_state = getattr(self.stylizer, "close_state", None)  # a ProcessPool holds the state remotely
+        if close_state is not None:
+            try:
+                close_state(a.state)
+            except Exception as e:  # noqa: BLE001 - a dead worker must not stop the removal
+                self.log(f"  [{name}] stylizer state not released: {type(e).__name__}: {e}")
         if not quiet:
             self.log(f"  removed [{name}]")
             self._announce()

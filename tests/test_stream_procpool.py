@@ -76,3 +76,15 @@ def test_a_dead_worker_leaves_the_others_running():
         assert not isinstance(res[0], Exception) and a.frames_in == 3
     finally:
         p.close()
+
+
+def test_a_closed_stream_is_an_error_for_itself_only(pool):
+    fr = demo_frames(0.5)
+    c = pool.init_state(seed=7)
+    same = pool.init_state(seed=5)
+    while same.worker != c.worker:  # a live stream on the closed one's worker
+        same = pool.init_state(seed=5)
+    pool.close_state(c)
+    res = pool.step_many([(fr.slice(0, 2), same), (fr.slice(0, 2), c)])
+    assert isinstance(res[1], StreamInputError) and "closed" in str(res[1])
+    assert not isinstance(res[0], Exception) and same.frames_in == 2
