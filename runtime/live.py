@@ -191,6 +191,8 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         why += f", {cfg.workers} worker processes"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
+    if hasattr(stylizer, "warmup"):  # trace the window graphs now, not on the first live frames
+        print(f"  warmed up in {stylizer.warmup(len(cfg.inputs)):.1f} s", flush=True)
     server = build_server(cfg, stylizer)
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
