@@ -75,7 +75,7 @@ class ClockedSource(Source):
         self._k += len(ts)
         self.counters.received += len(ts)
         self.counters.frames += len(ts)
-        return PoseFrames(np.array(ts), np.stack(rots).astype(np.float32), np.stack(roots).astype(np.float32))
+        return PoseFrames.from_lists(ts, rots, roots)
 
     def stop(self) -> None:
         self._stopped = True

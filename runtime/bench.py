@@ -65,7 +65,7 @@ def demo_frames(seconds: float):
 
         walk = DemoWalk()
         poses = [walk.pose(i / FPS_IN) for i in range(n)]
-        return PoseFrames(np.arange(n) / FPS_IN, np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses]))
+        return PoseFrames.from_lists([i / FPS_IN for i in range(n)], [p[0] for p in poses], [p[1] for p in poses])
     mo = resample_motion(mo, FPS_IN)
     idx = np.arange(n) % mo.num_frames  # loop; the resampler/encoder treat the jump as motion
     # keep the loop continuous in root position by offsetting each repetition
@@ -76,11 +76,6 @@ def demo_frames(seconds: float):
 
 
 WARMUP_S = 1.0  # the first second is not scored: FastDenoiser traces each new window shape once
-
-
-def _frames_done(st) -> int:
-    """Model frames a stream has denoised (a StreamState, or a ProcessPool's RemoteState)."""
-    return st.engine.frames_done if hasattr(st, "engine") else st.frames_done
 
 
 def measure(sty, frames, n_streams: int) -> dict:
@@ -95,7 +90,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     server_free = 0.0
     arrivals = {}
     style_lat = []  # model frame j's own styled result: available at server_free, its input arrived at t_j
-    done_before = _frames_done(states[0])
+    done_before = states[0].frames_done  # StreamState and ProcessPool's RemoteState alike
     window_ticks = []
     for i in range(T):
         f = frames.slice(i, i + 1)
@@ -113,13 +108,13 @@ def measure(sty, frames, n_streams: int) -> dict:
             a = arrivals.pop(float(tt))
             if a >= WARMUP_S:
                 lat.append(server_free - a)
-        if _frames_done(states[0]) != done_before:
+        if states[0].frames_done != done_before:
             window_ticks.append(i)
             if scored:
                 win_cost.append(c)
-                for j in range(done_before, _frames_done(states[0])):
+                for j in range(done_before, states[0].frames_done):
                     style_lat.append(server_free - j / MODEL_FPS)
-            done_before = _frames_done(states[0])
+            done_before = states[0].frames_done
     if hasattr(sty, "close_state"):  # a ProcessPool keeps its streams until told
         for st in states:
             sty.close_state(st)
@@ -180,7 +175,7 @@ def teacher_ratio(sty, hop: int, lookahead: int) -> dict:
     fast = sty.engine.fast
     if fast is not None:  # what the runtime really runs: the K steps as one traced graph
         fs = fast.prepare_style(cache)
-        ts = [int(t) for t in sty.engine.sched.timesteps]
+        ts = sty.engine.ts
         states = [m.zero_state(1) for _ in ts]
         for _ in range(5):
             fast.sample_window(x, cw, fs, states, ts, sty.engine.coefs)
@@ -203,9 +198,9 @@ def flatness(sty, minutes: float) -> dict:
         t0 = time.perf_counter()
         _, st = sty.step(frames.slice(i, i + 1), st)
         c = time.perf_counter() - t0
-        if st.engine.frames_done != done:
+        if st.frames_done != done:
             costs.append((i / FPS_IN, c))
-            done = st.engine.frames_done
+            done = st.frames_done
     a = np.array([c for t, c in costs if t < 10.0]) * 1000
     b = np.array([c for t, c in costs if t >= minutes * 60.0 - 10.0]) * 1000
     return {"minutes": minutes, "window_ms_median_first_10s": round(float(np.median(a)), 3),
@@ -273,19 +268,9 @@ def run(args) -> int:
                     break
             if th > 1:
                 sty.close()
-    # the alternative uses of 2 threads, for comparison (16 streams, default setting): one batch on
-    # torch's 2 intra-op threads, and 2 worker threads in one process (runtime/workers.py)
+    # the other use of 2 threads, for comparison (16 streams, default setting): one batch on
+    # torch's 2 intra-op threads
     if 2 in threads:
-        from .workers import StylizerPool
-
-        n = 4 if args.quick else 16
-        tp = StylizerPool(Stylizer.from_checkpoint(args.checkpoint), 2)
-        tp.warmup(n)
-        r = measure(tp, frames, n)
-        tp.close()
-        r.update(threads=2, worker_threads=2, intra_op_threads=1, setting="default")
-        out["worker_threads_2"] = r
-        print(json.dumps({"worker_threads_2": r}), flush=True)
         torch.set_num_threads(2)
         sty = Stylizer.from_checkpoint(args.checkpoint)
         n = 4 if args.quick else 16

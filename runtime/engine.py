@@ -17,7 +17,6 @@ D = 88 feature width, K steps.
 """
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import torch
@@ -109,14 +108,6 @@ class WindowEngine:
         self.K = len(timesteps)
         self.coefs = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
         self.ts = [int(t) for t in self.sched.timesteps]
-
-    def fork(self) -> "WindowEngine":
-        """The same engine (model, FastDenoiser and its traced graphs, schedule) with its own
-        style caches, for another worker thread: `_batch` is per-call scratch that two threads
-        must not share."""
-        other = copy.copy(self)
-        other._fast_styles, other._batch = {}, None
-        return other
 
     def _fast_style(self, cache: StyleCache) -> FastStyle:
         got = self._fast_styles.get(id(cache))

@@ -36,6 +36,13 @@ class PoseFrames:
         return PoseFrames(self.t[a:b], self.rot[a:b], self.root_pos[a:b])
 
     @staticmethod
+    def from_lists(t: list[float], rot: list[np.ndarray], root_pos: list[np.ndarray]) -> "PoseFrames":
+        """Frames collected one at a time (any float dtype) -> PoseFrames (float32 poses)."""
+        if not t:
+            return PoseFrames.empty()
+        return PoseFrames(np.array(t), np.stack(rot).astype(np.float32), np.stack(root_pos).astype(np.float32))
+
+    @staticmethod
     def concat(parts: list["PoseFrames"]) -> "PoseFrames":
         parts = [p for p in parts if len(p)]
         if not parts:

@@ -184,10 +184,12 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 
 async def _main(cfg: LiveConfig, extra: dict) -> int:
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
-    if cfg.workers > 1 and hasattr(stylizer, "fork"):  # the pass-through has nothing to share out
+    if cfg.workers > 1 and hasattr(stylizer, "checkpoint_path"):  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 
-        stylizer = ProcessPool(extra["checkpoint"], workers=cfg.workers, style=cfg.style)
+        # the checkpoint and style were just checked here in the parent (clear errors before any
+        # process starts); the workers load exactly that file
+        stylizer = ProcessPool(stylizer.checkpoint_path, workers=cfg.workers, style=cfg.style)
         why += f", {cfg.workers} worker processes"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
@@ -220,8 +222,9 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         await server.serve()
     finally:
         await server.shutdown()
-        if cfg.workers > 1 and hasattr(stylizer, "close_state"):  # a ProcessPool: stop its workers
-            stylizer.close()
+        close = getattr(stylizer, "close", None)  # a ProcessPool: stop its workers
+        if close is not None:
+            close()
     return 0
 
 

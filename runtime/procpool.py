@@ -1,9 +1,10 @@
 """`ProcessPool`: the streaming stylizer in N worker processes, for many avatars on many cores.
 
-Why processes: with worker threads (runtime/workers.py) only the window graph runs in
-parallel; the per-stream NumPy work around it (resampling, encoding, offsets, smoothing:
-~0.5 ms per stream per window) holds the GIL, so on this 2-core machine two threads carry
-about as many 60 fps streams as one (`umsd bench`). Each worker process here has its own
+Why processes: with worker threads in one process only the window graph runs in parallel
+(it releases the GIL); the per-stream NumPy work around it (resampling, encoding, offsets,
+smoothing: ~0.5 ms per stream per window) holds the GIL. Measured on this 2-core machine
+before that variant was removed: 16 streams, RTF 2.68 on two worker threads vs 2.76 in one
+thread, and torch's two intra-op threads 1.12 (`umsd bench` keeps that last row). Each worker process here has its own
 interpreter, its own `Stylizer` (one torch intra-op thread) and owns its streams' states;
 the caller holds `RemoteState` handles. Per call, every worker gets one message with its
 streams' new frames and answers with their output frames, so the workers run side by side.
@@ -11,8 +12,8 @@ streams' new frames and answers with their output frames, so the workers run sid
 The API is the Stylizer's (init_state, step_many, step, flush, set_style, set_strength,
 blend, styles, warmup), so the live server and the bench drive either. Bad input stays per
 stream (a `StreamInputError` in that stream's slot, as in Stylizer.step_many); a worker that
-dies raises `RuntimeError` for the calls that need it and leaves the other workers' streams
-running.
+dies puts a `RuntimeError` in its streams' slots (and raises from the calls that need only
+it) and leaves the other workers' streams running.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .frames import PoseFrames
-from .stream import StreamInputError, StreamSettings
+from .stream import StreamInputError, StreamSettings, _raise_or_return
 
 MAX_PROCESSES = 8
 
@@ -38,7 +39,7 @@ class RemoteState:
     frames_in: int = 0
     frames_out: int = 0
     rejected: int = 0
-    frames_done: int = 0  # model frames denoised (StreamState.engine.frames_done)
+    frames_done: int = 0  # model frames denoised (StreamState.frames_done)
 
 
 def _worker_main(conn, checkpoint, settings: dict, style) -> None:
@@ -56,7 +57,7 @@ def _worker_main(conn, checkpoint, settings: dict, style) -> None:
     states = {}
 
     def counters(st):
-        return (st.frames_in, st.frames_out, st.rejected, st.engine.frames_done)
+        return (st.frames_in, st.frames_out, st.rejected, st.frames_done)
 
     while True:
         try:
@@ -152,11 +153,14 @@ class ProcessPool:
             return self._exchange(i, msg)
 
     def _exchange(self, i: int, msg):
+        self._send(i, msg)
+        return self._reply(i)
+
+    def _send(self, i: int, msg) -> None:
         try:
             self._conns[i].send(msg)
         except (BrokenPipeError, OSError):
             raise RuntimeError(f"stylizer worker {i} has exited (code {self._procs[i].exitcode})") from None
-        return self._reply(i)
 
     @property
     def styles(self) -> list[str]:
@@ -210,11 +214,11 @@ class ProcessPool:
                     continue
                 batch.append((st.sid, fr.t, fr.rot, fr.root_pos))
             try:
-                self._conns[w].send(("step", batch))
+                self._send(w, ("step", batch))
                 sent.append((w, [k for k in ks if results[k] is None]))
-            except (BrokenPipeError, OSError):
+            except RuntimeError as e:
                 for k in ks:
-                    results[k] = RuntimeError(f"stylizer worker {w} has exited")
+                    results[k] = e
         for w, ks in sent:
             try:
                 _, out = self._reply(w)
@@ -229,16 +233,10 @@ class ProcessPool:
                     results[k] = StreamInputError(f"stream {k}: {r[1]}")
                 else:
                     results[k] = (PoseFrames(r[1], r[2], r[3]), st)
-        bad = [r for r in results if isinstance(r, RuntimeError)]
-        if bad and len(bad) == len(results):
-            raise bad[0]
         return results
 
     def step(self, frames: PoseFrames, st: RemoteState):
-        r = self.step_many([(frames, st)])[0]
-        if isinstance(r, Exception):
-            raise r
-        return r
+        return _raise_or_return(self.step_many([(frames, st)])[0])
 
     def flush(self, st: RemoteState):
         _, (t, rot, root, c) = self._call(st.worker, "flush", st.sid)
@@ -251,7 +249,7 @@ class ProcessPool:
         live = [i for i, n in enumerate(shares) if n]
         with self._lock:
             for i in live:
-                self._conns[i].send(("warmup", shares[i]))
+                self._send(i, ("warmup", shares[i]))
             return max(self._reply(i)[1] for i in live) if live else 0.0
 
     def close(self) -> None:

@@ -321,24 +321,30 @@ class LiveServer:
         return [self.stylizer.step(fr, st) for fr, st in pairs]
 
     def _step_safe(self, pairs, batch):
-        """One batched call; if it raises, retry stream by stream so only the stream whose
-        input broke the stylizer loses its frames (counted), never the server or the others."""
+        """One batched call. A stream whose slot holds an error (step_many's per-stream
+        rejection, or a dead worker's), or every stream when the batched call itself raises
+        (retried one by one), loses only its own frames (counted), never the server or the others."""
         try:
-            return self._step(pairs)
+            results, first = self._step(pairs), None
         except Exception as e:
-            first = e
-        results = []
-        for (fr, st), (a, _) in zip(pairs, batch):
-            try:
-                results.append(self.stylizer.step(fr, st))
-            except Exception as e:
+            results, first = [None] * len(pairs), e
+        out = []
+        for (fr, st), (a, _), r in zip(pairs, batch, results):
+            if r is None:  # the batched call raised: this stream alone
+                try:
+                    r = self.stylizer.step(fr, st)
+                except Exception as e:
+                    r = e
+            if isinstance(r, Exception):
                 a.stats.dropped += len(fr)
-                err = f"{type(e).__name__}: {e}"
+                err = f"{type(r).__name__}: {r}"
                 if err != a.last_error:  # say it once, not 60 times a second
-                    self.log(f"  [{a.name}] stylizer rejected {len(fr)} frame(s): {err} (batch: {first})")
+                    self.log(f"  [{a.name}] stylizer rejected {len(fr)} frame(s): {err}"
+                             + (f" (batch: {first})" if first is not None else ""))
                 a.last_error = err
-                results.append((fr.slice(0, 0), st))
-        return results
+                r = (fr.slice(0, 0), st)
+            out.append(r)
+        return out
 
     # -- reporting ------------------------------------------------------------------------------
     def hello(self) -> dict:

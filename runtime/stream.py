@@ -47,6 +47,13 @@ class StreamInputError(ValueError):
     """Bad frames for one stream; the message names the stream and what was wrong."""
 
 
+def _raise_or_return(result):
+    """A step_many slot -> its (frames, state), or raise the slot's error."""
+    if isinstance(result, Exception):
+        raise result
+    return result
+
+
 def student_checkpoint_path() -> Path:
     """The distilled streaming student, committed beside the default checkpoint."""
     env = os.environ.get("UMSD_STUDENT")
@@ -88,6 +95,11 @@ class StreamState:
     frames_in: int = 0
     frames_out: int = 0
     rejected: int = 0
+
+    @property
+    def frames_done(self) -> int:
+        """Model frames denoised so far (the window engine's count)."""
+        return self.engine.frames_done
 
 
 class Stylizer:
@@ -152,13 +164,6 @@ class Stylizer:
         for i in range(n):
             self.step_many([(frames.slice(i, i + 1), st) for st in states])
         return time.perf_counter() - t0
-
-    def fork(self) -> "Stylizer":
-        """Another Stylizer on the same model, weights, traced graphs, style bank and style caches,
-        with its own engine caches: one per worker thread (runtime/workers.py)."""
-        other = copy.copy(self)
-        other.engine = self.engine.fork()
-        return other
 
     @property
     def styles(self) -> list[str]:
@@ -242,21 +247,21 @@ class Stylizer:
 
     # ------------------------------------------------------------------ streaming
     def step(self, frames: PoseFrames, st: StreamState) -> tuple[PoseFrames, StreamState]:
-        return self.step_many([(frames, st)])[0]
+        """One stream; bad input raises its StreamInputError (step_many returns it in the slot)."""
+        return _raise_or_return(self.step_many([(frames, st)])[0])
 
     def flush(self, st: StreamState) -> tuple[PoseFrames, StreamState]:
         """End of stream: denoise the remaining frames with whatever lookahead exists."""
         return self._finish([st], [self.engine.run([st.engine], final=True)[0]], final=True)[0]
 
-    def step_many(self, items: list[tuple[PoseFrames, StreamState]], first_index: int = 0) -> list:
+    def step_many(self, items: list[tuple[PoseFrames, StreamState]]) -> list:
         """Several streams in one batched pass. A stream with bad input gets a StreamInputError
-        in its slot of the result (its state untouched); the others are processed normally.
-        first_index: the first item's stream number in error messages (a worker's shard)."""
+        in its slot of the result (its state untouched); the others are processed normally."""
         results: list = [None] * len(items)
         live: list[int] = []
         for i, (frames, st) in enumerate(items):
             try:
-                frames = self._validate(frames, st, first_index + i)
+                frames = self._validate(frames, st, i)
             except StreamInputError as e:
                 st.rejected += 1
                 results[i] = e
@@ -322,13 +327,8 @@ class Stylizer:
                 done, st.grid_in = st.grid_in[:n], st.grid_in[n:]
                 feat = x0.numpy() * self._std + self._mean  # (n, 88) de-normalised, float64
                 rot = qn.normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
-                if n == 1:  # the common case (hop 1): no stacking of one-element lists
-                    d0 = done[0]
-                    rot[:, 0] = qn.mul(qn.yaw_quat(d0[3]), rot[:, 0])
-                    off = styled_offsets(d0[1][None], rot)  # (1, J, 4)
-                else:
-                    rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
-                    off = styled_offsets(np.stack([d[1] for d in done]), rot)  # (n, J, 4)
+                rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
+                off = styled_offsets(np.stack([d[1] for d in done]), rot)  # (n, J, 4)
                 s = st.strength
                 if s != 1.0:  # geodesic scaling of the offset: slerp from identity by s
                     off = qn.slerp(np.broadcast_to(IDENTITY, off.shape), off, s)

@@ -71,12 +71,7 @@ class GridResampler:
                 out_p.append(gp)
                 st.next_t = g + self.period
             st.prev_t, st.prev_rot, st.prev_root = t, r, p
-        if not out_t:
-            return PoseFrames.empty(), st
-        if len(out_t) == 1:
-            return PoseFrames(np.array(out_t), out_r[0][None].astype(np.float32), out_p[0][None].astype(np.float32)), st
-        return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
-                          np.stack(out_p).astype(np.float32)), st
+        return PoseFrames.from_lists(out_t, out_r, out_p), st
 
 
 @dataclass
@@ -183,9 +178,4 @@ class OffsetUpsampler:
             st.pending.pop(0)
             if before:  # grid frames older than the left end are no longer needed
                 st.grid = [g for g in st.grid if g[0] >= before[-1][0]]
-        if not out_t:
-            return PoseFrames.empty(), st
-        if len(out_t) == 1:
-            return PoseFrames(np.array(out_t), out_r[0][None].astype(np.float32), out_p[0][None].astype(np.float32)), st
-        return PoseFrames(np.array(out_t), np.stack(out_r).astype(np.float32),
-                          np.stack(out_p).astype(np.float32)), st
+        return PoseFrames.from_lists(out_t, out_r, out_p), st

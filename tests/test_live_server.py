@@ -415,7 +415,17 @@ class StrictStylizer(PassThroughStylizer):
         return super().step(frames, state)
 
 
-def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames():
+class SlotErrorStylizer(PassThroughStylizer):
+    """As the real Stylizer and the ProcessPool do: a bad stream's error comes back in its slot
+    of step_many's result (the call itself does not raise)."""
+
+    def step_many(self, batch):
+        return [ValueError("root position beyond 50 m") if np.abs(f.root_pos).max() > 5000 else self.step(f, s)
+                for f, s in batch]
+
+
+@pytest.mark.parametrize("stylizer", [StrictStylizer, SlotErrorStylizer], ids=["raises", "error-in-slot"])
+def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames(stylizer):
     walk = DemoWalk()
     pub, endpoint = pub_socket()
 
@@ -423,7 +433,7 @@ def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames():
         cfg = LiveConfig(inputs=[{"spec": f"zmq:{endpoint}", "name": "z"}, {"spec": "demo", "name": "d"}],
                          zmq_pub=None, vmc_out=None, http_port=None, osc_control_port=None, stats_every_s=0)
         logs = []
-        server = build_server(cfg, StrictStylizer(), log=logs.append)
+        server = build_server(cfg, stylizer(), log=logs.append)
         keep = NullSink(keep=100000)
         server.sinks.append(keep)
         task = await running(server)

@@ -20,7 +20,6 @@ def test_bench_quick_json(tmp_path):
     # 2 threads = 2 worker processes, each owning a share of the streams (runtime/procpool.py)
     assert {("default", 4), ("causal", 4)} <= {(r["setting"], r["streams"]) for r in d["runs"] if r["threads"] == 2}
     assert d["intra_op_2_threads"]["intra_op_threads"] == 2 and d["intra_op_2_threads"]["realtime_factor"] > 0
-    assert d["worker_threads_2"]["worker_threads"] == 2 and d["worker_threads_2"]["realtime_factor"] > 0
     assert d["max_streams_60fps_2_threads"] in (0, 4, 8)
     for key in ("machine_noise_before", "machine_noise_after"):
         assert 0 <= d[key]["stalled_fraction"] < 1 and d[key]["stalls_over_2ms"] >= 0

@@ -26,6 +26,7 @@ clip per style from the training split) so the runtime needs no data.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -38,6 +39,7 @@ import numpy as np
 import torch
 
 from .checkpoint import load_checkpoint, save_checkpoint
+from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
 from .losses import MODEL_FPS, motion_positions
 from .sample import guided_styles, guided_x0
@@ -53,15 +55,11 @@ def make_student(teacher, n_msm: int | None = None):
     the same network with n_msm MSM iterations taken from the teacher's, evenly spaced with the
     first and the last kept (each iteration is a residual refinement of the same stream, so a
     subset is a sensible start), everything else copied."""
-    from .denoiser import UMSDNet
-
     tn = teacher.config.n_msm
     if n_msm is None or n_msm == tn:
         return copy.deepcopy(teacher)
     if not 1 <= n_msm < tn:
         raise ValueError(f"--student-msm must be in [1, {tn}] (the teacher has {tn} MSM iterations), got {n_msm}")
-    import dataclasses
-
     student = UMSDNet(dataclasses.replace(teacher.config, n_msm=n_msm))
     keep = [int(round(i * (tn - 1) / max(n_msm - 1, 1))) for i in range(n_msm)]
     sd = {}

@@ -49,7 +49,6 @@ E SSM inner width, N state size, nh heads, hd head width.
 from __future__ import annotations
 
 import math
-import threading
 import warnings
 from dataclasses import dataclass
 
@@ -124,7 +123,6 @@ class FastDenoiser:
         if c.norm != "layer":
             raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
         self.model = model
-        self._lock = threading.Lock()
         self.version = 0
         self.jit = trace
         self.refresh()
@@ -407,15 +405,12 @@ class FastDenoiser:
         """The traced graph of fn for this input shape, made on first use."""
         g = self._traced.get(key)
         if g is None:
-            with self._lock:  # worker threads (runtime/workers.py) share the graphs: trace each once
-                g = self._traced.get(key)
-                if g is None:
-                    if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
-                        self._traced.clear()
-                    with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
-                        warnings.simplefilter("ignore")
-                        g = torch.jit.trace(fn, args, check_trace=False)
-                    self._traced[key] = g
+            if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
+                self._traced.clear()
+            with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
+                warnings.simplefilter("ignore")
+                g = torch.jit.trace(fn, args, check_trace=False)
+            self._traced[key] = g
         return g
 
     def _core(self, B: int, h: int, W: int, pos: torch.Tensor, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
