@@ -7,7 +7,11 @@ before that variant was removed: 16 streams, RTF 2.68 on two worker threads vs 2
 thread, and torch's two intra-op threads 1.12 (`umsd bench` keeps that last row). Each worker process here has its own
 interpreter, its own `Stylizer` (one torch intra-op thread) and owns its streams' states;
 the caller holds `RemoteState` handles. Per call, every worker gets one message with its
-streams' new frames and answers with their output frames, so the workers run side by side.
+streams' new frames (packed: three arrays) and answers with their output frames, so the
+workers run side by side. By default share 0 is computed in the caller's own process while
+the spawned workers compute theirs (`_LocalConn`): N shares, N - 1 processes. Measured, 16
+streams on this 2-core machine, 18 s each: mean wall per tick 6.14 / 6.50 ms with the local
+share against 7.37 / 7.23 ms with both shares spawned.
 
 The API is the Stylizer's (init_state, step_many, step, flush, set_style, set_strength,
 blend, styles, warmup), so the live server and the bench drive either. Bad input stays per
@@ -23,6 +27,8 @@ import threading
 from dataclasses import asdict, dataclass
 
 import numpy as np
+
+from model.motion.skeleton import NUM_JOINTS
 
 from .frames import PoseFrames
 from .stream import StreamInputError, StreamSettings, _raise_or_return
@@ -42,6 +48,81 @@ class RemoteState:
     frames_done: int = 0  # model frames denoised (StreamState.frames_done)
 
 
+def _counters(st) -> tuple:
+    return (st.frames_in, st.frames_out, st.rejected, st.frames_done)
+
+
+class _Worker:
+    """One worker's Stylizer and its streams' states, answering the pool's requests: the same
+    code in a spawned process (`_worker_main`) and in the caller's own (`_LocalConn`)."""
+
+    def __init__(self, sty):
+        self.sty = sty
+        self.states = {}
+
+    def handle(self, msg) -> tuple:
+        """One request -> its answer; an exception becomes ("error", text), never the worker's end."""
+        try:
+            return self._handle(msg)
+        except Exception as e:  # noqa: BLE001 - one bad request must not end the worker
+            return ("error", f"{type(e).__name__}: {e}")
+
+    def _handle(self, msg) -> tuple:
+        op, sty, states = msg[0], self.sty, self.states
+        if op == "step":
+            return self._step(*msg[1:])
+        if op == "quit":
+            return ("ok",)
+        if op == "flush":
+            fr, st = sty.flush(states[msg[1]])
+            return ("ok", (fr.t, fr.rot, fr.root_pos, _counters(st)))
+        if op == "init":
+            _, sid, style_, seed, strength = msg
+            states[sid] = sty.init_state(style_, seed=seed, strength=strength)
+            return ("ok",)
+        if op == "close":
+            states.pop(msg[1], None)
+            return ("ok",)
+        if op in ("set_style", "set_strength", "blend"):
+            states[msg[1]] = getattr(sty, op)(states[msg[1]], *msg[2:])
+            return ("ok",)
+        if op == "warmup":
+            return ("ok", sty.warmup(msg[1]))
+        return ("error", f"unknown request {op!r}")
+
+    def _step(self, sids: list, counts: list, t, rot, root) -> tuple:
+        """Packed request: stream ids, frames per stream, and every stream's frames concatenated
+        (t (N,), rot (N, J, 4), root (N, 3)): three arrays per message, not three per stream
+        (pickling small arrays one by one cost ~0.4 ms per exchange of 8 streams).
+        -> ("ok", per stream: None | error text, frames per stream, t, rot, root, counters)."""
+        errs: list = [None] * len(sids)
+        cnt = [0] * len(sids)
+        ctr: list = [(0, 0, 0, 0)] * len(sids)
+        known = []
+        a = 0
+        for j, (sid, n) in enumerate(zip(sids, counts)):
+            b, a = a, a + n
+            if sid not in self.states:
+                errs[j] = "no such stream in its worker (closed?)"
+                continue
+            try:
+                known.append((j, PoseFrames(t[b:a], rot[b:a], root[b:a]), self.states[sid]))
+            except (ValueError, TypeError, IndexError, AttributeError) as e:  # shapes that do not make frames
+                errs[j] = f"bad frames: {e}"
+                ctr[j] = _counters(self.states[sid])
+        res = self.sty.step_many([(fr, st) for _, fr, st in known])
+        outs = []
+        for i, ((j, _, st), r) in enumerate(zip(known, res)):
+            ctr[j] = _counters(st)
+            if isinstance(r, Exception):  # the parent puts back its own stream number
+                errs[j] = str(r).removeprefix(f"stream {i}: ")
+            else:
+                cnt[j] = len(r[0])
+                outs.append(r[0])
+        out = PoseFrames.concat(outs)
+        return ("ok", errs, cnt, out.t, out.rot, out.root_pos, ctr)
+
+
 def _worker_main(conn, checkpoint, settings: dict, style) -> None:
     import torch
 
@@ -54,65 +135,55 @@ def _worker_main(conn, checkpoint, settings: dict, style) -> None:
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
     conn.send(("ready", sty.styles, sty.default_style, sty.checkpoint_path, sty.distilled))
-    states = {}
-
-    def counters(st):
-        return (st.frames_in, st.frames_out, st.rejected, st.frames_done)
-
+    worker = _Worker(sty)
     while True:
         try:
             msg = conn.recv()
         except EOFError:
             return
-        op = msg[0]
-        try:
-            if op == "quit":
-                conn.send(("ok",))
-                return
-            if op == "step":  # [(sid, t, rot, root), ...] -> per item ("ok", t, rot, root, counters) | ("err", msg, counters)
-                out: list = [None] * len(msg[1])
-                known = []
-                for j, (sid, t, rot, root) in enumerate(msg[1]):
-                    if sid not in states:
-                        out[j] = ("err", "no such stream in its worker (closed?)", (0, 0, 0, 0))
-                        continue
-                    try:
-                        known.append((j, PoseFrames(t, rot, root), states[sid]))
-                    except ValueError as e:  # shapes that do not make frames
-                        out[j] = ("err", str(e), counters(states[sid]))
-                res = sty.step_many([(fr, st) for _, fr, st in known])
-                for i, ((j, _, st), r) in enumerate(zip(known, res)):
-                    if isinstance(r, Exception):  # the parent puts back its own stream number
-                        out[j] = ("err", str(r).removeprefix(f"stream {i}: "), counters(st))
-                    else:
-                        fr = r[0]
-                        out[j] = ("ok", fr.t, fr.rot, fr.root_pos, counters(st))
-                conn.send(("ok", out))
-            elif op == "flush":
-                fr, st = sty.flush(states[msg[1]])
-                conn.send(("ok", (fr.t, fr.rot, fr.root_pos, counters(st))))
-            elif op == "init":
-                _, sid, style_, seed, strength = msg
-                states[sid] = sty.init_state(style_, seed=seed, strength=strength)
-                conn.send(("ok",))
-            elif op == "close":
-                states.pop(msg[1], None)
-                conn.send(("ok",))
-            elif op in ("set_style", "set_strength", "blend"):
-                st = states[msg[1]]
-                states[msg[1]] = getattr(sty, op)(st, *msg[2:])
-                conn.send(("ok",))
-            elif op == "warmup":
-                conn.send(("ok", sty.warmup(msg[1])))
-            else:
-                conn.send(("error", f"unknown request {op!r}"))
-        except Exception as e:  # noqa: BLE001 - one bad request must not end the worker
-            conn.send(("error", f"{type(e).__name__}: {e}"))
+        conn.send(worker.handle(msg))
+        if msg[0] == "quit":
+            return
+
+
+def _packable(fr: PoseFrames) -> bool:
+    n = len(fr.t) if np.ndim(fr.t) == 1 else -1
+    return np.shape(fr.rot) == (n, NUM_JOINTS, 4) and np.shape(fr.root_pos) == (n, 3)
+
+
+class _LocalConn:
+    """Worker 0 in the caller's own process, behind the Connection calls the pool makes: `send`
+    keeps the request, `recv` answers it. The pool sends to every worker before it collects,
+    so this share is computed while the spawned workers compute theirs: N shares on N cores
+    with N - 1 processes (a third process on two cores took CPU from both workers), and one
+    pipe exchange less per call."""
+
+    def __init__(self, worker: _Worker):
+        self.worker = worker
+        self._msg = None
+
+    def send(self, msg) -> None:
+        self._msg = msg
+
+    def poll(self, timeout=None) -> bool:
+        return True
+
+    def recv(self):
+        msg, self._msg = self._msg, None
+        if msg is None:
+            raise EOFError
+        return self.worker.handle(msg)
+
+    def close(self) -> None:
+        pass
 
 
 class ProcessPool:
     def __init__(self, checkpoint=None, settings: StreamSettings | None = None, workers: int = 2,
-                 style: str | None = None, timeout_s: float = 120.0):
+                 style: str | None = None, timeout_s: float = 120.0, local: bool = True):
+        """workers: shares of the streams, one per core. local=True: share 0 runs in this process
+        (which then uses one torch intra-op thread) and workers - 1 processes are spawned;
+        local=False spawns all of them."""
         if not isinstance(workers, int) or not 1 <= workers <= MAX_PROCESSES:
             raise ValueError(f"workers must be an integer in [1, {MAX_PROCESSES}], got {workers!r}")
         self.settings = settings or StreamSettings()
@@ -120,14 +191,30 @@ class ProcessPool:
         self.timeout_s = timeout_s
         ctx = mp.get_context("spawn")  # a fresh interpreter: no forked torch / OpenMP state
         self._conns, self._procs = [], []
-        for _ in range(workers):
+        for _ in range(workers - 1 if local else workers):
             a, b = ctx.Pipe()
             p = ctx.Process(target=_worker_main, args=(b, checkpoint, asdict(self.settings), style), daemon=True)
             p.start()
             b.close()
             self._conns.append(a)
             self._procs.append(p)
-        ready = [self._reply(i) for i in range(workers)]
+        try:
+            if local:  # loads while the spawned workers load theirs
+                import torch
+
+                from .stream import Stylizer
+
+                torch.set_num_threads(1)
+                sty = Stylizer.from_checkpoint(checkpoint, style=style, settings=self.settings)
+                self._conns.insert(0, _LocalConn(_Worker(sty)))
+                self._procs.insert(0, None)
+                ready = [("ready", sty.styles, sty.default_style, sty.checkpoint_path, sty.distilled)]
+            else:
+                ready = [self._reply(0)]
+            ready += [self._reply(i) for i in range(1, workers)]
+        except BaseException:
+            self.close()
+            raise
         _, self._styles, self.default_style, self.checkpoint_path, self.distilled = ready[0]
         self._ids = itertools.count()
         self._load = [0] * workers  # streams per worker
@@ -206,33 +293,40 @@ class ProcessPool:
         results: list = [None] * len(items)
         sent = []
         for w, ks in per.items():  # send all, then collect: the workers run side by side
-            batch = []
+            good = []
             for k in ks:
-                fr, st = items[k]
+                fr = items[k][0]
                 if not isinstance(fr, PoseFrames):
                     results[k] = StreamInputError(f"stream {k}: expected PoseFrames, got {type(fr).__name__}")
-                    continue
-                batch.append((st.sid, fr.t, fr.rot, fr.root_pos))
+                elif not _packable(fr):  # would break the concatenation for its neighbours
+                    results[k] = StreamInputError(f"stream {k}: bad shapes t {np.shape(fr.t)}, rot "
+                                                  f"{np.shape(fr.rot)}, root_pos {np.shape(fr.root_pos)}")
+                else:
+                    good.append(k)
+            fr = PoseFrames.concat([items[k][0] for k in good])  # packed: three arrays (_Worker._step)
+            msg = ("step", [items[k][1].sid for k in good], [len(items[k][0]) for k in good], fr.t, fr.rot, fr.root_pos)
             try:
-                self._send(w, ("step", batch))
-                sent.append((w, [k for k in ks if results[k] is None]))
+                self._send(w, msg)
+                sent.append((w, good))
             except RuntimeError as e:
-                for k in ks:
+                for k in good:
                     results[k] = e
         for w, ks in sent:
             try:
-                _, out = self._reply(w)
+                _, errs, cnt, t, rot, root, ctr = self._reply(w)
             except (RuntimeError, ValueError) as e:
                 for k in ks:
                     results[k] = RuntimeError(str(e))
                 continue
-            for k, r in zip(ks, out):
+            a = 0
+            for k, err, n, c in zip(ks, errs, cnt, ctr):
                 st = items[k][1]
-                self._mirror(st, r[-1])
-                if r[0] == "err":
-                    results[k] = StreamInputError(f"stream {k}: {r[1]}")
+                self._mirror(st, c)
+                b, a = a, a + n
+                if err is not None:
+                    results[k] = StreamInputError(f"stream {k}: {err}")
                 else:
-                    results[k] = (PoseFrames(r[1], r[2], r[3]), st)
+                    results[k] = (PoseFrames(t[b:a], rot[b:a], root[b:a]), st)
         return results
 
     def step(self, frames: PoseFrames, st: RemoteState):
@@ -261,6 +355,8 @@ class ProcessPool:
                 pass
             c.close()
         for p in self._procs:
+            if p is None:  # the caller's own share
+                continue
             p.join(5.0)
             if p.is_alive():
                 p.kill()

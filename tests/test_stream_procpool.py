@@ -11,9 +11,10 @@ from runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 
 
-@pytest.fixture(scope="module")
-def pool():
-    p = ProcessPool(workers=2)
+@pytest.fixture(scope="module", params=[True, False], ids=["local-share", "all-spawned"])
+def pool(request):
+    p = ProcessPool(workers=2, local=request.param)
+    assert (p._procs[0] is None) == request.param  # share 0 in this process, or in a spawned one
     yield p
     p.close()
 
@@ -66,6 +67,7 @@ def test_a_dead_worker_leaves_the_others_running():
     try:
         fr = demo_frames(0.5)
         a, b = p.init_state(seed=1), p.init_state(seed=2)
+        assert p._procs[a.worker] is None and p._procs[b.worker] is not None  # a local, b spawned
         p.step_many([(fr.slice(0, 1), a), (fr.slice(0, 1), b)])
         p._procs[b.worker].kill()
         p._procs[b.worker].join(5)
@@ -88,3 +90,30 @@ def test_a_closed_stream_is_an_error_for_itself_only(pool):
     res = pool.step_many([(fr.slice(0, 2), same), (fr.slice(0, 2), c)])
     assert isinstance(res[1], StreamInputError) and "closed" in str(res[1])
     assert not isinstance(res[0], Exception) and same.frames_in == 2
+
+
+def test_frames_that_do_not_pack_are_an_error_for_their_stream_only(pool):
+    # the pool concatenates a worker's streams into one message: frames with inconsistent
+    # shapes (mutated after construction) must not break their neighbours' concatenation
+    fr = demo_frames(0.5)
+    a = pool.init_state(seed=1)
+    b = pool.init_state(seed=2)
+    while b.worker != a.worker:
+        b = pool.init_state(seed=2)
+    bad = fr.slice(0, 2)
+    bad.rot = bad.rot[:, :5]
+    res = pool.step_many([(fr.slice(0, 2), a), (bad, b)])
+    assert isinstance(res[1], StreamInputError) and "stream 1" in str(res[1]) and "rot" in str(res[1])
+    assert not isinstance(res[0], Exception) and a.frames_in == 2 and b.frames_in == 0
+
+
+def test_warmup_takes_the_live_heap_out_of_full_collections():
+    import gc
+
+    sty = Stylizer.from_checkpoint()
+    gc.unfreeze()
+    assert gc.get_freeze_count() == 0
+    sty.warmup(1)
+    # what was alive then (torch, the model, the traced graphs) is never traversed again by a
+    # full collection, which took 61-91 ms per pass on an 8-stream loop before
+    assert gc.get_freeze_count() > 10_000
