@@ -71,12 +71,17 @@ class StreamSettings:
     # and the offset (a slowly varying quantity) lags by at most one grid step (hop 1 only)
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
-    # time constant of a causal one-pole low-pass on the style offsets (0 = off). The few-step
-    # student's windows are denoised from independent noise, so its raw output carries frame-
-    # to-frame jitter (measured: 3.5x the input's jerk at hop 1) and steps at window seams.
-    # Filtering the *offsets* lags only the style, never the performer's own motion, which
-    # passes through the offset untouched: pose latency is unchanged.
-    smooth_s: float = 0.1
+    # causal low-pass on the style offsets: `smooth_stages` one-pole stages in cascade, each with
+    # time constant smooth_s (0 = off). The few-step student's windows are denoised from
+    # independent noise, so its raw output carries frame-to-frame jitter (measured: 3.5x the
+    # input's jerk at hop 1) and steps at window seams. Filtering the *offsets* lags only the
+    # style, never the performer's own motion, which passes through the offset untouched: pose
+    # latency is unchanged. Two stages of 0.05 s against the single 0.1 s stage used before, at
+    # the 30 fps grid: less delay at low frequencies (70 against 84 ms), more of the style's
+    # own 1-3 Hz motion kept (gain 0.73 against 0.63 at 2 Hz), the same at 5 Hz (0.32) and
+    # less of the jitter near 15 Hz (0.10 against 0.17).
+    smooth_s: float = 0.05
+    smooth_stages: int = 2
     crossfade_s: float = 0.5
 
 
@@ -90,8 +95,8 @@ class StreamState:
     upsample: UpsampleState = field(default_factory=UpsampleState)
     grid_in: list = field(default_factory=list)  # grid frames awaiting output: (t, rot (J,4), root (3,), yaw)
     strength: float = 1.0
-    smooth_off: np.ndarray | None = None  # (J, 4) filtered style offset of the last grid frame
-    smooth_dh: float = 0.0  # filtered Hips height offset
+    smooth_off: np.ndarray | None = None  # (stages, J, 4) low-pass stages of the style offset (unnormalised)
+    smooth_dh: np.ndarray | None = None  # (stages,) low-pass stages of the Hips height offset
     last_t: float | None = None  # last accepted input timestamp
     frames_in: int = 0
     frames_out: int = 0
@@ -112,6 +117,10 @@ class Stylizer:
         self._mean = np.asarray(stats.motion_mean, np.float64).reshape(-1)
         self._std = np.asarray(stats.motion_std, np.float64).reshape(-1)
         self.settings = settings or StreamSettings()
+        if not (isinstance(self.settings.smooth_stages, int) and 1 <= self.settings.smooth_stages <= 4):
+            raise ValueError(f"smooth_stages must be an integer in [1, 4], got {self.settings.smooth_stages!r}")
+        if not (np.isfinite(self.settings.smooth_s) and self.settings.smooth_s >= 0.0):
+            raise ValueError(f"smooth_s must be a finite number >= 0, got {self.settings.smooth_s!r}")
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
         self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
                                    fast=self.settings.fast)
@@ -349,18 +358,28 @@ class Stylizer:
         return 1.0 if tau <= 0 else float(1.0 - np.exp(-1.0 / (MODEL_FPS * tau)))
 
     def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Causal one-pole low-pass over grid frames: o_k = slerp(o_{k-1}, raw_k, alpha)."""
+        """Causal low-pass over grid frames, per stage z_s <- z_s + alpha (x_s - z_s) with x_s the
+        previous stage's output, on the offsets' quaternion components (each input turned to its
+        stage's hemisphere); the last stage, normalised, is the output. A linear filter on the
+        components is what the frequency figures in StreamSettings describe: at 30 fps the
+        offsets move by a few degrees per frame, where it and a slerp filter agree."""
         a = self._smooth_alpha()
         if a >= 1.0:
             return off, dh
         out_o, out_h = np.empty_like(off), np.empty_like(dh)
         for k in range(off.shape[0]):
-            if st.smooth_off is None:
-                st.smooth_off, st.smooth_dh = off[k].copy(), float(dh[k])
+            x, xh = off[k], float(dh[k])
+            if st.smooth_off is None:  # the first frame: every stage starts settled on it
+                st.smooth_off = np.repeat(x[None], self.settings.smooth_stages, 0)
+                st.smooth_dh = np.full(self.settings.smooth_stages, xh)
             else:
-                st.smooth_off = qn.slerp(st.smooth_off, off[k], a)
-                st.smooth_dh = (1 - a) * st.smooth_dh + a * float(dh[k])
-            out_o[k], out_h[k] = st.smooth_off, st.smooth_dh
+                z, zh = st.smooth_off, st.smooth_dh
+                for i in range(z.shape[0]):
+                    x = np.where((x * z[i]).sum(-1, keepdims=True) < 0.0, -x, x)  # q and -q: one rotation
+                    z[i] += a * (x - z[i])
+                    zh[i] += a * (xh - zh[i])
+                    x, xh = z[i], zh[i]
+            out_o[k], out_h[k] = qn.normalize(st.smooth_off[-1]), st.smooth_dh[-1]
         return out_o, out_h
 
 

@@ -9,6 +9,8 @@ poses are encoded back to features for the same classifiers and metrics.
 """
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 FPS = 30.0
@@ -57,6 +59,10 @@ def add_arguments(p) -> None:
     p.add_argument("--hop", type=int, default=None)
     p.add_argument("--lookahead", type=int, default=None)
     p.add_argument("--strength", type=float, default=1.0, help="style strength (0 = input, 1 = full)")
+    p.add_argument("--smooth-s", type=float, default=None,
+                   help="time constant of the style-offset low-pass, seconds (0 = off; default: StreamSettings')")
+    p.add_argument("--smooth-stages", type=int, default=None, choices=(1, 2, 3, 4),
+                   help="one-pole stages of that low-pass (default: StreamSettings')")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=240)
@@ -78,17 +84,25 @@ def run(args) -> int:
     torch.set_num_threads(max(1, args.threads))
     d = StreamSettings()
     s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
-                       lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps)
+                       lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps,
+                       smooth_s=args.smooth_s if args.smooth_s is not None else d.smooth_s,
+                       smooth_stages=args.smooth_stages or d.smooth_stages)
+    if not (np.isfinite(s.smooth_s) and 0.0 <= s.smooth_s <= 5.0):
+        print(f"umsd eval-stream: --smooth-s must be in [0, 5] seconds, got {args.smooth_s}", file=sys.stderr)
+        return 2
     sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
     ds = load_dataset(args.data, progress=not args.no_progress)
     models = load_or_train(ds, progress=not args.no_progress)
     fn = StreamTransfer(sty, args.seed, strength=Stylizer._check_strength(args.strength))
     label = f"UMSD streaming student K={s.steps} H={s.hop} L={s.lookahead}" + ("" if sty.distilled else " (undistilled)") \
-        + (f" strength {args.strength:g}" if args.strength != 1.0 else "")
+        + (f" strength {args.strength:g}" if args.strength != 1.0 else "") \
+        + (f" smooth {s.smooth_stages} x {s.smooth_s:g} s"
+           if (s.smooth_s, s.smooth_stages) != (d.smooth_s, d.smooth_stages) else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
                       not args.no_progress)
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
-                   "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength})
+                   "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength,
+                   "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages})
     report(result, models, args.json)
     return 0
