@@ -225,7 +225,8 @@ def machine_noise(seconds: float = 5.0) -> dict:
 
 
 def _runner(checkpoint, settings, threads: int):
-    """threads = worker processes (runtime/procpool.py), each with one torch intra-op thread."""
+    """threads = shares of the streams (runtime/procpool.py: this process and threads - 1 workers),
+    each with one torch intra-op thread."""
     from .procpool import ProcessPool
     from .stream import Stylizer
 
@@ -247,8 +248,9 @@ def run(args) -> int:
 
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN,
-           "threads_mean": "1 = one process; N > 1 = N worker processes (runtime/procpool.py: each owns a "
-                           "share of the streams and batches them), each with 1 torch intra-op thread",
+           "threads_mean": "1 = one process; N > 1 = N shares of the streams (runtime/procpool.py: this process "
+                           "computes one, N - 1 worker processes the others, each batching its share), "
+                           "each with 1 torch intra-op thread",
            "machine_noise_before": machine_noise(1.0 if args.quick else 5.0), "runs": []}
     print(json.dumps({"machine_noise_before": out["machine_noise_before"]}), flush=True)
     torch.set_num_threads(1)

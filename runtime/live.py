@@ -190,7 +190,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         # the checkpoint and style were just checked here in the parent (clear errors before any
         # process starts); the workers load exactly that file
         stylizer = ProcessPool(stylizer.checkpoint_path, workers=cfg.workers, style=cfg.style)
-        why += f", {cfg.workers} worker processes"
+        why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
     if hasattr(stylizer, "warmup"):  # trace the window graphs now, not on the first live frames

@@ -222,7 +222,7 @@ def test_two_worker_processes_serve_two_avatars(tmp_path):
         ctx.term()
     out = log.read_text()
     assert rc == 0, out
-    assert "UMSD streaming model" in out and "2 worker processes" in out, out
+    assert "UMSD streaming model" in out and "2 shares of the avatars (this process and 1 worker processes)" in out, out
     assert set(seqs) == {"a0", "a1"}, seqs.keys()
     for name, q in seqs.items():
         assert len(q) >= 4 * 60 * 0.5, f"{name}: only {len(q)} poses in 4 s at 60 fps"

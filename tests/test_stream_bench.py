@@ -17,7 +17,7 @@ def test_bench_quick_json(tmp_path):
     d = json.loads(out.read_text())
     runs = {(r["setting"], r["streams"]): r for r in d["runs"] if r["threads"] == 1}
     assert {("default", 1), ("causal", 1), ("hop4", 4)} <= set(runs)
-    # 2 threads = 2 worker processes, each owning a share of the streams (runtime/procpool.py)
+    # 2 threads = 2 shares of the streams: this process and one worker process (runtime/procpool.py)
     assert {("default", 4), ("causal", 4)} <= {(r["setting"], r["streams"]) for r in d["runs"] if r["threads"] == 2}
     assert d["intra_op_2_threads"]["intra_op_threads"] == 2 and d["intra_op_2_threads"]["realtime_factor"] > 0
     assert d["max_streams_60fps_2_threads"] in (0, 4, 8)
