@@ -230,10 +230,15 @@ class ProcessPool:
         try:
             msg = c.recv()
         except EOFError:
-            raise RuntimeError(f"stylizer worker {i} has exited (code {self._procs[i].exitcode})") from None
+            raise RuntimeError(self._gone(i)) from None
         if msg[0] == "error":
             raise ValueError(msg[1])
         return msg
+
+    def _gone(self, i: int) -> str:
+        p = self._procs[i]
+        return f"stylizer worker {i} has exited (code {p.exitcode})" if p is not None else \
+            f"stylizer share {i} (this process) lost its request"
 
     def _call(self, i: int, *msg):
         with self._lock:
@@ -247,7 +252,7 @@ class ProcessPool:
         try:
             self._conns[i].send(msg)
         except (BrokenPipeError, OSError):
-            raise RuntimeError(f"stylizer worker {i} has exited (code {self._procs[i].exitcode})") from None
+            raise RuntimeError(self._gone(i)) from None
 
     @property
     def styles(self) -> list[str]:
