@@ -189,7 +189,8 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
 
         # the checkpoint and style were just checked here in the parent (clear errors before any
         # process starts); the workers load exactly that file
-        stylizer = ProcessPool(stylizer.checkpoint_path, workers=cfg.workers, style=cfg.style)
+        stylizer = ProcessPool(stylizer.checkpoint_path, settings=stylizer.settings, workers=cfg.workers,
+                               style=cfg.style, local=stylizer)  # this one serves share 0
         why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")

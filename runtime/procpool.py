@@ -180,10 +180,11 @@ class _LocalConn:
 
 class ProcessPool:
     def __init__(self, checkpoint=None, settings: StreamSettings | None = None, workers: int = 2,
-                 style: str | None = None, timeout_s: float = 120.0, local: bool = True):
+                 style: str | None = None, timeout_s: float = 120.0, local=True):
         """workers: shares of the streams, one per core. local=True: share 0 runs in this process
         (which then uses one torch intra-op thread) and workers - 1 processes are spawned;
-        local=False spawns all of them."""
+        local=False spawns all of them; local=a Stylizer already built here (from the same
+        checkpoint and settings) serves as share 0 instead of loading a second one."""
         if not isinstance(workers, int) or not 1 <= workers <= MAX_PROCESSES:
             raise ValueError(f"workers must be an integer in [1, {MAX_PROCESSES}], got {workers!r}")
         self.settings = settings or StreamSettings()
@@ -205,7 +206,10 @@ class ProcessPool:
                 from .stream import Stylizer
 
                 torch.set_num_threads(1)
-                sty = Stylizer.from_checkpoint(checkpoint, style=style, settings=self.settings)
+                sty = local if isinstance(local, Stylizer) else \
+                    Stylizer.from_checkpoint(checkpoint, style=style, settings=self.settings)
+                if sty.settings != self.settings:
+                    raise ValueError(f"the local Stylizer's settings {sty.settings} differ from the pool's {self.settings}")
                 self._conns.insert(0, _LocalConn(_Worker(sty)))
                 self._procs.insert(0, None)
                 ready = [("ready", sty.styles, sty.default_style, sty.checkpoint_path, sty.distilled)]

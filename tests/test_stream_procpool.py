@@ -117,3 +117,21 @@ def test_warmup_takes_the_live_heap_out_of_full_collections():
     # what was alive then (torch, the model, the traced graphs) is never traversed again by a
     # full collection, which took 61-91 ms per pass on an 8-stream loop before
     assert gc.get_freeze_count() > 10_000
+
+
+def test_a_stylizer_built_here_serves_as_the_local_share():
+    from runtime.stream import StreamSettings
+
+    sty = Stylizer.from_checkpoint()
+    p = ProcessPool(sty.checkpoint_path, settings=sty.settings, workers=1, local=sty)
+    try:
+        assert p._conns[0].worker.sty is sty and p._procs == [None]  # no process, no second load
+        fr = demo_frames(0.5)
+        st = p.init_state(seed=4)
+        got = _feed(p.step_many, [st], fr)[0]
+        ref = _feed(sty.step_many, [sty.init_state(seed=4)], fr)[0]
+        assert len(got) == len(ref) > 20 and np.array_equal(got.rot, ref.rot)
+    finally:
+        p.close()
+    with pytest.raises(ValueError, match="settings"):
+        ProcessPool(sty.checkpoint_path, settings=StreamSettings(lookahead=0), workers=1, local=sty)
