@@ -54,8 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
     p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
     p.add_argument("--workers", type=int, metavar="N",
-                   help="stylizer worker processes, each serving a share of the avatars (default 1; "
-                        "2 on a 2-core machine for many avatars: runtime/procpool.py)")
+                   help="shares of the avatars, one per core: this process serves one, N - 1 worker "
+                        "processes the others (default 1; 2 on a 2-core machine for many avatars: "
+                        "runtime/procpool.py)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 

@@ -7,7 +7,7 @@ before that variant was removed: 16 streams, RTF 2.68 on two worker threads vs 2
 thread, and torch's two intra-op threads 1.12 (`umsd bench` keeps that last row). Each worker process here has its own
 interpreter, its own `Stylizer` (one torch intra-op thread) and owns its streams' states;
 the caller holds `RemoteState` handles. Per call, every worker gets one message with its
-streams' new frames (packed: three arrays) and answers with their output frames, so the
+streams' new frames (`_pack`: three arrays) and answers with their output frames, so the
 workers run side by side. By default share 0 is computed in the caller's own process while
 the spawned workers compute theirs (`_LocalConn`): N shares, N - 1 processes. Measured, 16
 streams on this 2-core machine, 18 s each: mean wall per tick 6.14 / 6.50 ms with the local
@@ -90,37 +90,43 @@ class _Worker:
             return ("ok", sty.warmup(msg[1]))
         return ("error", f"unknown request {op!r}")
 
-    def _step(self, sids: list, counts: list, t, rot, root) -> tuple:
-        """Packed request: stream ids, frames per stream, and every stream's frames concatenated
-        (t (N,), rot (N, J, 4), root (N, 3)): three arrays per message, not three per stream
-        (pickling small arrays one by one cost ~0.4 ms per exchange of 8 streams).
-        -> ("ok", per stream: None | error text, frames per stream, t, rot, root, counters)."""
+    def _step(self, sids: list, *packed) -> tuple:
+        """Packed request (`_pack`): stream ids and their frames -> ("ok", per stream: None |
+        error text, the output frames packed, counters)."""
         errs: list = [None] * len(sids)
-        cnt = [0] * len(sids)
         ctr: list = [(0, 0, 0, 0)] * len(sids)
         known = []
-        a = 0
-        for j, (sid, n) in enumerate(zip(sids, counts)):
-            b, a = a, a + n
-            if sid not in self.states:
+        for j, (sid, fr) in enumerate(zip(sids, _unpack(*packed))):
+            if sid in self.states:
+                known.append((j, fr, self.states[sid]))
+            else:
                 errs[j] = "no such stream in its worker (closed?)"
-                continue
-            try:
-                known.append((j, PoseFrames(t[b:a], rot[b:a], root[b:a]), self.states[sid]))
-            except (ValueError, TypeError, IndexError, AttributeError) as e:  # shapes that do not make frames
-                errs[j] = f"bad frames: {e}"
-                ctr[j] = _counters(self.states[sid])
         res = self.sty.step_many([(fr, st) for _, fr, st in known])
-        outs = []
+        outs = [PoseFrames.empty()] * len(sids)
         for i, ((j, _, st), r) in enumerate(zip(known, res)):
             ctr[j] = _counters(st)
             if isinstance(r, Exception):  # the parent puts back its own stream number
                 errs[j] = str(r).removeprefix(f"stream {i}: ")
             else:
-                cnt[j] = len(r[0])
-                outs.append(r[0])
-        out = PoseFrames.concat(outs)
-        return ("ok", errs, cnt, out.t, out.rot, out.root_pos, ctr)
+                outs[j] = r[0]
+        return ("ok", errs, *_pack(outs), ctr)
+
+
+def _pack(frames: list[PoseFrames]) -> tuple:
+    """Several streams' frames -> (frames per stream, t (N,), rot (N, J, 4), root (N, 3)), all
+    concatenated: three arrays per message, not three per stream (pickling small arrays one by
+    one cost ~0.4 ms per exchange of 8 streams). Both directions of a step use it."""
+    fr = PoseFrames.concat(frames)
+    return [len(f) for f in frames], fr.t, fr.rot, fr.root_pos
+
+
+def _unpack(counts: list[int], t, rot, root) -> list[PoseFrames]:
+    """`_pack`'s inverse: views into the three arrays."""
+    out, a = [], 0
+    for n in counts:
+        b, a = a, a + n
+        out.append(PoseFrames(t[b:a], rot[b:a], root[b:a]))
+    return out
 
 
 def _worker_main(conn, checkpoint, settings: dict, style) -> None:
@@ -312,8 +318,7 @@ class ProcessPool:
                                                   f"{np.shape(fr.rot)}, root_pos {np.shape(fr.root_pos)}")
                 else:
                     good.append(k)
-            fr = PoseFrames.concat([items[k][0] for k in good])  # packed: three arrays (_Worker._step)
-            msg = ("step", [items[k][1].sid for k in good], [len(items[k][0]) for k in good], fr.t, fr.rot, fr.root_pos)
+            msg = ("step", [items[k][1].sid for k in good], *_pack([items[k][0] for k in good]))
             try:
                 self._send(w, msg)
                 sent.append((w, good))
@@ -322,20 +327,15 @@ class ProcessPool:
                     results[k] = e
         for w, ks in sent:
             try:
-                _, errs, cnt, t, rot, root, ctr = self._reply(w)
+                _, errs, counts, t, rot, root, ctr = self._reply(w)
             except (RuntimeError, ValueError) as e:
                 for k in ks:
                     results[k] = RuntimeError(str(e))
                 continue
-            a = 0
-            for k, err, n, c in zip(ks, errs, cnt, ctr):
+            for k, err, fr, c in zip(ks, errs, _unpack(counts, t, rot, root), ctr):
                 st = items[k][1]
                 self._mirror(st, c)
-                b, a = a, a + n
-                if err is not None:
-                    results[k] = StreamInputError(f"stream {k}: {err}")
-                else:
-                    results[k] = (PoseFrames(t[b:a], rot[b:a], root[b:a]), st)
+                results[k] = StreamInputError(f"stream {k}: {err}") if err is not None else (fr, st)
         return results
 
     def step(self, frames: PoseFrames, st: RemoteState):

@@ -84,6 +84,13 @@ class StreamSettings:
     smooth_stages: int = 2
     crossfade_s: float = 0.5
 
+    def __post_init__(self) -> None:
+        # here, not in Stylizer: the CLIs and the pool's workers build settings too
+        if not (isinstance(self.smooth_stages, int) and 1 <= self.smooth_stages <= 4):
+            raise ValueError(f"smooth_stages must be an integer in [1, 4], got {self.smooth_stages!r}")
+        if not (isinstance(self.smooth_s, (int, float)) and np.isfinite(self.smooth_s) and 0.0 <= self.smooth_s <= 5.0):
+            raise ValueError(f"smooth_s must be a number of seconds in [0, 5], got {self.smooth_s!r}")
+
 
 @dataclass
 class StreamState:
@@ -117,10 +124,6 @@ class Stylizer:
         self._mean = np.asarray(stats.motion_mean, np.float64).reshape(-1)
         self._std = np.asarray(stats.motion_std, np.float64).reshape(-1)
         self.settings = settings or StreamSettings()
-        if not (isinstance(self.settings.smooth_stages, int) and 1 <= self.settings.smooth_stages <= 4):
-            raise ValueError(f"smooth_stages must be an integer in [1, 4], got {self.settings.smooth_stages!r}")
-        if not (np.isfinite(self.settings.smooth_s) and self.settings.smooth_s >= 0.0):
-            raise ValueError(f"smooth_s must be a finite number >= 0, got {self.settings.smooth_s!r}")
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
         self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
                                    fast=self.settings.fast)

@@ -83,12 +83,13 @@ def run(args) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     d = StreamSettings()
-    s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
-                       lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps,
-                       smooth_s=args.smooth_s if args.smooth_s is not None else d.smooth_s,
-                       smooth_stages=args.smooth_stages or d.smooth_stages)
-    if not (np.isfinite(s.smooth_s) and 0.0 <= s.smooth_s <= 5.0):
-        print(f"umsd eval-stream: --smooth-s must be in [0, 5] seconds, got {args.smooth_s}", file=sys.stderr)
+    try:
+        s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
+                           lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps,
+                           smooth_s=args.smooth_s if args.smooth_s is not None else d.smooth_s,
+                           smooth_stages=args.smooth_stages or d.smooth_stages)
+    except ValueError as e:
+        print(f"umsd eval-stream: {e}", file=sys.stderr)
         return 2
     sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
     ds = load_dataset(args.data, progress=not args.no_progress)

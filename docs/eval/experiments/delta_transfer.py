@@ -1,10 +1,11 @@
 """Experiment (not the product): reconstruction-delta transfer, out = f(c,s) * f(c,c)^-1 * c per joint.
 
 Run from the repository root: .venv/bin/python docs/eval/experiments/delta_transfer.py 64
-(writes /tmp/exp/delta_64.json; the committed copy is delta_transfer_64.json). f(c,s) is the
+(writes delta_transfer_64.json beside this file). f(c,s) is the
 default teacher's DDIM-50 sample with guidance g, f(c,c) its sample with the content's own
 positions as the style example (guidance 0), same noise; alpha scales the offset by slerp."""
 import sys, json, time
+from pathlib import Path
 import numpy as np, torch
 sys.path.insert(0, ".")
 from model.eval.transfer import load_model, sample_features, apply_root
@@ -63,4 +64,4 @@ for name, fn in specs:
     r = E.evaluate_transfer(name, fn, pairs, ds, models, 240, None, progress=False)
     rows.append(r)
     print(f"{name:18s} FMD {r['fmd']:.2f} CRA {r['cra']:.1f} SRA {r['sra']:.1f} jerk {r['jerk']:.1f} skate {r['foot_skate']:.2f}  ({time.time()-t0:.0f}s)", flush=True)
-json.dump(rows, open(f"/tmp/exp/delta_{N}.json", "w"), indent=1, default=float)
+json.dump(rows, open(Path(__file__).with_name(f"delta_transfer_{N}.json"), "w"), indent=1, default=float)
