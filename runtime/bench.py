@@ -39,6 +39,9 @@ def add_arguments(p) -> None:
     p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
     p.add_argument("--long-minutes", type=float, default=10.0, help="length of the flatness run")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+    p.add_argument("--no-compile", action="store_false", dest="compile",
+                   help="trace the window graphs instead of compiling them (StreamSettings.compile); by default "
+                        "the runtime's compiled graphs are measured, and the traced twin beside them")
 
 
 def demo_frames(seconds: float):
@@ -224,6 +227,36 @@ def machine_noise(seconds: float = 5.0) -> dict:
             "stalls_over_20ms_per_s": round(float((g > 20).sum()) / seconds, 2)}
 
 
+def _graphs(sty) -> str:
+    """How this stylizer runs its windows: 'compiled' / 'traced' (a ProcessPool: as configured)."""
+    fast = getattr(getattr(sty, "engine", None), "fast", None)
+    if fast is None:
+        return "compiled" if sty.settings.compile else "traced"
+    return "compiled" if fast.compiled_keys else "traced"
+
+
+def traced_twin(sty, checkpoint, frames, rounds: int = 2) -> dict:
+    """The same 1-stream measurement on the traced graphs (StreamSettings(compile=False)), in
+    alternation with the compiled stylizer `sty`: the baseline of the compiled path's gain."""
+    import dataclasses
+
+    from .stream import Stylizer
+
+    twin = Stylizer.from_checkpoint(checkpoint, settings=dataclasses.replace(sty.settings, compile=False))
+    twin.warmup(1)
+    keys = ("amortized_ms_per_output_frame", "amortized_ms_per_output_frame_median", "window_ms_median",
+            "window_ms_p99")
+    got: dict = {"compiled": {k: [] for k in keys}, "traced": {k: [] for k in keys}}
+    for _ in range(rounds):
+        for name, s in (("traced", twin), ("compiled", sty)):
+            r = measure(s, frames, 1)
+            for k in keys:
+                got[name][k].append(r[k])
+    med = {name: {k: float(np.median(v)) for k, v in d.items()} for name, d in got.items()}
+    return {"rounds": rounds, **got,
+            "ratio_compiled_over_traced": {k: round(med["compiled"][k] / med["traced"][k], 3) for k in keys}}
+
+
 def _runner(checkpoint, settings, threads: int):
     """threads = shares of the streams (runtime/procpool.py: this process and threads - 1 workers),
     each with one torch intra-op thread."""
@@ -243,8 +276,9 @@ def run(args) -> int:
     streams = [int(s) for s in args.streams.split(",")]
     threads = [int(s) for s in args.threads.split(",")]
     seconds = (2.0 if args.quick else args.seconds) + WARMUP_S
-    settings = {"default": StreamSettings(), "causal": StreamSettings(lookahead=0),
-                "hop4": StreamSettings(hop=4, lookahead=2)}
+    c = args.compile
+    settings = {"default": StreamSettings(compile=c), "causal": StreamSettings(lookahead=0, compile=c),
+                "hop4": StreamSettings(hop=4, lookahead=2, compile=c)}
 
     frames = demo_frames(seconds)
     out = {"machine": {"cpus": os.cpu_count(), "torch": torch.__version__}, "input_fps": FPS_IN,
@@ -260,12 +294,16 @@ def run(args) -> int:
             out.setdefault("checkpoint", sty.checkpoint_path)
             out.setdefault("distilled", sty.distilled)
             for n in streams:
-                warm = sty.warmup(n)  # tracing of this batch shape, before the clock runs
+                warm = sty.warmup(n)  # tracing / compiling of this batch shape, before the clock runs
                 r = measure(sty, frames, n)
                 r["warmup_s"] = round(warm, 2)
-                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps)
+                r.update(threads=th, setting=name, hop=s.hop, lookahead=s.lookahead, steps=s.steps,
+                         graphs=_graphs(sty))
                 print(json.dumps(r), flush=True)
                 out["runs"].append(r)
+                if th == 1 and name == "default" and n == 1 and c:
+                    out["traced_twin_1_stream"] = traced_twin(sty, args.checkpoint, frames)
+                    print(json.dumps({"traced_twin_1_stream": out["traced_twin_1_stream"]}), flush=True)
                 if not r["sustained"] and n > 4:
                     break
             if th > 1:
@@ -274,7 +312,7 @@ def run(args) -> int:
     # torch's 2 intra-op threads
     if 2 in threads:
         torch.set_num_threads(2)
-        sty = Stylizer.from_checkpoint(args.checkpoint)
+        sty = Stylizer.from_checkpoint(args.checkpoint, settings=StreamSettings(compile=c))
         n = 4 if args.quick else 16
         sty.warmup(n)
         r = measure(sty, frames, n)
@@ -282,12 +320,13 @@ def run(args) -> int:
         out["intra_op_2_threads"] = r
         print(json.dumps({"intra_op_2_threads": r}), flush=True)
         torch.set_num_threads(1)
-    sty = Stylizer.from_checkpoint(args.checkpoint)
+    sty = Stylizer.from_checkpoint(args.checkpoint, settings=StreamSettings(compile=c))
+    sty.warmup(1)  # the runtime's graph for the ratio's fused row (and the flatness run below)
     out["speed_ratio"] = teacher_ratio(sty, sty.settings.hop, sty.settings.lookahead)
     print(json.dumps(out["speed_ratio"]), flush=True)
     # largest sustained 60 fps stream count on 2 threads (2 workers), default setting
     if 2 in threads:
-        sty2 = _runner(args.checkpoint, None, 2)
+        sty2 = _runner(args.checkpoint, StreamSettings(compile=c), 2)
         best, n = 0, 4
         while n <= (8 if args.quick else 64):
             sty2.warmup(n)

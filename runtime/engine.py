@@ -93,13 +93,15 @@ def _cat_caches(caches: list[StyleCache]) -> StyleCache:
 class WindowEngine:
     """Stateless driver of one model; all per-stream data lives in EngineState."""
 
-    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True):
+    def __init__(self, model: UMSDNet, timesteps: list[int], hop: int, lookahead: int, fast: bool = True,
+                 compile: bool = False):
         """fast=True runs windows through FastDenoiser (model/net/fast_step.py, tested against
-        UMSDNet.step_window, its reference twin); fast=False through step_window itself."""
+        UMSDNet.step_window, its reference twin); fast=False through step_window itself.
+        compile: FastDenoiser compiles the shapes it meets inside its `compiling()` block."""
         if hop < 1 or lookahead < 0:
             raise ValueError(f"hop must be >= 1 and lookahead >= 0, got hop={hop}, lookahead={lookahead}")
         self.model = model
-        self.fast = FastDenoiser(model) if fast and model.config.norm == "layer" else None
+        self.fast = FastDenoiser(model, compile=compile) if fast and model.config.norm == "layer" else None
         self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
         self._batch: tuple[list[FastStyle], FastStyle] | None = None  # last rows' styles and their cat
         self.hop, self.lookahead = hop, lookahead

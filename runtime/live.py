@@ -27,7 +27,7 @@ from adapters.zmq_io import ZmqPubSink, ZmqSubSource
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
 
-TOML_KEYS = {"inputs", "workers", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
+TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
              "replay_speed", "loop_replay", "checkpoint", "passthrough"}
 
@@ -57,6 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="shares of the avatars, one per core: this process serves one, N - 1 worker "
                         "processes the others (default 1; 2 on a 2-core machine for many avatars: "
                         "runtime/procpool.py)")
+    p.add_argument("--no-compile", action="store_false", dest="compile", default=None,
+                   help="trace the window graphs instead of compiling them: starts in ~1 s instead of ~30 s "
+                        "(seconds once cached), ~35 %% more compute per window")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 
@@ -112,7 +115,8 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
             raise ValueError(f"--config {args.config}: unknown key(s) {', '.join(sorted(unknown))}; "
                              f"known: {', '.join(sorted(TOML_KEYS))}")
     for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
-                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers"):
+                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers",
+                "compile"):
         v = getattr(args, key, None)
         if v is not None:
             d[key] = v
@@ -133,7 +137,7 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
     return LiveConfig(**d), extra
 
 
-def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool):
+def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False):
     """The real streaming Stylizer when it is importable and a checkpoint exists, else the
     pass-through. -> (stylizer, one-line reason)."""
     if passthrough:
@@ -147,13 +151,25 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     except ImportError:
         CheckpointError = FileNotFoundError
     try:
-        st = Stylizer.from_checkpoint(path=checkpoint, style=style)
+        from runtime.stream import StreamSettings
+
+        st = Stylizer.from_checkpoint(path=checkpoint, style=style, settings=StreamSettings(compile=compile))
     except (FileNotFoundError, CheckpointError) as e:
         # only a missing *default* checkpoint falls back; a named or corrupt one is an error
         if checkpoint or "not found" not in str(e):
             raise
         return PassThroughStylizer(style=style), f"pass-through: no default checkpoint yet ({e})"
     return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
+
+
+def _graphs_note(stylizer) -> str:
+    """', window graphs compiled' / ', traced: <why>' for the warm-up line."""
+    fast = getattr(getattr(stylizer, "engine", None), "fast", None)
+    if fast is None or not getattr(stylizer.settings, "compile", False):
+        return ""
+    if fast.compile_error:
+        return f", window graphs traced (compilation failed: {fast.compile_error})"
+    return f", {len(fast.compiled_keys)} window graph(s) compiled"
 
 
 def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
@@ -184,7 +200,7 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 
 
 async def _main(cfg: LiveConfig, extra: dict) -> int:
-    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"])
+    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile)
     if cfg.workers > 1 and hasattr(stylizer, "checkpoint_path"):  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 
@@ -195,8 +211,10 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
-    if hasattr(stylizer, "warmup"):  # trace the window graphs now, not on the first live frames
-        print(f"  warmed up in {stylizer.warmup(len(cfg.inputs)):.1f} s", flush=True)
+    if hasattr(stylizer, "warmup"):  # trace / compile the window graphs now, not on the first live frames
+        if getattr(getattr(stylizer, "settings", None), "compile", False):
+            print("  compiling the window graphs (--no-compile skips this)", flush=True)
+        print(f"  warmed up in {stylizer.warmup(len(cfg.inputs)):.1f} s{_graphs_note(stylizer)}", flush=True)
     server = build_server(cfg, stylizer)
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):

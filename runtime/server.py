@@ -53,6 +53,7 @@ class LiveConfig:
     loop_replay: bool = True
     web_dir: str = WEB_VIEWER_DIR
     workers: int = 1  # stylizer worker processes (runtime/procpool.py)
+    compile: bool = True  # compile the warm-up's window graphs (StreamSettings.compile)
 
     def __post_init__(self) -> None:
         if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:

@@ -17,6 +17,7 @@ Decisions:
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import gc
 import os
@@ -71,6 +72,11 @@ class StreamSettings:
     # and the offset (a slowly varying quantity) lags by at most one grid step (hop 1 only)
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
+    # compile the warm-up's window shapes with inductor (C++ wrapper) instead of tracing them:
+    # ~35 % less per window, for 15-30 s of compilation per shape at start-up (seconds once
+    # inductor's on-disk cache holds them). Off here (tests and library users build many
+    # Stylizers); the live server and the benchmark turn it on (--no-compile turns it off).
+    compile: bool = False
     # causal low-pass on the style offsets: `smooth_stages` one-pole stages in cascade, each with
     # time constant smooth_s (0 = off). The few-step student's windows are denoised from
     # independent noise, so its raw output carries frame-to-frame jitter (measured: 3.5x the
@@ -126,7 +132,7 @@ class Stylizer:
         self.settings = settings or StreamSettings()
         self.timesteps = timesteps or default_timesteps(self.settings.steps, model.config.diffusion_steps)
         self.engine = WindowEngine(model, self.timesteps, self.settings.hop, self.settings.lookahead,
-                                   fast=self.settings.fast)
+                                   fast=self.settings.fast, compile=self.settings.compile)
         self.resampler = GridResampler(MODEL_FPS)
         # hold only at hop 1: with longer hops the held offset would stay put for a whole hop and
         # then jump to the next window's (a staircase; measured: output jerk 11-16x the input's at
@@ -174,8 +180,10 @@ class Stylizer:
         root = np.tile(np.array([0.0, 90.0, 0.0], np.float32), (n, 1))
         frames = PoseFrames(np.arange(n) / fps, rot, root)
         states = [self.init_state(seed=i) for i in range(n_streams)]
-        for i in range(n):
-            self.step_many([(frames.slice(i, i + 1), st) for st in states])
+        fast = self.engine.fast
+        with fast.compiling() if fast is not None else contextlib.nullcontext():
+            for i in range(n):
+                self.step_many([(frames.slice(i, i + 1), st) for st in states])
         settle_heap()
         return time.perf_counter() - t0
 

@@ -35,7 +35,7 @@ def start_server(port: int, log: Path) -> subprocess.Popen:
     p = subprocess.Popen([sys.executable, "-m", "runtime.cli", "live", "--http-port", str(port), "--zmq-pub", "off",
                           "--vmc-out", "off", "--osc-control-port", "0", "--stats-every", "0", "--duration", "60"],
                          cwd=REPO, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
-    t_end = time.monotonic() + 30
+    t_end = time.monotonic() + 120  # the default compiles the window graphs first (~30 s on a cold cache)
     while "running" not in log.read_text():
         if p.poll() is not None or time.monotonic() > t_end:
             raise AssertionError("umsd live did not start:\n" + log.read_text())

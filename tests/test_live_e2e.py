@@ -203,7 +203,7 @@ def test_two_worker_processes_serve_two_avatars(tmp_path):
                        "--http-port", "0", "--osc-control-port", "0", "--vmc-out", "off"], log)
     seqs: dict[str, list[int]] = {}
     try:
-        wait_for_text(log, "running", proc, timeout=60)
+        wait_for_text(log, "running", proc, timeout=120)  # both shares compile their window graphs first
         t_run = time.monotonic()
         while proc.poll() is None or s.poll(0):
             if s.poll(100):
@@ -223,6 +223,7 @@ def test_two_worker_processes_serve_two_avatars(tmp_path):
     out = log.read_text()
     assert rc == 0, out
     assert "UMSD streaming model" in out and "2 shares of the avatars (this process and 1 worker processes)" in out, out
+    assert "compiling the window graphs" in out, out
     assert set(seqs) == {"a0", "a1"}, seqs.keys()
     for name, q in seqs.items():
         assert len(q) >= 4 * 60 * 0.5, f"{name}: only {len(q)} poses in 4 s at 60 fps"

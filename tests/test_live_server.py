@@ -392,7 +392,14 @@ def test_real_stylizer_interface_runs_in_the_server_batched():
         ok = await server.control(ControlCommand("style", "d", style="b", crossfade=0.2))
         bad = await server.control(ControlCommand("style", "d", style="nope", crossfade=0.2))
         ok2 = await server.control(ControlCommand("blend", "e", a="a", b="b", w=0.5))
-        await asyncio.sleep(0.3)
+
+        def last_style(name):
+            got = [f for f in list(keep.frames)[-200:] if f.avatar == name]
+            return got[-1].style if got else None
+        # the commands take effect on the next frames (a crossfade of 0.2 s, a blend at once);
+        # waiting for them, not for a fixed time, keeps this independent of the machine's load
+        await until(lambda: last_style("d") == "b" and last_style("e") == "a*0.50+b*0.50", timeout=30,
+                    what="the new style and the blend on the published frames")
         frames = list(keep.frames)
         await stop(server, task)
         return frames, ok, bad, ok2
@@ -403,7 +410,8 @@ def test_real_stylizer_interface_runs_in_the_server_batched():
     assert max(calls) == 2  # both avatars went through one batched call
     moved = max(float(np.abs(f.rot - f.in_rot).max()) for f in frames)
     assert moved > 1e-3  # published frames are the model's output, not the input
-    assert frames[-1].style in ("b", "a*0.50+b*0.50")
+    last = {f.avatar: f.style for f in frames}
+    assert last == {"d": "b", "e": "a*0.50+b*0.50"}
 
 
 class StrictStylizer(PassThroughStylizer):

@@ -12,7 +12,9 @@ pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason=
 
 def test_bench_quick_json(tmp_path):
     out = tmp_path / "bench.json"
-    assert umsd(["bench", "--quick", "--streams", "1,4", "--threads", "1,2", "--long-minutes", "0.05",
+    # traced graphs: compiling every shape would take minutes (the compiled path and the bench's
+    # traced twin are tested in test_stream_compile.py)
+    assert umsd(["bench", "--quick", "--no-compile", "--streams", "1,4", "--threads", "1,2", "--long-minutes", "0.05",
                  "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     runs = {(r["setting"], r["streams"]): r for r in d["runs"] if r["threads"] == 1}
@@ -23,7 +25,9 @@ def test_bench_quick_json(tmp_path):
     assert d["max_streams_60fps_2_threads"] in (0, 4, 8)
     for key in ("machine_noise_before", "machine_noise_after"):
         assert 0 <= d[key]["stalled_fraction"] < 1 and d[key]["stalls_over_2ms"] >= 0
+    assert "traced_twin_1_stream" not in d
     for r in d["runs"]:
+        assert r["graphs"] == "traced"
         assert r["amortized_ms_per_output_frame"] > 0 and r["realtime_factor"] > 0
         assert r["amortized_ms_per_output_frame_median"] > 0
         assert r["window_ms_p99"] >= r["window_ms_median"] > 0

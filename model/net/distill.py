@@ -42,6 +42,7 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
 from .losses import MODEL_FPS, motion_positions
+from .rollout import rollout_loss
 from .sample import guided_styles, guided_x0
 
 KS = (1, 2, 4)
@@ -99,6 +100,13 @@ def add_arguments(p) -> None:
     p.add_argument("--stop-at", type=int, default=None,
                    help="stop (with a checkpoint) after this many steps, as an interruption would; "
                         "--resume continues on the same schedule")
+    p.add_argument("--init", help="start the student from these weights (a distill run's last.pt or a checkpoint) "
+                                  "instead of the teacher's")
+    p.add_argument("--pool-from", help="reuse this teacher pool (another run's pool.pt) instead of building one")
+    p.add_argument("--rollout", action="store_true",
+                   help="rollout fine-tuning (model/net/rollout.py): train the whole K-step block-causal chain "
+                        "against the teacher, with a joint-acceleration term against frame-to-frame jitter")
+    p.add_argument("--acc-weight", type=float, default=0.1, help="weight of the acceleration term (--rollout)")
     p.add_argument("--student-msm", type=int, default=None,
                    help="MSM iterations of the student (default: the teacher's); fewer = a faster runtime "
                         "step, initialised from evenly spaced teacher iterations")
@@ -203,7 +211,9 @@ def run(args) -> int:
     teacher, cfg, norm = load_checkpoint(args.teacher)
     ds = load_dataset(args.data, progress=True)
     pool_path = out / "pool.pt"
-    if args.resume and pool_path.is_file():
+    if args.pool_from:
+        pool = torch.load(args.pool_from, weights_only=True)
+    elif args.resume and pool_path.is_file():
         pool = torch.load(pool_path, weights_only=True)
     else:
         t0 = time.time()
@@ -212,6 +222,10 @@ def run(args) -> int:
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
     student = make_student(teacher, args.student_msm).train()
+    if args.init:
+        obj = torch.load(args.init, weights_only=True)
+        student.load_state_dict({k: v.float() for k, v in obj["model"].items()})
+    tsteps = student_timesteps(cfg.diffusion_steps)
     opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
     rng = np.random.default_rng(args.seed + 3)
     step, elapsed = 0, 0.0
@@ -241,7 +255,10 @@ def run(args) -> int:
             gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))
         idx = torch.from_numpy(rng.integers(0, n, args.batch_size))
         batch = {k: v[idx] for k, v in pool.items()}
-        loss, terms = distill_loss(student, norm, batch, sched, rng)
+        if args.rollout:
+            loss, terms = rollout_loss(student, norm, batch, tsteps, rng, args.acc_weight)
+        else:
+            loss, terms = distill_loss(student, norm, batch, sched, rng)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
@@ -264,6 +281,8 @@ def run(args) -> int:
         save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
                         student_timesteps=student_timesteps(cfg.diffusion_steps), style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
+                                 "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
+                                 "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,
                                  "elapsed_s": elapsed, "hops": list(HOPS), "lookaheads": list(LOOKAHEADS)})
         print(f"exported student to {args.export} ({Path(args.export).stat().st_size / 1e6:.1f} MB), "

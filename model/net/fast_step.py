@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -113,19 +114,35 @@ def _fold(W: torch.Tensor, b: torch.Tensor | None, g: torch.Tensor, beta: torch.
 class FastDenoiser:
     """Same semantics as `UMSDNet.step_window`, for short streaming windows (see module doc)."""
 
-    def __init__(self, model: UMSDNet, trace: bool = True):
+    def __init__(self, model: UMSDNet, trace: bool = True, compile: bool = False):
         """trace: run each input shape through a torch.jit.trace of `_core` (traced on the shape's
         first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops.
-        (torch.compile was tried instead of the trace and removed: with the K steps fused into one
-        graph it was no faster here (1.037 vs 1.026 ms per output frame, one stream) and each new
-        batch shape cost 6-32 s of compilation.)"""
+        compile: shapes first seen inside `compiling()` (the runtime's warm-up) become inductor
+        graphs with the C++ wrapper instead (`_compile`); shapes first seen later are traced, so
+        a new batch shape mid-stream costs a trace (~0.2 s), never a compilation (15-30 s).
+        (torch.compile with inductor's default Python wrapper was tried before and dropped: no
+        faster than the trace at the whole-step level. The C++ wrapper removes the per-op Python
+        dispatch, which is most of this graph's cost: ~1000 ops of a few microseconds each.)"""
         c = model.config
         if c.norm != "layer":
             raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
         self.model = model
         self.version = 0
         self.jit = trace
+        self.compile = compile and trace
+        self._compiling = False
+        self.compiled_keys: set = set()  # shapes whose graph is a compiled one (the rest are traced)
+        self.compile_error: str | None = None  # why compilation was given up (then everything traces)
         self.refresh()
+
+    @contextmanager
+    def compiling(self):
+        """New shapes inside this block are compiled (when compile=True), not traced."""
+        prev, self._compiling = self._compiling, True
+        try:
+            yield self
+        finally:
+            self._compiling = prev
 
     # ------------------------------------------------------------------ weight snapshot
     @torch.no_grad()
@@ -218,6 +235,7 @@ class FastDenoiser:
         self.sqrt_ab = m.sqrt_ab.to(self.dtype).clone()
         self._tbias: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
         self._traced: dict = {}
+        self.compiled_keys = set()
         self._plans: dict = {}  # sample_window: key -> (time-bias tensors, window function)
         # --- MSM iterations: fwd and bwd blocks stacked on a leading axis of 2
         self.msm = []
@@ -402,16 +420,34 @@ class FastDenoiser:
         return run
 
     def _graph(self, key, fn, args):
-        """The traced graph of fn for this input shape, made on first use."""
+        """The graph of fn for this input shape (traced, or compiled under `compiling()`), made on first use."""
         g = self._traced.get(key)
         if g is None:
             if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
                 self._traced.clear()
-            with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
-                warnings.simplefilter("ignore")
-                g = torch.jit.trace(fn, args, check_trace=False)
+                self.compiled_keys.clear()
+            g = self._compile(fn, args) if self.compile and self._compiling else None
+            if g is not None:
+                self.compiled_keys.add(key)
+            else:
+                with warnings.catch_warnings():  # trace is deprecated in favour of compile; it pays here
+                    warnings.simplefilter("ignore")
+                    g = torch.jit.trace(fn, args, check_trace=False)
             self._traced[key] = g
         return g
+
+    def _compile(self, fn, args):
+        """fn as an inductor graph for exactly these shapes (static, whole graph, C++ wrapper),
+        compiled now by one call on args; None (and everything traces from then on) when the
+        machine cannot compile (no C++ compiler, an inductor error)."""
+        try:
+            g = torch.compile(fn, dynamic=False, fullgraph=True, options={"cpp_wrapper": True})
+            g(*args)
+            return g
+        except Exception as e:  # noqa: BLE001 - any compiler failure falls back to the trace
+            self.compile, self.compile_error = False, f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"
+            warnings.warn(f"FastDenoiser: torch.compile failed, tracing instead ({self.compile_error})")
+            return None
 
     def _core(self, B: int, h: int, W: int, pos: torch.Tensor, x_t, cw, tb, sab, k1, v1, q1s, zb, yb, sbias, *st):
         """The window computation on plain tensors (traceable): -> (x0 (B, h, 88), h_0, conv_0, ...).

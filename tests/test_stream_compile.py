@@ -1,0 +1,114 @@
+"""Compiled window graphs (FastDenoiser(compile=True), StreamSettings.compile): the same numbers
+as the traced graphs and the eager reference, compiled only inside the warm-up, and a machine
+that cannot compile falls back to tracing with the reason recorded.
+
+Compilation is slow (10-30 s per shape on a cold inductor cache), so these tests compile few shapes."""
+import numpy as np
+import pytest
+import torch
+
+from model.net.fast_step import FastDenoiser, FastStyle
+from runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
+
+from test_net_fast_step import TINY, _net, _styles
+
+torch.set_num_threads(1)
+
+
+def _window_inputs(m, fd, B, h, W, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    caches = _styles(m, [9] * B, torch.float32, g)
+    fs = FastStyle.cat([fd.prepare_style(c) for c in caches])
+    x = torch.randn(B, h, 88, generator=g)
+    cw = torch.randn(B, W, 88, generator=g)
+    return x, cw, fs
+
+
+def _sample(fd, m, x, cw, fs, states):
+    ts, coefs = [999, 500], [(0.7, 0.71), (1.0, 0.0)]
+    return fd.sample_window(x, cw, fs, states, ts, coefs)
+
+
+def test_compiled_window_equals_traced_and_eager():
+    m = _net(TINY, torch.float32)
+    comp, traced = FastDenoiser(m, compile=True), FastDenoiser(m)
+    eager = FastDenoiser(m, trace=False)
+    x, cw, fs = _window_inputs(m, comp, 2, 1, 2)
+    st = [m.zero_state(2), m.zero_state(2)]
+    with comp.compiling():
+        y_c, s_c = _sample(comp, m, x, cw, fs, st)
+    assert len(comp.compiled_keys) == 1 and comp.compile_error is None
+    y_t, s_t = _sample(traced, m, x, cw, fs, st)
+    y_e, s_e = _sample(eager, m, x, cw, fs, st)
+    assert (y_c - y_t).abs().max().item() < 1e-5 and (y_c - y_e).abs().max().item() < 1e-5
+    for a, b in zip(s_c, s_e):
+        for sa, sb in zip(a.ssm, b.ssm):
+            assert (sa.h - sb.h).abs().max().item() < 1e-5 and (sa.conv - sb.conv).abs().max().item() < 1e-5
+    # a second window on the compiled graph, from the carried state: still the reference's numbers
+    y_c2, _ = _sample(comp, m, x * 0.5, cw, fs, s_c)
+    y_e2, _ = _sample(eager, m, x * 0.5, cw, fs, s_e)
+    assert (y_c2 - y_e2).abs().max().item() < 1e-5
+    # a shape first met outside compiling() is traced, not compiled (no compile stall mid-stream)
+    x3, cw3, fs3 = _window_inputs(m, comp, 1, 1, 1, seed=3)
+    _sample(comp, m, x3, cw3, fs3, [m.zero_state(1), m.zero_state(1)])
+    assert len(comp.compiled_keys) == 1 and len(comp._traced) == 2
+
+
+def test_compile_failure_falls_back_to_the_trace(monkeypatch):
+    m = _net(TINY, torch.float32)
+    fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
+
+    def broken(*a, **k):
+        raise RuntimeError("no C++ compiler here\nsecond line")
+
+    monkeypatch.setattr(torch, "compile", broken)
+    x, cw, fs = _window_inputs(m, fd, 1, 1, 2)
+    st = [m.zero_state(1), m.zero_state(1)]
+    with pytest.warns(UserWarning, match="torch.compile failed"), fd.compiling():
+        y, _ = _sample(fd, m, x, cw, fs, st)
+    assert fd.compile_error == "RuntimeError: no C++ compiler here" and not fd.compile and not fd.compiled_keys
+    assert (y - _sample(ref, m, x, cw, fs, st)[0]).abs().max().item() < 1e-5
+
+
+needs_student = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
+
+
+@pytest.fixture(scope="module")
+def compiled_sty():
+    sty = Stylizer.from_checkpoint(settings=StreamSettings(compile=True))
+    sty.warmup(1)
+    return sty
+
+
+@needs_student
+def test_compiled_stylizer_streams_the_traced_numbers(compiled_sty):
+    """The committed student, default settings, compiled in its warm-up: a real walk streamed
+    frame by frame gives the traced stylizer's output."""
+    from runtime.bench import demo_frames
+
+    fr = demo_frames(4.0)
+    traced = Stylizer.from_checkpoint()
+    traced.warmup(1)
+    outs = {}
+    for comp, sty in ((True, compiled_sty), (False, traced)):
+        fast = sty.engine.fast
+        assert bool(fast.compiled_keys) == comp and fast.compile_error is None
+        st = sty.init_state(seed=3)
+        got = [sty.step(fr.slice(i, i + 1), st)[0] for i in range(len(fr))]
+        outs[comp] = (np.concatenate([o.rot for o in got]), np.concatenate([o.root_pos for o in got]))
+    assert outs[True][0].shape == outs[False][0].shape and len(outs[True][0]) >= len(fr) - 4
+    assert np.abs(outs[True][0] - outs[False][0]).max() < 1e-4
+    assert np.abs(outs[True][1] - outs[False][1]).max() < 1e-3  # cm
+
+
+@needs_student
+def test_bench_traced_twin_reports_both_paths(compiled_sty):
+    from runtime.bench import demo_frames, traced_twin
+
+    r = traced_twin(compiled_sty, None, demo_frames(2.0), rounds=1)
+    assert r["rounds"] == 1
+    for name in ("compiled", "traced"):
+        assert len(r[name]["amortized_ms_per_output_frame"]) == 1 and r[name]["window_ms_median"][0] > 0
+    ratio = r["ratio_compiled_over_traced"]
+    assert ratio["amortized_ms_per_output_frame"] == pytest.approx(
+        r["compiled"]["amortized_ms_per_output_frame"][0] / r["traced"]["amortized_ms_per_output_frame"][0], rel=1e-2)
