@@ -36,7 +36,12 @@ S-sized projections. This module computes the very same numbers with:
   - ffn's exact GELU as u * (1 + erf(u)), the sqrt(2) factors folded into the weights;
   - torch.jit.trace of the whole window call, one graph per input shape (trace=True, default);
     `sample_window` traces all K sampling steps of a window (with the DDIM updates between
-    them) as one graph, so the runtime pays one call per window instead of K.
+    them) as one graph, so the runtime pays one call per window instead of K;
+  - or (compile=True, the live server's and the benchmark's default) that same function
+    compiled by inductor with its C++ wrapper, for the shapes met inside `compiling()` (the
+    runtime's warm-up): the ~1000 small ops of a window then run as fused C++ loops and
+    extern matmul calls, without a per-op trip through the interpreter. Measured on the
+    committed student, 1 thread, one stream: ~0.8 against ~1.3 ms per window graph.
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
