@@ -66,6 +66,7 @@ from .denoiser import DenoiserState, UMSDNet
 from .ssm import DA_MAX, SSMState
 
 MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
+COMPILE_LIMIT = 256  # dynamo cache entries allowed for the window function (all FastDenoisers of a process)
 
 
 @dataclass
@@ -446,6 +447,15 @@ class FastDenoiser:
         compiled now by one call on args; None (and everything traces from then on) when the
         machine cannot compile (no C++ compiler, an inductor error)."""
         try:
+            import torch._dynamo
+
+            # every window function is a closure of the same code object, and dynamo keeps one
+            # cache entry per (code object, guards): each shape and each FastDenoiser is one more
+            # entry. Past recompile_limit (8) dynamo would silently run the function eagerly, the
+            # slowest path of all (the benchmark alone compiles ~12 shapes in one process)
+            cfg = torch._dynamo.config
+            cfg.recompile_limit = max(cfg.recompile_limit, COMPILE_LIMIT)
+            cfg.accumulated_recompile_limit = max(cfg.accumulated_recompile_limit, 4 * COMPILE_LIMIT)
             g = torch.compile(fn, dynamic=False, fullgraph=True, options={"cpp_wrapper": True})
             g(*args)
             return g
