@@ -198,6 +198,33 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
                                     "hop": hop, "lookahead": la}
 
 
+def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
+    """One panel per distillation stage (title, log.jsonl): each loss term, moving average
+    (single batches with a random K, hop and lookahead are noisy)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(logs), figsize=(5.5 * len(logs), 4), squeeze=False)
+    for ax, (title, path) in zip(axes[0], logs):
+        rows = [json.loads(x) for x in Path(path).read_text().splitlines() if x.strip()]
+        ax.set_title(title)
+        if not rows:  # fewer steps than one log row
+            continue
+        st = np.array([r["step"] for r in rows])
+        for k in ("loss", "feat", "pos", "vel", "acc"):
+            if k not in rows[0]:
+                continue
+            y = np.array([r[k] for r in rows])
+            n = max(1, len(y) // 20)
+            ys = np.convolve(y, np.ones(n) / n, mode="valid")
+            ax.plot(st[len(st) - len(ys):], ys, label=k)
+        ax.set_yscale("log"), ax.set_xlabel("step"), ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
 def run(args) -> int:
     from tqdm import tqdm
 
@@ -275,6 +302,7 @@ def run(args) -> int:
             t_last = time.time()
     bar.close()
     save()
+    plot_curve([("rollout fine-tuning" if args.rollout else "distillation", out / "log.jsonl")], out / "curve.png")
     if args.export:
         student.eval()
         bank = build_style_bank(ds)
