@@ -227,12 +227,15 @@ def machine_noise(seconds: float = 5.0) -> dict:
             "stalls_over_20ms_per_s": round(float((g > 20).sum()) / seconds, 2)}
 
 
-def _graphs(sty) -> str:
-    """How this stylizer runs its windows: 'compiled' / 'traced' (a ProcessPool: as configured)."""
+def _graphs(sty) -> dict:
+    """How this stylizer runs its windows: compile on/off, and its graphs so far by kind
+    (FastDenoiser compiles batches of up to COMPILE_MAX_ROWS rows; a ProcessPool's shares decide
+    for themselves, so for a pool only the setting is known here)."""
     fast = getattr(getattr(sty, "engine", None), "fast", None)
     if fast is None:
-        return "compiled" if sty.settings.compile else "traced"
-    return "compiled" if fast.compiled_keys else "traced"
+        return {"compile": bool(sty.settings.compile)}
+    n_comp = len(fast.compiled_keys)
+    return {"compile": bool(sty.settings.compile), "compiled": n_comp, "traced": len(fast._traced) - n_comp}
 
 
 def traced_twin(sty, checkpoint, frames, rounds: int = 2) -> dict:

@@ -27,7 +27,7 @@ def test_bench_quick_json(tmp_path):
         assert 0 <= d[key]["stalled_fraction"] < 1 and d[key]["stalls_over_2ms"] >= 0
     assert "traced_twin_1_stream" not in d
     for r in d["runs"]:
-        assert r["graphs"] == "traced"
+        assert r["graphs"]["compile"] is False and r["graphs"].get("compiled", 0) == 0
         assert r["amortized_ms_per_output_frame"] > 0 and r["realtime_factor"] > 0
         assert r["amortized_ms_per_output_frame_median"] > 0
         assert r["window_ms_p99"] >= r["window_ms_median"] > 0

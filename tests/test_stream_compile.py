@@ -112,3 +112,19 @@ def test_bench_traced_twin_reports_both_paths(compiled_sty):
     ratio = r["ratio_compiled_over_traced"]
     assert ratio["amortized_ms_per_output_frame"] == pytest.approx(
         r["compiled"]["amortized_ms_per_output_frame"][0] / r["traced"]["amortized_ms_per_output_frame"][0], rel=1e-2)
+
+
+def test_large_batches_are_traced_not_compiled(monkeypatch):
+    """Past COMPILE_MAX_ROWS rows the window is arithmetic-bound and compiling gains nothing:
+    such shapes are traced even inside compiling()."""
+    import model.net.fast_step as fsm
+
+    monkeypatch.setattr(fsm, "COMPILE_MAX_ROWS", 1)
+    m = _net(TINY, torch.float32)
+    fd = FastDenoiser(m, compile=True)
+    x, cw, fs = _window_inputs(m, fd, 2, 1, 2)
+    with fd.compiling():
+        y, _ = _sample(fd, m, x, cw, fs, [m.zero_state(2), m.zero_state(2)])
+    assert not fd.compiled_keys and len(fd._traced) == 1 and fd.compile_error is None
+    ref = FastDenoiser(m, trace=False)
+    assert (y - _sample(ref, m, x, cw, fs, [m.zero_state(2), m.zero_state(2)])[0]).abs().max().item() < 1e-5

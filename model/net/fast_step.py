@@ -67,6 +67,12 @@ from .ssm import DA_MAX, SSMState
 
 MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
 COMPILE_LIMIT = 256  # dynamo cache entries allowed for the window function (all FastDenoisers of a process)
+# batches of at most this many rows are compiled, larger ones traced. Compilation removes the
+# per-op dispatch, which dominates small batches; large ones are arithmetic, where inductor's
+# loops are no faster than ATen's kernels. Measured (umsd bench, 1 thread, default window,
+# window median compiled vs traced, different runs): 1 row 1.28 vs 1.92 ms, 4 rows 2.86 vs 4.26,
+# 8 rows (a 2-share pool's 16 streams) 5.95 vs 7.26, 16 rows 10.86 vs 11.36, 32 rows 23.20 vs 21.73
+COMPILE_MAX_ROWS = 8
 
 
 @dataclass
@@ -123,9 +129,10 @@ class FastDenoiser:
     def __init__(self, model: UMSDNet, trace: bool = True, compile: bool = False):
         """trace: run each input shape through a torch.jit.trace of `_core` (traced on the shape's
         first call, ~0.1-0.3 s; ~20 % less per-call overhead afterwards). False: plain eager ops.
-        compile: shapes first seen inside `compiling()` (the runtime's warm-up) become inductor
-        graphs with the C++ wrapper instead (`_compile`); shapes first seen later are traced, so
-        a new batch shape mid-stream costs a trace (~0.2 s), never a compilation (15-30 s).
+        compile: shapes first seen inside `compiling()` (the runtime's warm-up), of at most
+        COMPILE_MAX_ROWS rows, become inductor graphs with the C++ wrapper instead (`_compile`);
+        shapes first seen later are traced, so a new batch shape mid-stream costs a trace
+        (~0.2 s), never a compilation (15-30 s).
         (torch.compile with inductor's default Python wrapper was tried before and dropped: no
         faster than the trace at the whole-step level. The C++ wrapper removes the per-op Python
         dispatch, which is most of this graph's cost: ~1000 ops of a few microseconds each.)"""
@@ -358,7 +365,7 @@ class FastDenoiser:
         if self.jit:
             # every argument's shape follows from these (state shapes are fixed by the config)
             key = (B, h, W, fs.k1.shape[2], x_t.dtype, tb.dim(), sab.dim())
-            out = self._graph(key, lambda *a: self._core(B, h, W, pos, *a), args)(*args)
+            out = self._graph(key, lambda *a: self._core(B, h, W, pos, *a), args, B)(*args)
         else:
             out = self._core(B, h, W, pos, *args)
         n = len(self.msm)
@@ -390,7 +397,7 @@ class FastDenoiser:
         tb_flat, run = plan
         args = (x_t.to(self.dtype), cw.to(self.dtype), *tb_flat, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
-        out = self._graph(key, run, args)(*args) if self.jit else run(*args)
+        out = self._graph(key, run, args, B)(*args) if self.jit else run(*args)
         n = len(self.msm)
         news = [DenoiserState(tuple(SSMState(out[1 + 2 * (k * n + i)], out[2 + 2 * (k * n + i)]) for i in range(n)))
                 for k in range(K)]
@@ -425,14 +432,15 @@ class FastDenoiser:
             return (x0, *new)
         return run
 
-    def _graph(self, key, fn, args):
-        """The graph of fn for this input shape (traced, or compiled under `compiling()`), made on first use."""
+    def _graph(self, key, fn, args, rows: int):
+        """The graph of fn for this input shape (traced, or compiled under `compiling()` when the
+        batch has at most COMPILE_MAX_ROWS rows), made on first use."""
         g = self._traced.get(key)
         if g is None:
             if len(self._traced) >= MAX_TRACED:  # shapes churn (rows come and go): start over
                 self._traced.clear()
                 self.compiled_keys.clear()
-            g = self._compile(fn, args) if self.compile and self._compiling else None
+            g = self._compile(fn, args) if self.compile and self._compiling and rows <= COMPILE_MAX_ROWS else None
             if g is not None:
                 self.compiled_keys.add(key)
             else:
