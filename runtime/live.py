@@ -59,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "runtime/procpool.py)")
     p.add_argument("--no-compile", action="store_false", dest="compile", default=None,
                    help="trace the window graphs instead of compiling them: starts in ~1 s instead of ~30 s "
-                        "(seconds once cached), ~35 %% more compute per window")
+                        "(seconds once cached), at 1.3-1.7x the compute per window (umsd bench's traced twin)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 
@@ -163,7 +163,8 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
 
 
 def _graphs_note(stylizer) -> str:
-    """', window graphs compiled' / ', traced: <why>' for the warm-up line."""
+    """The warm-up line's tail: ', N window graph(s) compiled', or why they were traced instead
+    ('' when compilation is off, or for a ProcessPool, whose shares compile for themselves)."""
     fast = getattr(getattr(stylizer, "engine", None), "fast", None)
     if fast is None or not getattr(stylizer.settings, "compile", False):
         return ""

@@ -58,6 +58,8 @@ class LiveConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:
             raise ValueError(f"workers must be an integer in [1, 8], got {self.workers!r}")
+        if not isinstance(self.compile, bool):  # a TOML string such as "no" would read as true
+            raise ValueError(f"compile must be true or false, got {self.compile!r}")
         if self.bind_all and self.host == "127.0.0.1":
             self.host = "0.0.0.0"
 

@@ -73,9 +73,10 @@ class StreamSettings:
     hold: bool = True
     fast: bool = True  # FastDenoiser (tested twin of UMSDNet.step_window)
     # compile the warm-up's window shapes with inductor (C++ wrapper) instead of tracing them:
-    # ~35 % less per window, for 15-30 s of compilation per shape at start-up (seconds once
-    # inductor's on-disk cache holds them). Off here (tests and library users build many
-    # Stylizers); the live server and the benchmark turn it on (--no-compile turns it off).
+    # 22-42 % less per output frame at one stream (umsd bench's traced twin), for 15-30 s of
+    # compilation per shape at start-up (seconds once inductor's on-disk cache holds them).
+    # Off here (tests and library users build many Stylizers); the live server and the
+    # benchmark turn it on (--no-compile turns it off).
     compile: bool = False
     # causal low-pass on the style offsets: `smooth_stages` one-pole stages in cascade, each with
     # time constant smooth_s (0 = off). The few-step student's windows are denoised from

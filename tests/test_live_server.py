@@ -462,3 +462,10 @@ def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames(stylizer):
     assert res["z_out"] == 0 and res["z_dropped"] > 10 and "50 m" in res["err"]
     assert res["d_out"] > 20  # the other stream kept publishing
     assert res["logged"] == 1  # reported once, not per frame
+
+
+def test_config_refuses_a_compile_setting_that_is_not_a_boolean():
+    assert LiveConfig(compile=False).compile is False and LiveConfig().compile is True
+    for bad in ("no", 0, None):
+        with pytest.raises(ValueError, match="compile must be true or false"):
+            LiveConfig(compile=bad)
