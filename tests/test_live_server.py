@@ -469,3 +469,20 @@ def test_config_refuses_a_compile_setting_that_is_not_a_boolean():
     for bad in ("no", 0, None):
         with pytest.raises(ValueError, match="compile must be true or false"):
             LiveConfig(compile=bad)
+
+
+def test_no_compile_flag_and_toml_key(tmp_path):
+    import argparse
+
+    from runtime import live
+
+    p = argparse.ArgumentParser()
+    live.add_arguments(p)
+    assert live.load_settings(p.parse_args([]))[0].compile is True
+    assert live.load_settings(p.parse_args(["--no-compile"]))[0].compile is False
+    toml = tmp_path / "live.toml"
+    toml.write_text("compile = false\n")
+    assert live.load_settings(p.parse_args(["--config", str(toml)]))[0].compile is False
+    toml.write_text('compile = "no"\n')
+    with pytest.raises(ValueError, match="compile must be true or false"):
+        live.load_settings(p.parse_args(["--config", str(toml)]))
