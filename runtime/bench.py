@@ -191,24 +191,48 @@ def teacher_ratio(sty, hop: int, lookahead: int) -> dict:
     return out
 
 
-def flatness(sty, minutes: float) -> dict:
-    """Window cost over the first 10 s vs the last 10 s of a `minutes` long single stream."""
-    frames = demo_frames(minutes * 60.0)
-    st = sty.init_state()
-    costs = []  # (stream time, cost)
-    done = 0
-    for i in range(len(frames)):
+def _window_costs(sty, st, frames, idx, out: list):
+    """Feed frames[i] for i in idx one at a time; append (i, seconds) of every tick that completed
+    a window to out. -> the state."""
+    done = st.frames_done
+    for i in idx:
         t0 = time.perf_counter()
         _, st = sty.step(frames.slice(i, i + 1), st)
         c = time.perf_counter() - t0
         if st.frames_done != done:
-            costs.append((i / FPS_IN, c))
+            out.append((i, c))
             done = st.frames_done
-    a = np.array([c for t, c in costs if t < 10.0]) * 1000
-    b = np.array([c for t, c in costs if t >= minutes * 60.0 - 10.0]) * 1000
+    return st
+
+
+def flatness(sty, minutes: float, control_s: float = 20.0) -> dict:
+    """Window cost over the first 10 s vs the last 10 s of a `minutes` long single stream; then,
+    as a control for the VM's own drift over those minutes, the aged stream and a fresh one
+    alternating 1 s chunks for control_s seconds: the same moment, two stream ages (the first
+    chunk of each is not scored)."""
+    long_s = minutes * 60.0
+    frames = demo_frames(long_s + control_s)
+    n_long, chunk = int(long_s * FPS_IN), int(FPS_IN)
+    costs: list = []
+    st = _window_costs(sty, sty.init_state(), frames, range(n_long), costs)
+    a = np.array([c for i, c in costs if i / FPS_IN < 10.0]) * 1000
+    b = np.array([c for i, c in costs if i / FPS_IN >= long_s - 10.0]) * 1000
+    fresh, fresh_frames = sty.init_state(seed=1), demo_frames(control_s)
+    aged_c: list = []
+    fresh_c: list = []
+    for k in range(int(control_s)):
+        lo = (k // 2) * chunk
+        if k % 2 == 0:  # the aged stream goes on where it was
+            st = _window_costs(sty, st, frames, range(n_long + lo, n_long + lo + chunk), aged_c if k >= 2 else [])
+        else:
+            fresh = _window_costs(sty, fresh, fresh_frames, range(lo, lo + chunk), fresh_c if k >= 2 else [])
+    ma = float(np.median([c for _, c in aged_c])) * 1000
+    mf = float(np.median([c for _, c in fresh_c])) * 1000
     return {"minutes": minutes, "window_ms_median_first_10s": round(float(np.median(a)), 3),
             "window_ms_median_last_10s": round(float(np.median(b)), 3),
-            "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3)}
+            "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3),
+            "control_s": control_s, "window_ms_median_aged": round(ma, 3), "window_ms_median_fresh": round(mf, 3),
+            "ratio_aged_over_fresh": round(ma / mf, 3)}
 
 
 def machine_noise(seconds: float = 5.0) -> dict:
