@@ -252,14 +252,9 @@ def machine_noise(seconds: float = 5.0) -> dict:
 
 
 def _graphs(sty) -> dict:
-    """How this stylizer runs its windows: compile on/off, and its graphs so far by kind
-    (FastDenoiser compiles batches of up to COMPILE_MAX_ROWS rows; a ProcessPool's shares decide
-    for themselves, so for a pool only the setting is known here)."""
-    fast = getattr(getattr(sty, "engine", None), "fast", None)
-    if fast is None:
-        return {"compile": bool(sty.settings.compile)}
-    n_comp = len(fast.compiled_keys)
-    return {"compile": bool(sty.settings.compile), "compiled": n_comp, "traced": len(fast._traced) - n_comp}
+    """Stylizer.graphs(); a ProcessPool's shares compile for themselves, so for a pool only the
+    setting is known here."""
+    return sty.graphs() if hasattr(sty, "graphs") else {"compile": bool(sty.settings.compile)}
 
 
 def traced_twin(sty, checkpoint, frames, rounds: int = 2) -> dict:

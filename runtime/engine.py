@@ -25,6 +25,7 @@ from model.net.attention import StyleCache
 from model.net.denoiser import DenoiserState, UMSDNet
 from model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps  # noqa: F401 (re-export)
 from model.net.fast_step import FastDenoiser, FastStyle
+from model.net.rollout import sample_chain
 from model.net.ssm import SSMState
 
 NOISE_SALT = 1_000_003
@@ -238,14 +239,7 @@ class WindowEngine:
 def reference_clip(model: UMSDNet, content: torch.Tensor, style: StyleCache, timesteps: list[int],
                    hop: int, lookahead: int, seed: int) -> torch.Tensor:
     """Golden twin: the same K-step sampling over a whole clip at once with the block-causal
-    forward (hop, lookahead). content (T, D) normalised -> x0 (T, D)."""
-    sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
-    sched.set_timesteps(timesteps=timesteps)
+    forward (hop, lookahead), from the streams' per-frame noise (the chain rollout fine-tuning
+    trains, model/net/rollout.py). content (T, D) normalised -> x0 (T, D)."""
     T, D = content.shape
-    x = frame_noise(seed, 0, T, D)[None]
-    x0 = x
-    for k in range(len(timesteps)):
-        t = torch.full((1,), int(sched.timesteps[k]), dtype=torch.long)
-        x0 = model(x, t, content[None], style, hop=hop, lookahead=lookahead)
-        x = sched.step(x0, k, x).prev_sample
-    return x0[0]
+    return sample_chain(model, frame_noise(seed, 0, T, D)[None], content[None], style, timesteps, hop, lookahead)[0]

@@ -165,12 +165,12 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
 def _graphs_note(stylizer) -> str:
     """The warm-up line's tail: ', N window graph(s) compiled', or why they were traced instead
     ('' when compilation is off, or for a ProcessPool, whose shares compile for themselves)."""
-    fast = getattr(getattr(stylizer, "engine", None), "fast", None)
-    if fast is None or not getattr(stylizer.settings, "compile", False):
+    g = stylizer.graphs() if hasattr(stylizer, "graphs") else {}
+    if not g.get("compile"):
         return ""
-    if fast.compile_error:
-        return f", window graphs traced (compilation failed: {fast.compile_error})"
-    return f", {len(fast.compiled_keys)} window graph(s) compiled"
+    if g["compile_error"]:
+        return f", window graphs traced (compilation failed: {g['compile_error']})"
+    return f", {g['compiled']} window graph(s) compiled"
 
 
 def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:

@@ -188,6 +188,17 @@ class Stylizer:
         settle_heap()
         return time.perf_counter() - t0
 
+    def graphs(self) -> dict:
+        """How the windows run: compile on/off, the window graphs so far by kind (FastDenoiser
+        compiles warm-up batches of up to COMPILE_MAX_ROWS rows, traces the rest) and why
+        compilation was given up, if it was."""
+        fast = self.engine.fast
+        if fast is None:
+            return {"compile": False, "compiled": 0, "traced": 0, "compile_error": None}
+        n = len(fast.compiled_keys)
+        return {"compile": bool(self.settings.compile), "compiled": n, "traced": len(fast._traced) - n,
+                "compile_error": fast.compile_error}
+
     @property
     def styles(self) -> list[str]:
         return sorted(self.style_bank)

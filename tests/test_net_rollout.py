@@ -1,7 +1,7 @@
 """Rollout fine-tuning (model/net/rollout.py): the chain it trains is exactly the chain the
-runtime streams (runtime/engine.py's reference_clip, the golden twin of window-by-window
-streaming), its acceleration term measures what it says, and `umsd distill --rollout
---init` fine-tunes a distilled student, resumes exactly and exports."""
+runtime streams window by window (runtime/engine.py's WindowEngine, both paths), its
+acceleration term measures what it says, and `umsd distill --rollout --init` fine-tunes a
+distilled student, resumes exactly and exports."""
 import argparse
 
 import numpy as np
@@ -12,11 +12,12 @@ from model.net import distill
 from model.net.config import UMSDConfig
 from model.net.denoiser import UMSDNet
 from model.net.diffusion import default_timesteps
-from model.net.losses import MODEL_FPS
-from model.net.rollout import _acc, _vel, rollout_x0
-from runtime.engine import frame_noise, reference_clip
+from model.net.losses import MODEL_FPS, joint_acceleration, joint_velocity
+from model.net.rollout import sample_chain
+from runtime.engine import frame_noise
 
 from test_net_distill import _distill, teacher  # noqa: F401 (the tiny real-data teacher fixture)
+from test_stream_engine import _stream_features
 
 torch.set_num_threads(1)
 
@@ -30,12 +31,12 @@ def test_rollout_is_the_streamed_chain(K, hop, la):
     style = torch.randn(1, 17, 63)
     ts = default_timesteps(K, net.config.diffusion_steps)
     with torch.no_grad():
-        want = reference_clip(net, content, net.encode_style(style), ts, hop, la, seed=5)  # (T, D)
-        batch = {"z": frame_noise(5, 0, T, D)[None], "content": content[None], "style": style,
-                 "style_mask": torch.ones(1, 17, dtype=torch.bool)}
-        got = rollout_x0(net, batch, ts, hop, la)[0]
-    assert got.shape == want.shape
-    assert (got - want).abs().max().item() < 1e-5
+        cache = net.encode_style(style)
+        got = sample_chain(net, frame_noise(5, 0, T, D)[None], content[None], cache, ts, hop, la)[0]
+    for fast in (False, True):  # the runtime, window by window, on its eager and its fast path
+        want = _stream_features(net, content, cache, ts, hop, la, 5, sizes=[1, 3, 7, 2], fast=fast)
+        assert got.shape == want.shape == (T, D)
+        assert (got - want).abs().max().item() < 1e-5
 
 
 def test_rollout_gradients_pass_through_the_first_step():
@@ -60,7 +61,8 @@ def test_rollout_gradients_pass_through_the_first_step():
             x = sched.step(x0, 0, x).prev_sample
             x0 = net(x, torch.full((2,), ts[1]), batch["content"], cache, hop=1, lookahead=1)
         else:
-            x0 = rollout_x0(net, batch, ts, 1, 1)
+            cache = net.encode_style(batch["style"], batch["style_mask"])
+            x0 = sample_chain(net, batch["z"], batch["content"], cache, ts, 1, 1)
         x0.abs().mean().backward()
         return torch.cat([p.grad.flatten() for p in net.parameters()])
 
@@ -73,10 +75,10 @@ def test_velocity_and_acceleration_units():
     # a joint moving as p(t) = 50 t^2 cm (t in s): velocity 100 t cm/s = t m/s, acceleration 1 m/s^2
     t = np.arange(10) / MODEL_FPS
     p = torch.tensor(50.0 * t ** 2, dtype=torch.float64).view(1, 10, 1, 1).expand(1, 10, 2, 3)
-    acc = _acc(p)
+    acc = joint_acceleration(p)
     assert acc.shape == (1, 8, 2, 3)
     assert torch.allclose(acc, torch.ones_like(acc), atol=1e-9)
-    vel = _vel(p)  # forward differences: v at the midpoints (k + 0.5) / fps
+    vel = joint_velocity(p)  # forward differences: v at the midpoints (k + 0.5) / fps
     assert torch.allclose(vel[0, :, 0, 0], torch.tensor((np.arange(9) + 0.5) / MODEL_FPS), atol=1e-9)
 
 

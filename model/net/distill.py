@@ -41,7 +41,7 @@ import torch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
-from .losses import MODEL_FPS, motion_positions
+from .losses import match_teacher
 from .rollout import rollout_loss
 from .sample import guided_styles, guided_x0
 
@@ -185,17 +185,10 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
     x_t = a.sqrt() * batch["x0"] + (1 - a).sqrt() * batch["z"]
     hop, la = int(rng.choice(HOPS)), int(rng.choice(LOOKAHEADS))
     pred = student(x_t, t, batch["content"], batch["style"], hop=hop, lookahead=la, style_mask=batch["style_mask"])
-    l_feat = (pred - batch["x0"]).abs().mean()
-    pos_p, _ = motion_positions(norm.denorm_motion(pred))
-    with torch.no_grad():
-        pos_t, _ = motion_positions(norm.denorm_motion(batch["x0"]))
-    l_pos = (pos_p - pos_t).abs().mean() / 10.0
-    # frame-to-frame joint velocity (m/s) against the teacher's: the streamed windows are
+    # joint velocities (m/s) against the teacher's among the terms: the streamed windows are
     # denoised block by block, and matching velocities is what keeps their joins smooth
-    vel = lambda p: (p[:, 1:] - p[:, :-1]) * (MODEL_FPS / 100.0)  # noqa: E731
-    l_vel = (vel(pos_p) - vel(pos_t)).abs().mean()
-    return l_feat + l_pos + l_vel, {"feat": l_feat.item(), "pos": l_pos.item(), "vel": l_vel.item(),
-                                    "hop": hop, "lookahead": la}
+    m = match_teacher(norm, pred, batch["x0"])
+    return m["feat"] + m["pos"] + m["vel"], {**{k: v.item() for k, v in m.items()}, "hop": hop, "lookahead": la}
 
 
 def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
@@ -307,7 +300,7 @@ def run(args) -> int:
         student.eval()
         bank = build_style_bank(ds)
         save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
-                        student_timesteps=student_timesteps(cfg.diffusion_steps), style_bank=bank,
+                        student_timesteps=tsteps, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,

@@ -87,6 +87,29 @@ def motion_positions(x_raw: torch.Tensor):
     return local_positions(rot, root[..., 3]), root
 
 
+def joint_velocity(p: torch.Tensor) -> torch.Tensor:
+    """Positions (B, T, J, 3) cm -> frame-to-frame velocities (B, T-1, J, 3) m/s."""
+    return (p[:, 1:] - p[:, :-1]) * (MODEL_FPS / 100.0)
+
+
+def joint_acceleration(p: torch.Tensor) -> torch.Tensor:
+    """Positions (B, T, J, 3) cm -> second differences (B, T-2, J, 3) m/s^2."""
+    return (p[:, 2:] - 2 * p[:, 1:-1] + p[:, :-2]) * (MODEL_FPS ** 2 / 100.0)
+
+
+def match_teacher(norm: "Normalizer", pred: torch.Tensor, x0: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A student's x0 against its teacher's, both (B, T, 88) normalised: L1 on the features, on
+    FK joint positions (dm), on joint velocities (m/s) and on joint accelerations (m/s^2).
+    Distillation sums the first three; rollout fine-tuning adds the fourth (model/net/rollout.py)."""
+    pos_p, _ = motion_positions(norm.denorm_motion(pred))
+    with torch.no_grad():
+        pos_t, _ = motion_positions(norm.denorm_motion(x0))
+    return {"feat": (pred - x0).abs().mean(),
+            "pos": (pos_p - pos_t).abs().mean() / 10.0,
+            "vel": (joint_velocity(pos_p) - joint_velocity(pos_t)).abs().mean(),
+            "acc": (joint_acceleration(pos_p) - joint_acceleration(pos_t)).abs().mean()}
+
+
 def world_feet(pos: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
     """Root-relative positions (B, T, J, 3), root track (B, T, 4) -> foot joints in the window's world (B, T, 4, 3)."""
     yaw, hips = integrate_root(root)  # (B, T), (B, T, 3)
@@ -123,9 +146,7 @@ def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int 
     l_pos = _masked_mean((pos_p - pos_t).abs() / 10.0, mask)  # decimetres
     vel_scale = MODEL_FPS / 100.0  # cm/frame -> m/s
     m2 = mask[:, 1:] & mask[:, :-1]
-    vel_p = (pos_p[:, 1:] - pos_p[:, :-1]) * vel_scale
-    vel_t = (pos_t[:, 1:] - pos_t[:, :-1]) * vel_scale
-    l_vel = _masked_mean((vel_p - vel_t).abs(), m2)
+    l_vel = _masked_mean((joint_velocity(pos_p) - joint_velocity(pos_t)).abs(), m2)
     feet = world_feet(pos_p, root_p)  # (B, W, 4, 3)
     speed = ((feet[:, 1:] - feet[:, :-1]).pow(2).sum(-1) + 1e-8).sqrt() * vel_scale  # (B, W-1, 4), safe at 0
     contact = batch.contacts[:, :-1].bool() & m2[..., None]

@@ -9,8 +9,9 @@ from one frame to the next: streamed with the filter off, the distilled student'
 some style with it.
 
 `rollout_loss` runs the whole K-step DDIM chain from the pool's noise z, block-causal with
-(hop, lookahead), exactly as runtime/engine.py's `reference_clip` (the streaming golden twin)
-does, with gradients through every step, and scores the final x0 against the teacher's:
+(hop, lookahead) (`sample_chain`, which runtime/engine.py's golden twin `reference_clip` runs
+under no_grad), with gradients through every step, and scores the final x0 against the
+teacher's (losses.match_teacher):
   L1 on normalised features + L1 on FK joint positions (dm) + L1 on joint velocities (m/s)
   + acc_weight * L1 on joint accelerations (m/s^2),
 the last one against frame-to-frame jitter, the thing the runtime's filter exists for.
@@ -27,51 +28,36 @@ import numpy as np
 import torch
 
 from .diffusion import DDIMScheduler, NoiseSchedule
-from .losses import MODEL_FPS, motion_positions
+from .losses import match_teacher
 
 ROLLOUT_HOPS = (1, 1, 1, 2, 4, 8)  # hop 1 half the time (see the docstring)
 
 
-def _vel(p: torch.Tensor) -> torch.Tensor:
-    """(B, T, J, 3) cm -> (B, T-1, J, 3) m/s"""
-    return (p[:, 1:] - p[:, :-1]) * (MODEL_FPS / 100.0)
-
-
-def _acc(p: torch.Tensor) -> torch.Tensor:
-    """(B, T, J, 3) cm -> (B, T-2, J, 3) m/s^2"""
-    return (p[:, 2:] - 2 * p[:, 1:-1] + p[:, :-2]) * (MODEL_FPS ** 2 / 100.0)
-
-
-def rollout_x0(student, batch: dict, timesteps: list[int], hop: int, lookahead: int) -> torch.Tensor:
-    """The student's K-step DDIM chain from batch["z"] (B, W, 88), block-causal -> x0 (B, W, 88),
-    differentiable. Same math as runtime/engine.py's reference_clip, batched."""
-    cfg = student.config
+def sample_chain(model, z: torch.Tensor, content: torch.Tensor, cache, timesteps: list[int], hop: int,
+                 lookahead: int) -> torch.Tensor:
+    """The K-step DDIM chain over whole clips with the block-causal forward (hop, lookahead):
+    z, content (B, T, 88) normalised, cache from encode_style -> x0 (B, T, 88). Differentiable;
+    the runtime's golden twin (runtime/engine.py's reference_clip) is this under no_grad."""
+    cfg = model.config
     sched = DDIMScheduler(NoiseSchedule(cfg.diffusion_steps, cfg.schedule))
     sched.set_timesteps(timesteps=timesteps)
-    B = batch["z"].shape[0]
-    cache = student.encode_style(batch["style"], batch["style_mask"])
-    x = batch["z"]
-    x0 = x
+    x = x0 = z
     for k in range(len(timesteps)):
-        t = torch.full((B,), int(sched.timesteps[k]), dtype=torch.long)
-        x0 = student(x, t, batch["content"], cache, hop=hop, lookahead=lookahead)
+        t = torch.full((z.shape[0],), int(sched.timesteps[k]), dtype=torch.long, device=z.device)
+        x0 = model(x, t, content, cache, hop=hop, lookahead=lookahead)
         x = sched.step(x0, k, x).prev_sample
     return x0
 
 
 def rollout_loss(student, norm, batch: dict, timesteps: dict[str, list[int]], rng: np.random.Generator,
                  acc_weight: float) -> tuple[torch.Tensor, dict]:
-    K = str(int(rng.choice(sorted(int(k) for k in timesteps))))
+    """One pool batch (distill.build_pool's fields): a random K, hop and lookahead, the chain
+    from batch["z"], the teacher-matching terms plus acc_weight * acceleration."""
+    K = str(rng.choice(sorted(timesteps, key=int)))
     hop = int(rng.choice(ROLLOUT_HOPS))
     la = int(rng.choice((0, 1, 2, 4)))
-    pred = rollout_x0(student, batch, timesteps[K], hop, la)
-    l_feat = (pred - batch["x0"]).abs().mean()
-    pos_p, _ = motion_positions(norm.denorm_motion(pred))
-    with torch.no_grad():
-        pos_t, _ = motion_positions(norm.denorm_motion(batch["x0"]))
-    l_pos = (pos_p - pos_t).abs().mean() / 10.0
-    l_vel = (_vel(pos_p) - _vel(pos_t)).abs().mean()
-    l_acc = (_acc(pos_p) - _acc(pos_t)).abs().mean()
-    loss = l_feat + l_pos + l_vel + acc_weight * l_acc
-    return loss, {"feat": l_feat.item(), "pos": l_pos.item(), "vel": l_vel.item(), "acc": l_acc.item(),
-                  "K": int(K), "hop": hop, "lookahead": la}
+    cache = student.encode_style(batch["style"], batch["style_mask"])
+    pred = sample_chain(student, batch["z"], batch["content"], cache, timesteps[K], hop, la)
+    m = match_teacher(norm, pred, batch["x0"])
+    loss = m["feat"] + m["pos"] + m["vel"] + acc_weight * m["acc"]
+    return loss, {**{k: v.item() for k, v in m.items()}, "K": int(K), "hop": hop, "lookahead": la}

@@ -1,11 +1,12 @@
-"""Fixed probe of the rollout fine-tuning: the K = 2, hop 1, lookahead 1 chain (model.net.rollout.rollout_x0)
+"""Fixed probe of the rollout fine-tuning: the K = 2, hop 1, lookahead 1 chain (model.net.rollout.sample_chain)
 on 31 windows of the distillation pool (the last 124, every 4th), per student training checkpoint: feature and joint-position error
 against the teacher, mean joint acceleration (m/s^2) and its error. Usage: rollout_probe.py CKPT [CKPT ...]"""
 import sys, torch, numpy as np
 torch.set_num_threads(1)
 from model.net.checkpoint import load_checkpoint
 from model.net.distill import make_student, student_timesteps
-from model.net.rollout import rollout_x0, _acc, _vel
+from model.net.losses import joint_acceleration as _acc
+from model.net.rollout import sample_chain
 from model.net.losses import motion_positions
 teacher, cfg, norm = load_checkpoint(None)
 pool = torch.load("runs/student2/pool.pt", weights_only=True)
@@ -19,7 +20,7 @@ for path in sys.argv[1:]:
     st = make_student(teacher).eval()
     st.load_state_dict({k: v.float() for k, v in torch.load(path, weights_only=True)["model"].items()})
     with torch.no_grad():
-        x0 = rollout_x0(st, b, ts, 1, 1)
+        x0 = sample_chain(st, b["z"], b["content"], st.encode_style(b["style"], b["style_mask"]), ts, 1, 1)
         p, _ = motion_positions(norm.denorm_motion(x0))
     print(path, "feat err", round((x0 - b["x0"]).abs().mean().item(), 4), "pos err dm", round((p - pt).abs().mean().item() / 10, 4),
           "|acc|", round(_acc(p).abs().mean().item(), 3), "acc err", round((_acc(p) - _acc(pt)).abs().mean().item(), 3))
