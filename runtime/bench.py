@@ -205,11 +205,12 @@ def _window_costs(sty, st, frames, idx, out: list):
     return st
 
 
-def flatness(sty, minutes: float, control_s: float = 20.0) -> dict:
+def flatness(sty, minutes: float, control_s: float = 20.0, young_s: float = 10.0) -> dict:
     """Window cost over the first 10 s vs the last 10 s of a `minutes` long single stream; then,
-    as a control for the VM's own drift over those minutes, the aged stream and a fresh one
-    alternating 1 s chunks for control_s seconds: the same moment, two stream ages (the first
-    chunk of each is not scored)."""
+    as a control for the VM's own drift over those minutes, the aged stream and a young one
+    (streamed young_s seconds first, unscored) alternating 1 s chunks for control_s seconds:
+    the same moment, a stream after 10 minutes and one after 10 s (the first chunk of each
+    is not scored)."""
     long_s = minutes * 60.0
     frames = demo_frames(long_s + control_s)
     n_long, chunk = int(long_s * FPS_IN), int(FPS_IN)
@@ -217,22 +218,25 @@ def flatness(sty, minutes: float, control_s: float = 20.0) -> dict:
     st = _window_costs(sty, sty.init_state(), frames, range(n_long), costs)
     a = np.array([c for i, c in costs if i / FPS_IN < 10.0]) * 1000
     b = np.array([c for i, c in costs if i / FPS_IN >= long_s - 10.0]) * 1000
-    fresh, fresh_frames = sty.init_state(seed=1), demo_frames(control_s)
+    n_young = int(young_s * FPS_IN)
+    young_frames = demo_frames(young_s + control_s)
+    young = _window_costs(sty, sty.init_state(seed=1), young_frames, range(n_young), [])
     aged_c: list = []
-    fresh_c: list = []
+    young_c: list = []
     for k in range(int(control_s)):
         lo = (k // 2) * chunk
         if k % 2 == 0:  # the aged stream goes on where it was
             st = _window_costs(sty, st, frames, range(n_long + lo, n_long + lo + chunk), aged_c if k >= 2 else [])
         else:
-            fresh = _window_costs(sty, fresh, fresh_frames, range(lo, lo + chunk), fresh_c if k >= 2 else [])
+            young = _window_costs(sty, young, young_frames, range(n_young + lo, n_young + lo + chunk),
+                                  young_c if k >= 2 else [])
     ma = float(np.median([c for _, c in aged_c])) * 1000
-    mf = float(np.median([c for _, c in fresh_c])) * 1000
+    my = float(np.median([c for _, c in young_c])) * 1000
     return {"minutes": minutes, "window_ms_median_first_10s": round(float(np.median(a)), 3),
             "window_ms_median_last_10s": round(float(np.median(b)), 3),
             "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3),
-            "control_s": control_s, "window_ms_median_aged": round(ma, 3), "window_ms_median_fresh": round(mf, 3),
-            "ratio_aged_over_fresh": round(ma / mf, 3)}
+            "control_s": control_s, "young_s": young_s, "window_ms_median_aged": round(ma, 3),
+            "window_ms_median_young": round(my, 3), "ratio_aged_over_young": round(ma / my, 3)}
 
 
 def machine_noise(seconds: float = 5.0) -> dict:
@@ -359,7 +363,7 @@ def run(args) -> int:
             best, n = n, n * 2 if n < 16 else n + 8
         out["max_streams_60fps_2_threads"] = best
         sty2.close()
-    out["flatness"] = flatness(sty, 0.5 if args.quick else args.long_minutes)
+    out["flatness"] = flatness(sty, 0.5 if args.quick else args.long_minutes, young_s=5.0 if args.quick else 10.0)
     print(json.dumps(out["flatness"]), flush=True)
     out["machine_noise_after"] = machine_noise(1.0 if args.quick else 5.0)
     text = json.dumps(out, indent=1)

@@ -39,6 +39,7 @@ def test_bench_quick_json(tmp_path):
     # the causal hop-1 setting styles a frame the moment it arrives: well under one model frame
     assert runs[("causal", 1)]["style_latency_ms_median"] < 1000 / 30.0
     assert d["speed_ratio"]["speedup_vs_1000"] > 1 and d["flatness"]["ratio_last_over_first"] > 0
-    fl = d["flatness"]  # the drift control: the aged and a fresh stream at the same moment
-    assert fl["window_ms_median_aged"] > 0 and fl["window_ms_median_fresh"] > 0
-    assert abs(fl["ratio_aged_over_fresh"] - fl["window_ms_median_aged"] / fl["window_ms_median_fresh"]) < 0.01
+    fl = d["flatness"]  # the drift control: the aged and a young (5 s old) stream at the same moment
+    assert fl["young_s"] == 5.0 and fl["minutes"] == 0.5
+    assert fl["window_ms_median_aged"] > 0 and fl["window_ms_median_young"] > 0
+    assert abs(fl["ratio_aged_over_young"] - fl["window_ms_median_aged"] / fl["window_ms_median_young"]) < 0.01
