@@ -99,7 +99,7 @@ class StreamSettings:
 
     def __post_init__(self) -> None:
         # here, not in Stylizer: the CLIs and the pool's workers build settings too
-        if not (isinstance(self.smooth_fir, int) and 0 <= self.smooth_fir <= MAX_FIR):
+        if not (isinstance(self.smooth_fir, int) and not isinstance(self.smooth_fir, bool) and 0 <= self.smooth_fir <= MAX_FIR):
             raise ValueError(f"smooth_fir must be an integer in [0, {MAX_FIR}], got {self.smooth_fir!r}")
         if not (isinstance(self.smooth_stages, int) and 1 <= self.smooth_stages <= 4):
             raise ValueError(f"smooth_stages must be an integer in [1, 4], got {self.smooth_stages!r}")

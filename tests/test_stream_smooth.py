@@ -117,6 +117,6 @@ def test_bad_settings_are_refused():
         Stylizer.from_checkpoint(settings=StreamSettings(smooth_stages=0))
     with pytest.raises(ValueError, match="smooth_s"):
         Stylizer.from_checkpoint(settings=StreamSettings(smooth_s=float("nan")))
-    for bad in (-1, 7, 2.0, "3"):
+    for bad in (-1, 7, 2.0, "3", True):
         with pytest.raises(ValueError, match="smooth_fir"):
             StreamSettings(smooth_fir=bad)
