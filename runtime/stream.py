@@ -408,7 +408,7 @@ class Stylizer:
             if n:
                 if st.fir_off is None:  # the first frame: the FIR starts settled on it
                     st.fir_off, st.fir_dh = np.repeat(x[None], n, 0), np.full(n, xh)
-                hist = np.where((st.fir_off * x).sum(-1, keepdims=True) < 0.0, -st.fir_off, st.fir_off)
+                hist = qn.toward(st.fir_off, x)
                 y = np.tensordot(w[:-1], hist, 1) + w[-1] * x  # (J, 4)
                 yh = float(w[:-1] @ st.fir_dh) + w[-1] * xh
                 st.fir_off = np.concatenate((st.fir_off[1:], x[None]))
@@ -421,7 +421,7 @@ class Stylizer:
                 else:
                     z, zh = st.smooth_off, st.smooth_dh
                     for i in range(z.shape[0]):
-                        x = np.where((x * z[i]).sum(-1, keepdims=True) < 0.0, -x, x)  # q and -q: one rotation
+                        x = qn.toward(x, z[i])  # q and -q: one rotation
                         z[i] += a * (x - z[i])
                         zh[i] += a * (xh - zh[i])
                         x, xh = z[i], zh[i]

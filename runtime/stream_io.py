@@ -105,7 +105,7 @@ def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.
     ref = st.prev_enc
     for k in range(n):  # sign chain: each frame in the hemisphere of the previous encoded frame
         if ref is not None:
-            enc[k] *= np.where((enc[k] * ref).sum(-1) < 0, -1.0, 1.0)[:, None]
+            enc[k] = qn.toward(enc[k], ref)
         ref = enc[k]
     yaws_prev = np.concatenate(([yaw[0] if first else prev_yaw], yaw[:-1]))  # (N,)
     d = pos - np.concatenate((prev_pos, pos[:-1]))  # (N, 3) backward differences

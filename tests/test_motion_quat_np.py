@@ -36,3 +36,14 @@ def test_ops_match_torch(shape):
     ang = rng.uniform(-4, 4, size=shape)
     assert np.abs(nq.yaw_quat(ang) - yaw_quat(T(ang)).numpy()).max() < 1e-12
     assert np.abs(nq.heading_angle(a) - heading_angle(T(a)).numpy()).max() < 1e-10
+
+
+def test_toward_picks_the_sign_in_refs_hemisphere():
+    rng = np.random.default_rng(1)
+    q = nq.normalize(rng.normal(size=(50, 4)))
+    ref = nq.normalize(rng.normal(size=(50, 4)))
+    out = nq.toward(q, ref)
+    assert ((out * ref).sum(-1) >= 0).all()
+    assert np.array_equal(np.abs(out), np.abs(q))  # the same rotation: q or -q, never anything else
+    assert np.array_equal(nq.toward(-q, ref), out)
+    assert nq.toward(q, q[0]).shape == q.shape and ((nq.toward(q, q[0]) * q[0]).sum(-1) >= 0).all()  # one ref broadcasts

@@ -48,6 +48,11 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + 2.0 * (q[..., :1] * uv[..., 0] + np.matmul(ux, uv)[..., 0])
 
 
+def toward(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """q or -q (the same rotation), whichever lies in ref's hemisphere; broadcasts over (..., 4)."""
+    return np.where((q * ref).sum(-1, keepdims=True) < 0, -q, q)
+
+
 def slerp(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
     """Shorter-arc spherical interpolation a->b; t a scalar or broadcastable to (..., 1)."""
     t = np.asarray(t, np.float64)
