@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import gc
 import os
 from dataclasses import dataclass, field
@@ -430,11 +431,13 @@ class Stylizer:
         return out_o, out_h
 
 
+@functools.lru_cache(maxsize=None)
 def _binomial(n: int) -> np.ndarray:
-    """(n + 1,) weights C(n, k) / 2^n."""
+    """(n + 1,) weights C(n, k) / 2^n, read-only. Cached: _smooth asks for them once per window."""
     w = np.ones(1)
     for _ in range(n):
         w = np.convolve(w, (0.5, 0.5))
+    w.flags.writeable = False
     return w
 
 
