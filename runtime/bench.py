@@ -303,7 +303,8 @@ def run(args) -> int:
     threads = [int(s) for s in args.threads.split(",")]
     seconds = (2.0 if args.quick else args.seconds) + WARMUP_S
     c = args.compile
-    settings = {"default": StreamSettings(compile=c), "causal": StreamSettings(lookahead=0, compile=c),
+    # "default" is StreamSettings' own (causal, hop 1); "lookahead1" adds one frame of lookahead
+    settings = {"default": StreamSettings(compile=c), "lookahead1": StreamSettings(lookahead=1, compile=c),
                 "hop4": StreamSettings(hop=4, lookahead=2, compile=c)}
 
     frames = demo_frames(seconds)

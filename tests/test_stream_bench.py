@@ -18,9 +18,9 @@ def test_bench_quick_json(tmp_path):
                  "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     runs = {(r["setting"], r["streams"]): r for r in d["runs"] if r["threads"] == 1}
-    assert {("default", 1), ("causal", 1), ("hop4", 4)} <= set(runs)
+    assert {("default", 1), ("lookahead1", 1), ("hop4", 4)} <= set(runs)
     # 2 threads = 2 shares of the streams: this process and one worker process (runtime/procpool.py)
-    assert {("default", 4), ("causal", 4)} <= {(r["setting"], r["streams"]) for r in d["runs"] if r["threads"] == 2}
+    assert {("default", 4), ("lookahead1", 4)} <= {(r["setting"], r["streams"]) for r in d["runs"] if r["threads"] == 2}
     assert d["intra_op_2_threads"]["intra_op_threads"] == 2 and d["intra_op_2_threads"]["realtime_factor"] > 0
     assert d["max_streams_60fps_2_threads"] in (0, 4, 8)
     for key in ("machine_noise_before", "machine_noise_after"):
@@ -36,8 +36,12 @@ def test_bench_quick_json(tmp_path):
         assert abs(r["nominal_latency_ms_p99"] - nominal) < 0.02
         # a frame's own style waits for its lookahead frames (33.3 ms each at 30 fps) and its window
         assert r["style_latency_ms_median"] >= 1000 * r["lookahead"] / 30.0 - 1.0
-    # the causal hop-1 setting styles a frame the moment it arrives: well under one model frame
-    assert runs[("causal", 1)]["style_latency_ms_median"] < 1000 / 30.0
+    # the default is causal (hop 1, lookahead 0): it styles a frame the moment it arrives, well
+    # under one model frame; one frame of lookahead waits a model frame more
+    assert (runs[("default", 1)]["hop"], runs[("default", 1)]["lookahead"]) == (1, 0)
+    assert runs[("default", 1)]["style_latency_ms_median"] < 1000 / 30.0
+    assert runs[("lookahead1", 1)]["lookahead"] == 1
+    assert runs[("lookahead1", 1)]["style_latency_ms_median"] >= 1000 / 30.0 - 1.0
     assert d["speed_ratio"]["speedup_vs_1000"] > 1 and d["flatness"]["ratio_last_over_first"] > 0
     fl = d["flatness"]  # the drift control: the aged and a young (5 s old) stream at the same moment
     assert fl["young_s"] == 5.0 and fl["minutes"] == 0.5

@@ -134,4 +134,6 @@ def test_a_stylizer_built_here_serves_as_the_local_share():
     finally:
         p.close()
     with pytest.raises(ValueError, match="settings"):
-        ProcessPool(sty.checkpoint_path, settings=StreamSettings(lookahead=0), workers=1, local=sty)
+        # any setting other than the local Stylizer's is refused (here one frame more lookahead)
+        ProcessPool(sty.checkpoint_path, settings=StreamSettings(lookahead=sty.settings.lookahead + 1), workers=1,
+                    local=sty)
