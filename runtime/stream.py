@@ -70,7 +70,7 @@ class StreamSettings:
     # look-ahead model frames (0 = fully causal). Causal by default: one frame of lookahead
     # delays every frame's style by 33.3 ms (the model's 30 fps) and bought no quality. Measured
     # on the committed student against the offline teacher (umsd eval-stream, K = 2, hop 1):
-    # on 256 pairs lookahead 0 is within every band (FMD -4.3 %, CRA +8.2, SRA -1.9) where
+    # on 256 pairs lookahead 0 is within every band (FMD -4.3 %, CRA +8.2, SRA -2.0) where
     # lookahead 1 is not (CRA +17.2); on the 64 pairs both are (docs/eval/README.md)
     lookahead: int = 0
     steps: int = 2  # K sampling steps
