@@ -170,7 +170,9 @@ def _graphs_note(stylizer) -> str:
         return ""
     if g["compile_error"]:
         return f", window graphs traced (compilation failed: {g['compile_error']})"
-    return f", {g['compiled']} window graph(s) compiled"
+    how = "AOTInductor" if g.get("compiled_with") == "aoti" else \
+        f"torch.compile; AOTInductor failed: {g.get('aot_error')}" if g.get("aot_error") else g.get("compiled_with")
+    return f", {g['compiled']} window graph(s) compiled ({how})"
 
 
 def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:

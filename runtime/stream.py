@@ -210,10 +210,11 @@ class Stylizer:
         compilation was given up, if it was."""
         fast = self.engine.fast
         if fast is None:
-            return {"compile": False, "compiled": 0, "traced": 0, "compile_error": None}
+            return {"compile": False, "compiled": 0, "traced": 0, "compiled_with": None, "aot_error": None,
+                    "compile_error": None}
         n = len(fast.compiled_keys)
         return {"compile": bool(self.settings.compile), "compiled": n, "traced": len(fast._traced) - n,
-                "compile_error": fast.compile_error}
+                "compiled_with": fast.compiled_with, "aot_error": fast.aot_error, "compile_error": fast.compile_error}
 
     @property
     def styles(self) -> list[str]:

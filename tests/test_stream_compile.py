@@ -38,13 +38,16 @@ def test_compiled_window_equals_traced_and_eager():
     with comp.compiling():
         y_c, s_c = _sample(comp, m, x, cw, fs, st)
     assert len(comp.compiled_keys) == 1 and comp.compile_error is None
+    assert comp.compiled_with == "aoti" and comp.aot_error is None
     y_t, s_t = _sample(traced, m, x, cw, fs, st)
     y_e, s_e = _sample(eager, m, x, cw, fs, st)
     assert (y_c - y_t).abs().max().item() < 1e-5 and (y_c - y_e).abs().max().item() < 1e-5
     for a, b in zip(s_c, s_e):
         for sa, sb in zip(a.ssm, b.ssm):
             assert (sa.h - sb.h).abs().max().item() < 1e-5 and (sa.conv - sb.conv).abs().max().item() < 1e-5
-    # a second window on the compiled graph, from the carried state: still the reference's numbers
+    # a second window on the compiled graph, from the carried state (some of its tensors are
+    # views, not laid out as at export): still the reference's numbers
+    assert any(not sa.conv.is_contiguous() or not sa.h.is_contiguous() for a in s_c for sa in a.ssm)
     y_c2, _ = _sample(comp, m, x * 0.5, cw, fs, s_c)
     y_e2, _ = _sample(eager, m, x * 0.5, cw, fs, s_e)
     assert (y_c2 - y_e2).abs().max().item() < 1e-5
@@ -54,20 +57,86 @@ def test_compiled_window_equals_traced_and_eager():
     assert len(comp.compiled_keys) == 1 and len(comp._traced) == 2
 
 
+def _broken(*a, **k):
+    raise RuntimeError("no C++ compiler here\nsecond line")
+
+
 def test_compile_failure_falls_back_to_the_trace(monkeypatch):
+    import model.net.fast_step as fsm
+
     m = _net(TINY, torch.float32)
     fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
-
-    def broken(*a, **k):
-        raise RuntimeError("no C++ compiler here\nsecond line")
-
-    monkeypatch.setattr(torch, "compile", broken)
+    monkeypatch.setattr(fsm, "compile_window", _broken)  # AOTInductor first, then torch.compile
+    monkeypatch.setattr(torch, "compile", _broken)
     x, cw, fs = _window_inputs(m, fd, 1, 1, 2)
     st = [m.zero_state(1), m.zero_state(1)]
     with pytest.warns(UserWarning, match="torch.compile failed"), fd.compiling():
         y, _ = _sample(fd, m, x, cw, fs, st)
+    assert fd.aot_error == "RuntimeError: no C++ compiler here"
     assert fd.compile_error == "RuntimeError: no C++ compiler here" and not fd.compile and not fd.compiled_keys
     assert (y - _sample(ref, m, x, cw, fs, st)[0]).abs().max().item() < 1e-5
+
+
+def test_aoti_failure_falls_back_to_torch_compile(monkeypatch):
+    """Where export or AOTInductor fails, torch.compile makes the graph: the same numbers over
+    two windows with the carried state."""
+    import model.net.fast_step as fsm
+
+    m = _net(TINY, torch.float32)
+    fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
+    monkeypatch.setattr(fsm, "compile_window", _broken)
+    x, cw, fs = _window_inputs(m, fd, 1, 1, 2)
+    st = [m.zero_state(1), m.zero_state(1)]
+    with pytest.warns(UserWarning, match="AOTInductor failed"), fd.compiling():
+        y, s1 = _sample(fd, m, x, cw, fs, st)
+    assert fd.aot_error == "RuntimeError: no C++ compiler here" and fd.compile_error is None
+    assert fd.compiled_with == "torch.compile" and len(fd.compiled_keys) == 1
+    y_r, s_r = _sample(ref, m, x, cw, fs, st)
+    assert (y - y_r).abs().max().item() < 1e-5
+    assert (_sample(fd, m, x * 0.5, cw, fs, s1)[0] - _sample(ref, m, x * 0.5, cw, fs, s_r)[0]).abs().max().item() < 1e-5
+
+
+def test_aoti_packages_are_cached_and_reused(tmp_path, monkeypatch):
+    """A second FastDenoiser of the same weights loads the first one's package instead of
+    compiling (the compiler is broken for it); other weights make another package."""
+    import model.net.aot_window as aw
+
+    monkeypatch.setenv("UMSD_CACHE_DIR", str(tmp_path))
+    m = _net(TINY, torch.float32)
+    a = FastDenoiser(m, compile=True)
+    x, cw, fs = _window_inputs(m, a, 1, 1, 2)
+    st = [m.zero_state(1), m.zero_state(1)]
+    with a.compiling():
+        y_a, _ = _sample(a, m, x, cw, fs, st)
+    pkgs = sorted((tmp_path / "aoti").glob("window-*.pt2"))
+    assert a.compiled_with == "aoti" and len(pkgs) == 1 and not list((tmp_path / "aoti").glob(".compiling-*"))
+    assert (tmp_path / "aoti").stat().st_mode & 0o777 == 0o700
+    monkeypatch.setattr(aw.torch._inductor, "aoti_compile_and_package", _broken)
+    b = FastDenoiser(m, compile=True)
+    fs_b = FastStyle.cat([b.prepare_style(c) for c in _styles(m, [9], torch.float32, torch.Generator().manual_seed(0))])
+    with b.compiling():
+        y_b, _ = _sample(b, m, x, cw, fs_b, st)
+    assert b.compiled_with == "aoti" and b.aot_error is None and (y_b - y_a).abs().max().item() == 0.0
+    # other weights: a different digest, so that package is never loaded for them
+    m2 = _net(TINY, torch.float32)
+    with torch.no_grad():
+        next(m2.parameters()).add_(0.01)
+    c = FastDenoiser(m2, compile=True)
+    fs_c = FastStyle.cat([c.prepare_style(k) for k in _styles(m2, [9], torch.float32, torch.Generator().manual_seed(0))])
+    with pytest.warns(UserWarning, match="AOTInductor failed"), c.compiling():
+        _sample(c, m2, x, cw, fs_c, st)  # it must compile, and compiling is broken now
+    assert c.compiled_with == "torch.compile" and len(list((tmp_path / "aoti").glob("window-*.pt2"))) == 1
+
+
+def test_aoti_cache_dir_must_be_private(tmp_path, monkeypatch):
+    """Packages are shared libraries: a cache directory others can write to is not used."""
+    from model.net.aot_window import cache_dir
+
+    monkeypatch.setenv("UMSD_CACHE_DIR", str(tmp_path))
+    assert cache_dir() == tmp_path / "aoti"
+    (tmp_path / "aoti").chmod(0o777)
+    other = cache_dir()
+    assert other != tmp_path / "aoti" and other.is_dir() and other.stat().st_mode & 0o077 == 0
 
 
 needs_student = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")

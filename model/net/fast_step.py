@@ -38,10 +38,13 @@ S-sized projections. This module computes the very same numbers with:
     `sample_window` traces all K sampling steps of a window (with the DDIM updates between
     them) as one graph, so the runtime pays one call per window instead of K;
   - or (compile=True, the live server's and the benchmark's default) that same function
-    compiled by inductor with its C++ wrapper, for the shapes met inside `compiling()` (the
-    runtime's warm-up): the ~1000 small ops of a window then run as fused C++ loops and
-    extern matmul calls, without a per-op trip through the interpreter. Measured on the
-    committed student, 1 thread, one stream: ~0.8 against ~1.3 ms per window graph.
+    compiled by inductor, for the shapes met inside `compiling()` (the runtime's warm-up): the
+    ~1000 small ops of a window then run as fused C++ loops and extern matmul calls, without
+    a per-op trip through the interpreter. Compiled ahead of time into an AOTInductor package
+    (aot_window.py: no per-call guards, cached on disk), or through torch.compile with the C++
+    wrapper where that fails. Measured on the committed student, 1 thread, one stream, one
+    causal window call (benchmarks/bench_window_graph.py): 0.57 ms as a package, 0.83 through
+    torch.compile, 1.26 traced.
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
@@ -61,6 +64,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from .aot_window import compile_window
 from .attention import Attention, StyleCache, sinusoid
 from .denoiser import DenoiserState, UMSDNet
 from .ssm import DA_MAX, SSMState
@@ -146,6 +150,8 @@ class FastDenoiser:
         self._compiling = False
         self.compiled_keys: set = set()  # shapes whose graph is a compiled one (the rest are traced)
         self.compile_error: str | None = None  # why compilation was given up (then everything traces)
+        self.aot_error: str | None = None  # why AOTInductor was given up (then torch.compile is used)
+        self.compiled_with: str | None = None  # "aoti" or "torch.compile": what made the last graph
         self.refresh()
 
     @contextmanager
@@ -451,9 +457,19 @@ class FastDenoiser:
         return g
 
     def _compile(self, fn, args):
-        """fn as an inductor graph for exactly these shapes (static, whole graph, C++ wrapper),
-        compiled now by one call on args; None (and everything traces from then on) when the
-        machine cannot compile (no C++ compiler, an inductor error)."""
+        """fn as an inductor graph for exactly these shapes, compiled now: first as an
+        AOTInductor package (aot_window.py: no per-call guards, cached on disk), else through
+        torch.compile (static, whole graph, C++ wrapper); None (and everything traces from then
+        on) when the machine cannot compile at all (no C++ compiler, an inductor error)."""
+        if self.aot_error is None:
+            try:
+                g = compile_window(fn, args)
+                g(*args)
+                self.compiled_with = "aoti"
+                return g
+            except Exception as e:  # noqa: BLE001 - export or AOT compile failed: torch.compile next
+                self.aot_error = f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}"
+                warnings.warn(f"FastDenoiser: AOTInductor failed, using torch.compile ({self.aot_error})")
         try:
             import torch._dynamo
 
@@ -466,6 +482,7 @@ class FastDenoiser:
             cfg.accumulated_recompile_limit = max(cfg.accumulated_recompile_limit, 4 * COMPILE_LIMIT)
             g = torch.compile(fn, dynamic=False, fullgraph=True, options={"cpp_wrapper": True})
             g(*args)
+            self.compiled_with = "torch.compile"
             return g
         except Exception as e:  # noqa: BLE001 - any compiler failure falls back to the trace
             self.compile, self.compile_error = False, f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"
