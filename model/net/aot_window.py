@@ -3,7 +3,7 @@
 Why not torch.compile alone: its front end (dynamo) evaluates guards and marshals the inputs
 on every call, about a third of what one stream's causal window costs here
 (benchmarks/bench_window_graph.py, docs/bench/window_graph.json: 1 thread, the committed
-student, per window call 0.83 ms through torch.compile, 0.57 ms as a package, outputs equal
+student, per window call 0.78 ms through torch.compile, 0.55 ms as a package, outputs equal
 within 1e-6). An AOTInductor package is the same inductor code behind a C++ entry point with
 no guards: the window function is exported once per input shape (torch.export, 1-2 s),
 compiled into a package (15-25 s on 2 cores) and loaded (~10 ms).
