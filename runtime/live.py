@@ -170,8 +170,12 @@ def _graphs_note(stylizer) -> str:
         return ""
     if g["compile_error"]:
         return f", window graphs traced (compilation failed: {g['compile_error']})"
-    how = "AOTInductor" if g.get("compiled_with") == "aoti" else \
-        f"torch.compile; AOTInductor failed: {g.get('aot_error')}" if g.get("aot_error") else g.get("compiled_with")
+    if g.get("compiled_with") == "aoti":
+        how = "AOTInductor"
+    elif g.get("aot_error"):
+        how = f"torch.compile; AOTInductor failed: {g['aot_error']}"
+    else:
+        how = g.get("compiled_with") or "none yet"
     return f", {g['compiled']} window graph(s) compiled ({how})"
 
 

@@ -137,6 +137,25 @@ def test_aoti_cache_dir_must_be_private(tmp_path, monkeypatch):
     (tmp_path / "aoti").chmod(0o777)
     other = cache_dir()
     assert other != tmp_path / "aoti" and other.is_dir() and other.stat().st_mode & 0o077 == 0
+    assert cache_dir() == other  # one stand-in per process, not a new directory per graph
+
+
+def test_live_warmup_line_names_the_compiler():
+    from runtime.live import _graphs_note
+
+    class G:
+        def __init__(self, **g):
+            self.g = {"compile": True, "compiled": 1, "compiled_with": None, "aot_error": None, "compile_error": None, **g}
+
+        def graphs(self):
+            return self.g
+
+    assert _graphs_note(G(compiled_with="aoti")) == ", 1 window graph(s) compiled (AOTInductor)"
+    assert _graphs_note(G(compiled_with="torch.compile", aot_error="RuntimeError: x")) == \
+        ", 1 window graph(s) compiled (torch.compile; AOTInductor failed: RuntimeError: x)"
+    assert _graphs_note(G(compiled=0, compile_error="RuntimeError: y")) == \
+        ", window graphs traced (compilation failed: RuntimeError: y)"
+    assert _graphs_note(G(compile=False)) == ""
 
 
 needs_student = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")

@@ -34,10 +34,13 @@ import torch
 FORMAT = "umsd-aoti-1"  # bump when the way packages are built changes
 
 
+_PRIVATE: dict[Path, Path] = {}  # refused directory -> this process's temporary stand-in
+
+
 def cache_dir() -> Path:
-    """The package directory: created 0700 if missing; a private temporary one when the
-    configured directory is not safe to load code from (owned by another user, or writable
-    by group or others)."""
+    """The package directory: created 0700 if missing; a private temporary one (one per
+    process) when the configured directory is not safe to load code from (owned by another
+    user, or writable by group or others)."""
     root = Path(os.environ.get("UMSD_CACHE_DIR") or Path.home() / ".cache" / "umsd") / "aoti"
     try:
         root.mkdir(parents=True, exist_ok=True, mode=0o700)
@@ -46,7 +49,9 @@ def cache_dir() -> Path:
             return root
     except OSError:
         pass
-    return Path(tempfile.mkdtemp(prefix="umsd-aoti-"))
+    if root not in _PRIVATE:
+        _PRIVATE[root] = Path(tempfile.mkdtemp(prefix="umsd-aoti-"))
+    return _PRIVATE[root]
 
 
 def digest(ep: torch.export.ExportedProgram, args: tuple) -> str:
