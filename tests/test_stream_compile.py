@@ -140,6 +140,20 @@ def test_aoti_cache_dir_must_be_private(tmp_path, monkeypatch):
     assert cache_dir() == other  # one stand-in per process, not a new directory per graph
 
 
+def test_aoti_cache_keeps_the_most_recently_used(tmp_path):
+    import os
+
+    from model.net.aot_window import prune
+
+    for i in range(5):
+        f = tmp_path / f"window-{i}.pt2"
+        f.write_bytes(b"x")
+        os.utime(f, (1000 + i, 1000 + i))
+    (tmp_path / "other.txt").write_text("not a package")
+    prune(tmp_path, keep=2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.txt", "window-3.pt2", "window-4.pt2"]
+
+
 def test_live_warmup_line_names_the_compiler():
     from runtime.live import _graphs_note
 

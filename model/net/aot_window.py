@@ -18,7 +18,8 @@ A package is a shared library, so loading one runs its code. The cache is used o
 directory belongs to this user and nobody else can write to it; otherwise packages go to a
 fresh private temporary directory and nothing is reused.
 
-Cache directory: $UMSD_CACHE_DIR/aoti, default ~/.cache/umsd/aoti.
+Cache directory: $UMSD_CACHE_DIR/aoti, default ~/.cache/umsd/aoti; the MAX_PACKAGES most recently
+used packages are kept.
 """
 from __future__ import annotations
 
@@ -32,6 +33,9 @@ from pathlib import Path
 import torch
 
 FORMAT = "umsd-aoti-1"  # bump when the way packages are built changes
+# packages kept (~5 MB each): the benchmark alone makes ~14 shapes, and every new checkpoint
+# or torch version makes new ones; the least recently used go first
+MAX_PACKAGES = 64
 
 
 _PRIVATE: dict[Path, Path] = {}  # refused directory -> this process's temporary stand-in
@@ -52,6 +56,16 @@ def cache_dir() -> Path:
     if root not in _PRIVATE:
         _PRIVATE[root] = Path(tempfile.mkdtemp(prefix="umsd-aoti-"))
     return _PRIVATE[root]
+
+
+def prune(d: Path, keep: int = MAX_PACKAGES) -> None:
+    """Delete all but the `keep` most recently used packages in d (loading one touches it)."""
+    pkgs = sorted(d.glob("window-*.pt2"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for p in pkgs[keep:]:
+        try:
+            p.unlink()
+        except OSError:  # another process pruned it first
+            pass
 
 
 def digest(ep: torch.export.ExportedProgram, args: tuple) -> str:
@@ -117,4 +131,7 @@ def compile_window(fn, args: tuple) -> Package:
             finally:
                 if os.path.exists(tmp):
                     os.unlink(tmp)
+            prune(d)
+        else:
+            path.touch()  # recently used: prune keeps it
         return Package(torch._inductor.aoti_load_package(str(path)), len(args))
