@@ -92,20 +92,26 @@ def main() -> None:
     p.add_argument("--clip", default=str(data / "bandai/dataset-1/dataset-1_walk_normal_001.bvh"))
     p.add_argument("--port", type=int, default=5591)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--no-compile", dest="compile", action="store_false",
+                   help="trace the window graphs instead of compiling them (as umsd live --no-compile)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     clip = args.clip if os.path.isfile(args.clip) else None
     stylizers = [PassThroughStylizer()]
-    real, why = choose_stylizer(None, None, False)
+    real, why = choose_stylizer(None, None, False, args.compile)
     if not isinstance(real, PassThroughStylizer):
         stylizers.append(real)
     results = []
     for st in stylizers:
         for n in args.avatars:
+            if hasattr(st, "warmup"):  # as umsd live does before it serves: graphs for n avatars
+                st.warmup(n)
             results.append(asyncio.run(run_config(st, n, clip, args.seconds, f"tcp://127.0.0.1:{args.port}")))
+            if hasattr(st, "graphs"):
+                results[-1]["graphs"] = st.graphs()
             time.sleep(0.3)
     print(json.dumps({"bench": "live", "machine": platform.processor() or platform.machine(),
-                      "cpus": os.cpu_count(), "threads": args.threads, "seconds": args.seconds,
+                      "cpus": os.cpu_count(), "threads": args.threads, "seconds": args.seconds, "compile": args.compile,
                       "model": why, "results": results}, indent=1))
 
 

@@ -17,6 +17,7 @@ import asyncio
 import concurrent.futures
 import os
 import re
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -64,6 +65,22 @@ class LiveConfig:
             self.host = "0.0.0.0"
 
 
+def _torch_threads() -> int | None:
+    """This thread's torch intra-op thread count (None when torch is not loaded)."""
+    torch = sys.modules.get("torch")
+    return torch.get_num_threads() if torch is not None else None
+
+
+def _same_threads(n: int | None) -> None:
+    """First call in the stylizer's thread. OpenMP's thread count is a per-thread setting: the
+    main thread's torch.set_num_threads does not reach a new thread, where OpenMP regions (the
+    compiled window graphs' kernels) then start a team of one thread per core. Measured, one
+    stream at 30 fps on the committed student: 3.5 ms median per step in a fresh thread, 0.93
+    with this call, 0.97 on the main thread."""
+    if n is not None:
+        sys.modules["torch"].set_num_threads(n)
+
+
 class LiveServer:
     def __init__(self, cfg: LiveConfig, stylizer, make_source: Callable[[dict, LiveConfig], Source],
                  sinks: list[Sink] | None = None, log: Callable[[str], None] = print) -> None:
@@ -76,7 +93,8 @@ class LiveServer:
         self._stop = asyncio.Event()
         self._controls: list[tuple[ControlCommand, asyncio.Future]] = []
         self._executor = None if getattr(stylizer, "runs_inline", False) else \
-            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer")
+            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer", initializer=_same_threads,
+                                                  initargs=(_torch_threads(),))
         self._next_id = 0
         self.ticks = 0
         self.step_ms: list[float] = []

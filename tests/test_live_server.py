@@ -486,3 +486,34 @@ def test_no_compile_flag_and_toml_key(tmp_path):
     toml.write_text('compile = "no"\n')
     with pytest.raises(ValueError, match="compile must be true or false"):
         live.load_settings(p.parse_args(["--config", str(toml)]))
+
+
+def test_the_stylizer_thread_keeps_the_main_threads_openmp_team():
+    """OpenMP's thread count is per thread: the server's stylizer thread must run with the
+    intra-op thread count set in the main thread, not OpenMP's default of one per core (the
+    compiled window graphs' kernels then took 3.5 instead of 0.9 ms per step)."""
+    import concurrent.futures
+    import ctypes
+
+    from runtime.server import LiveServer
+
+    libs = sorted({line.split()[-1] for line in open("/proc/self/maps") if "libgomp" in line.split()[-1]})
+    if not libs:
+        pytest.skip("torch does not use GNU OpenMP here")
+    omp = ctypes.CDLL(libs[0])
+
+    class Threaded(PassThroughStylizer):
+        runs_inline = False  # steps on the server's stylizer thread, as the real Stylizer does
+
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        cfg = LiveConfig(inputs=[], zmq_pub=None, vmc_out=None, http_port=None, osc_control_port=None,
+                         stats_every_s=0)
+        server = LiveServer(cfg, Threaded(), make_source=lambda spec, cfg: None)
+        assert server._executor.submit(omp.omp_get_max_threads).result() == 1
+        server._executor.shutdown()
+        with concurrent.futures.ThreadPoolExecutor(1) as plain:  # what a plain new thread gets
+            print("OpenMP threads in a plain new thread:", plain.submit(omp.omp_get_max_threads).result())
+    finally:
+        torch.set_num_threads(prev)
