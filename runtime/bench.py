@@ -17,7 +17,9 @@ Everything is measured on the real student checkpoint and the real streaming pat
   - real-time factor and the largest number of 60 fps streams sustained (RTF >= 1 and p99
     latency within 100 ms);
   - the teacher's 1000-step ancestral sampling and DDIM-50 on the same window (speed ratio);
-  - per-window cost after 10 s versus after 10 minutes of streaming.
+  - per-window cost after 10 s versus after 10 minutes of streaming;
+  - one stream paced in real time (sleeping between frames, as a live server does): the
+    per-frame compute of a machine that idles between frames, beside the back-to-back one.
 """
 from __future__ import annotations
 
@@ -239,6 +241,38 @@ def flatness(sty, minutes: float, control_s: float = 20.0, young_s: float = 10.0
             "window_ms_median_young": round(my, 3), "ratio_aged_over_young": round(ma / my, 3)}
 
 
+def paced(sty, seconds: float) -> dict:
+    """One stream fed in real time: each 60 fps frame is handed over at its own moment and the
+    thread sleeps in between, as a live server's stylizer thread does. The same per-frame work
+    as `measure`, which feeds frames back to back; measured on this VM, code that last ran
+    16.7 ms ago runs slower than code that runs back to back (one window graph call: 0.86
+    against 0.51 ms), so both are reported. The first WARMUP_S seconds are not scored."""
+    frames = demo_frames(seconds + WARMUP_S)
+    st = sty.init_state(seed=7)
+    done = st.frames_done
+    costs, win = [], []
+    w0 = int(WARMUP_S * FPS_IN)
+    t_start = time.perf_counter()
+    for i in range(len(frames)):
+        delay = t_start + i / FPS_IN - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        t0 = time.perf_counter()
+        _, st = sty.step(frames.slice(i, i + 1), st)
+        c = time.perf_counter() - t0
+        if i >= w0:
+            costs.append(c)
+            if st.frames_done != done:
+                win.append(c)
+        done = st.frames_done
+    c, w = np.array(costs) * 1000, np.array(win) * 1000
+    return {"seconds": seconds, "frames": int(c.size), "wall_s": round(time.perf_counter() - t_start, 2),
+            "amortized_ms_per_output_frame": round(float(c.mean()), 4),
+            "amortized_ms_per_output_frame_median": round(float(np.median(c)), 4),
+            "window_ms_median": round(float(np.median(w)), 3), "window_ms_p99": round(float(np.percentile(w, 99)), 3),
+            "late_frames": int((c > 1000 / FPS_IN).sum())}
+
+
 def machine_noise(seconds: float = 5.0) -> dict:
     """The machine's own stalls, measured in the same run as a baseline: a pure-Python busy loop
     that should never pause; every gap over 2 ms is time the VM took away (it hits any code)."""
@@ -351,6 +385,8 @@ def run(args) -> int:
     sty.warmup(1)  # the runtime's graph for the ratio's fused row (and the flatness run below)
     out["speed_ratio"] = teacher_ratio(sty, sty.settings.hop, sty.settings.lookahead)
     print(json.dumps(out["speed_ratio"]), flush=True)
+    out["paced_1_stream"] = paced(sty, 2.0 if args.quick else args.seconds)
+    print(json.dumps({"paced_1_stream": out["paced_1_stream"]}), flush=True)
     # largest sustained 60 fps stream count on 2 threads (2 workers), default setting
     if 2 in threads:
         sty2 = _runner(args.checkpoint, StreamSettings(compile=c), 2)

@@ -43,6 +43,10 @@ def test_bench_quick_json(tmp_path):
     assert runs[("lookahead1", 1)]["lookahead"] == 1
     assert runs[("lookahead1", 1)]["style_latency_ms_median"] >= 1000 / 30.0 - 1.0
     assert d["speed_ratio"]["speedup_vs_1000"] > 1 and d["flatness"]["ratio_last_over_first"] > 0
+    pc = d["paced_1_stream"]  # real time: 2 s scored after the 1 s warm-up, at 60 fps
+    assert pc["seconds"] == 2.0 and pc["frames"] == 120 and pc["wall_s"] >= 2.9
+    assert pc["amortized_ms_per_output_frame"] > 0 and pc["window_ms_p99"] >= pc["window_ms_median"] > 0
+    assert 0 <= pc["late_frames"] <= pc["frames"]
     fl = d["flatness"]  # the drift control: the aged and a young (5 s old) stream at the same moment
     assert fl["young_s"] == 5.0 and fl["minutes"] == 0.5
     assert fl["window_ms_median_aged"] > 0 and fl["window_ms_median_young"] > 0
