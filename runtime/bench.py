@@ -385,8 +385,6 @@ def run(args) -> int:
     sty.warmup(1)  # the runtime's graph for the ratio's fused row (and the flatness run below)
     out["speed_ratio"] = teacher_ratio(sty, sty.settings.hop, sty.settings.lookahead)
     print(json.dumps(out["speed_ratio"]), flush=True)
-    out["paced_1_stream"] = paced(sty, 2.0 if args.quick else args.seconds)
-    print(json.dumps({"paced_1_stream": out["paced_1_stream"]}), flush=True)
     # largest sustained 60 fps stream count on 2 threads (2 workers), default setting
     if 2 in threads:
         sty2 = _runner(args.checkpoint, StreamSettings(compile=c), 2)
@@ -402,6 +400,10 @@ def run(args) -> int:
         sty2.close()
     out["flatness"] = flatness(sty, 0.5 if args.quick else args.long_minutes, young_s=5.0 if args.quick else 10.0)
     print(json.dumps(out["flatness"]), flush=True)
+    # after the flatness run, not before it: in bench O a stream that started right after the
+    # paced run (the machine mostly idle for 10 s) ran its first 10 s 23 % slower than its last
+    out["paced_1_stream"] = paced(sty, 2.0 if args.quick else args.seconds)
+    print(json.dumps({"paced_1_stream": out["paced_1_stream"]}), flush=True)
     out["machine_noise_after"] = machine_noise(1.0 if args.quick else 5.0)
     text = json.dumps(out, indent=1)
     if args.json:
