@@ -73,8 +73,9 @@ MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
 COMPILE_LIMIT = 256  # dynamo cache entries allowed for the window function (all FastDenoisers of a process)
 # batches of at most this many rows are compiled, larger ones traced. Compilation removes the
 # per-op dispatch, which dominates small batches; large ones are arithmetic, where inductor's
-# loops are no faster than ATen's kernels. Measured (umsd bench, 1 thread, default window,
-# window median compiled vs traced, different runs): 1 row 1.28 vs 1.92 ms, 4 rows 2.86 vs 4.26,
+# loops are no faster than ATen's kernels. Measured with torch.compile graphs, before AOTInductor
+# (umsd bench, 1 thread, the lookahead-1 window then the default, window median compiled vs
+# traced, different runs): 1 row 1.28 vs 1.92 ms, 4 rows 2.86 vs 4.26,
 # 8 rows (a 2-share pool's 16 streams) 5.95 vs 7.26, 16 rows 10.86 vs 11.36, 32 rows 23.20 vs 21.73
 COMPILE_MAX_ROWS = 8
 
