@@ -117,6 +117,13 @@ def test_aoti_packages_are_cached_and_reused(tmp_path, monkeypatch):
     with b.compiling():
         y_b, _ = _sample(b, m, x, cw, fs_b, st)
     assert b.compiled_with == "aoti" and b.aot_error is None and (y_b - y_a).abs().max().item() == 0.0
+    # a package checks nothing in C++: its wrapper refuses inputs of another shape or dtype
+    (pkg,) = [g for g in b._traced.values()]
+    args = [x, cw]
+    with pytest.raises(ValueError, match="argument 0: .* compiled for"):
+        pkg(torch.zeros(2, *x.shape[1:]), *([cw] + [None] * (len(pkg.specs) - 2)))
+    with pytest.raises(ValueError, match="takes"):
+        pkg(*args)
     # other weights: a different digest, so that package is never loaded for them
     m2 = _net(TINY, torch.float32)
     with torch.no_grad():

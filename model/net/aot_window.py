@@ -3,7 +3,7 @@
 Why not torch.compile alone: its front end (dynamo) evaluates guards and marshals the inputs
 on every call, about a third of what one stream's causal window costs here
 (benchmarks/bench_window_graph.py, docs/bench/window_graph.json: 1 thread, the committed
-student, per window call 0.78 ms through torch.compile, 0.55 ms as a package, outputs equal
+student, per window call 0.76 ms through torch.compile, 0.55 ms as a package, outputs equal
 within 1e-6). An AOTInductor package is the same inductor code behind a C++ entry point with
 no guards: the window function is exported once per input shape (torch.export, 1-2 s),
 compiled into a package (15-25 s on 2 cores) and loaded (~10 ms).
@@ -97,18 +97,24 @@ class _Window(torch.nn.Module):
 
 
 class Package:
-    """A loaded package, called like the window function. It has no guards: the caller keys
-    packages by input shape, and the strides it was compiled for are made true here, since
-    its kernels index the inputs as laid out at export time (all contiguous). Without this,
-    states coming back out of a previous call (some are views) were read wrongly: a 0.085
-    error on the second window of the compile test."""
+    """A loaded package, called like the window function. Its C++ kernels index the inputs as
+    laid out at export time and check nothing, so this wrapper does, per call (~10 us): the
+    shapes and dtypes must be the export's (a wrong one would read out of bounds), and the
+    strides are made the export's (all contiguous). Without the latter, states coming back out
+    of a previous call (some are views) were read wrongly: a 0.085 error on the second window
+    of the compile test."""
 
-    def __init__(self, runner, n_args: int):
-        self.runner, self.n_args = runner, n_args
+    def __init__(self, runner, args: tuple):
+        self.runner = runner
+        self.specs = [(a.shape, a.dtype) for a in args]
 
     def __call__(self, *args):
-        if len(args) != self.n_args:
-            raise ValueError(f"window package takes {self.n_args} tensors, got {len(args)}")
+        if len(args) != len(self.specs):
+            raise ValueError(f"window package takes {len(self.specs)} tensors, got {len(args)}")
+        for i, (a, (shape, dtype)) in enumerate(zip(args, self.specs)):
+            if a.shape != shape or a.dtype != dtype:
+                raise ValueError(f"window package argument {i}: {tuple(a.shape)} {a.dtype}, compiled for "
+                                 f"{tuple(shape)} {dtype}")
         return self.runner(*[a if a.is_contiguous() else a.contiguous() for a in args])
 
 
@@ -134,4 +140,4 @@ def compile_window(fn, args: tuple) -> Package:
             prune(d)
         else:
             path.touch()  # recently used: prune keeps it
-        return Package(torch._inductor.aoti_load_package(str(path)), len(args))
+        return Package(torch._inductor.aoti_load_package(str(path)), args)

@@ -43,8 +43,8 @@ S-sized projections. This module computes the very same numbers with:
     a per-op trip through the interpreter. Compiled ahead of time into an AOTInductor package
     (aot_window.py: no per-call guards, cached on disk), or through torch.compile with the C++
     wrapper where that fails. Measured on the committed student, 1 thread, one stream, one
-    causal window call (benchmarks/bench_window_graph.py): 0.55 ms as a package, 0.78 through
-    torch.compile, 1.22 traced (median; p99 0.91, 1.22, 2.00).
+    causal window call (benchmarks/bench_window_graph.py): 0.55 ms as a package, 0.76 through
+    torch.compile, 1.21 traced (median; p99 1.05, 1.90, 2.43).
 
 Weights are a snapshot taken at construction: after the model's weights change (training,
 load_state_dict) call `refresh()`, which also invalidates every FastStyle made before it
