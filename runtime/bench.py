@@ -193,14 +193,22 @@ def teacher_ratio(sty, hop: int, lookahead: int) -> dict:
     return out
 
 
-def _window_costs(sty, st, frames, idx, out: list):
+def _window_costs(sty, st, frames, idx, out: list, ticks: list | None = None, pace_from: float | None = None):
     """Feed frames[i] for i in idx one at a time; append (i, seconds) of every tick that completed
-    a window to out. -> the state."""
+    a window to out, and of every tick to `ticks` when given. pace_from: a perf_counter time;
+    frame i is then handed over no earlier than pace_from + i / FPS_IN, the thread sleeping
+    until then (real time, as a live server), instead of back to back. -> the state."""
     done = st.frames_done
     for i in idx:
+        if pace_from is not None:
+            delay = pace_from + i / FPS_IN - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
         t0 = time.perf_counter()
         _, st = sty.step(frames.slice(i, i + 1), st)
         c = time.perf_counter() - t0
+        if ticks is not None:
+            ticks.append((i, c))
         if st.frames_done != done:
             out.append((i, c))
             done = st.frames_done
@@ -248,24 +256,12 @@ def paced(sty, seconds: float) -> dict:
     16.7 ms ago runs slower than code that runs back to back (one window graph call: 0.86
     against 0.51 ms), so both are reported. The first WARMUP_S seconds are not scored."""
     frames = demo_frames(seconds + WARMUP_S)
-    st = sty.init_state(seed=7)
-    done = st.frames_done
-    costs, win = [], []
-    w0 = int(WARMUP_S * FPS_IN)
+    win, ticks = [], []
     t_start = time.perf_counter()
-    for i in range(len(frames)):
-        delay = t_start + i / FPS_IN - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        t0 = time.perf_counter()
-        _, st = sty.step(frames.slice(i, i + 1), st)
-        c = time.perf_counter() - t0
-        if i >= w0:
-            costs.append(c)
-            if st.frames_done != done:
-                win.append(c)
-        done = st.frames_done
-    c, w = np.array(costs) * 1000, np.array(win) * 1000
+    _window_costs(sty, sty.init_state(seed=7), frames, range(len(frames)), win, ticks, pace_from=t_start)
+    w0 = int(WARMUP_S * FPS_IN)
+    c = np.array([c for i, c in ticks if i >= w0]) * 1000
+    w = np.array([c for i, c in win if i >= w0]) * 1000
     return {"seconds": seconds, "frames": int(c.size), "wall_s": round(time.perf_counter() - t_start, 2),
             "amortized_ms_per_output_frame": round(float(c.mean()), 4),
             "amortized_ms_per_output_frame_median": round(float(np.median(c)), 4),

@@ -77,6 +77,26 @@ def test_compile_failure_falls_back_to_the_trace(monkeypatch):
     assert (y - _sample(ref, m, x, cw, fs, st)[0]).abs().max().item() < 1e-5
 
 
+def test_a_compiler_error_without_a_message_still_falls_back(monkeypatch):
+    """Some compiler errors carry no message: the reason is then the type alone, and the
+    window still falls back (AOTInductor, then torch.compile, then the trace)."""
+    import model.net.fast_step as fsm
+
+    def silent(*a, **k):
+        raise RuntimeError()
+
+    m = _net(TINY, torch.float32)
+    fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
+    monkeypatch.setattr(fsm, "compile_window", silent)
+    monkeypatch.setattr(torch, "compile", silent)
+    x, cw, fs = _window_inputs(m, fd, 1, 1, 2)
+    st = [m.zero_state(1), m.zero_state(1)]
+    with pytest.warns(UserWarning, match="torch.compile failed"), fd.compiling():
+        y, _ = _sample(fd, m, x, cw, fs, st)
+    assert fd.aot_error == "RuntimeError" and fd.compile_error == "RuntimeError" and not fd.compiled_keys
+    assert (y - _sample(ref, m, x, cw, fs, st)[0]).abs().max().item() < 1e-5
+
+
 def test_aoti_failure_falls_back_to_torch_compile(monkeypatch):
     """Where export or AOTInductor fails, torch.compile makes the graph: the same numbers over
     two windows with the carried state."""

@@ -128,6 +128,13 @@ def _fold(W: torch.Tensor, b: torch.Tensor | None, g: torch.Tensor, beta: torch.
     return Wp, bp
 
 
+def _reason(e: Exception) -> str:
+    """'Type: first line of the message' (at most 200 characters), for a compiler failure;
+    some raise with an empty message, which then leaves just the type."""
+    lines = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {lines[0][:200]}" if lines else type(e).__name__
+
+
 class FastDenoiser:
     """Same semantics as `UMSDNet.step_window`, for short streaming windows (see module doc)."""
 
@@ -469,7 +476,7 @@ class FastDenoiser:
                 self.compiled_with = "aoti"
                 return g
             except Exception as e:  # noqa: BLE001 - export or AOT compile failed: torch.compile next
-                self.aot_error = f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}"
+                self.aot_error = _reason(e)
                 warnings.warn(f"FastDenoiser: AOTInductor failed, using torch.compile ({self.aot_error})")
         try:
             import torch._dynamo
@@ -486,7 +493,7 @@ class FastDenoiser:
             self.compiled_with = "torch.compile"
             return g
         except Exception as e:  # noqa: BLE001 - any compiler failure falls back to the trace
-            self.compile, self.compile_error = False, f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"
+            self.compile, self.compile_error = False, _reason(e)
             warnings.warn(f"FastDenoiser: torch.compile failed, tracing instead ({self.compile_error})")
             return None
 
