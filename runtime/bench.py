@@ -12,8 +12,13 @@ Everything is measured on the real student checkpoint and the real streaming pat
         styled by the latest offset available);
       style_latency_ms: a model frame's input -> its own styled result (hop and lookahead
         waits + compute, as simulated);
-      nominal_latency_ms_p99: the issue's definition, (hop + lookahead) model frames at
-        30 fps + window compute p99;
+      frame_latency_ms: an input frame -> the end of the tick that styles the 30 fps grid frame
+        its own style needs (the first grid frame at or after its moment, plus the lookahead):
+        the issue's hop + lookahead + compute, counted per 60 fps input frame. At hop 1 a grid
+        frame spans two input frames: the one on the grid waits for nothing but compute, the
+        one between waits one input frame (16.7 ms) for the next grid frame;
+      nominal_latency_ms_p99: (hop + lookahead) whole model frames at 30 fps + window compute
+        p99, a bound that charges every frame the full hop;
   - real-time factor and the largest number of 60 fps streams sustained (RTF >= 1 and p99
     latency within 100 ms);
   - the teacher's 1000-step ancestral sampling and DDIM-50 on the same window (speed ratio);
@@ -95,6 +100,8 @@ def measure(sty, frames, n_streams: int) -> dict:
     server_free = 0.0
     arrivals = {}
     style_lat = []  # model frame j's own styled result: available at server_free, its input arrived at t_j
+    frame_lat = []  # input frame i: its own grid frame's style is available at server_free
+    waiting = []  # (t_i, arrival_i) of input frames whose grid frame is not styled yet, in order
     done_before = states[0].frames_done  # StreamState and ProcessPool's RemoteState alike
     window_ticks = []
     for i in range(T):
@@ -107,6 +114,7 @@ def measure(sty, frames, n_streams: int) -> dict:
         start = max(arrival, server_free)
         server_free = start + c
         arrivals[float(frames.t[i])] = arrival
+        waiting.append((float(frames.t[i]), arrival))
         out = res[0][0]
         scored = arrival >= WARMUP_S
         for tt in out.t:
@@ -119,6 +127,15 @@ def measure(sty, frames, n_streams: int) -> dict:
                 win_cost.append(c)
                 for j in range(done_before, states[0].frames_done):
                     style_lat.append(server_free - j / MODEL_FPS)
+            # grid frames up to frames_done - 1 are styled: every input frame at or before the
+            # last one's moment has its own style now (1e-9: float grid times)
+            t_last = (states[0].frames_done - 1) / MODEL_FPS + 1e-9
+            k = 0
+            while k < len(waiting) and waiting[k][0] <= t_last:
+                if waiting[k][1] >= WARMUP_S:
+                    frame_lat.append(server_free - waiting[k][1])
+                k += 1
+            del waiting[:k]
             done_before = states[0].frames_done
     if hasattr(sty, "close_state"):  # a ProcessPool keeps its streams until told
         for st in states:
@@ -133,6 +150,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     T = T - w0
     lat = np.array(lat) * 1000
     slat = np.array(style_lat) * 1000
+    flat = np.array(frame_lat) * 1000
     wc = np.array(win_cost) * 1000
     h, la = sty.settings.hop, sty.settings.lookahead
     return {
@@ -145,6 +163,8 @@ def measure(sty, frames, n_streams: int) -> dict:
         "latency_ms_p99": round(float(np.percentile(lat, 99)), 2),
         "style_latency_ms_median": round(float(np.median(slat)), 2) if len(slat) else None,
         "style_latency_ms_p99": round(float(np.percentile(slat, 99)), 2) if len(slat) else None,
+        "frame_latency_ms_median": round(float(np.median(flat)), 2) if len(flat) else None,
+        "frame_latency_ms_p99": round(float(np.percentile(flat, 99)), 2) if len(flat) else None,
         "nominal_latency_ms_p99": round(1000 * (h + la) / MODEL_FPS + float(np.percentile(wc, 99)), 2)
         if len(wc) else None,
         "realtime_factor": round(stream_s / total, 2),
@@ -215,19 +235,33 @@ def _window_costs(sty, st, frames, idx, out: list, ticks: list | None = None, pa
     return st
 
 
+AFTER_S = 10.0  # "after 10 s": the window cost over the 10 s of stream time that follow
+
+
 def flatness(sty, minutes: float, control_s: float = 20.0, young_s: float = 10.0) -> dict:
-    """Window cost over the first 10 s vs the last 10 s of a `minutes` long single stream; then,
+    """The issue's "per-window cost after 10 minutes vs after 10 s", read literally: one stream's
+    median window cost over stream time [10 s, 20 s) against [minutes, minutes + 10 s) (so the
+    stream runs `minutes` + 10 s). Beside it the reading used before: its first 10 s against
+    the 10 s before `minutes` (the first 10 s also carry the stream's start and the machine
+    state the bench's preceding section left: in 4 of 7 earlier runs they alone were slower). Then,
     as a control for the VM's own drift over those minutes, the aged stream and a young one
     (streamed young_s seconds first, unscored) alternating 1 s chunks for control_s seconds:
     the same moment, a stream after 10 minutes and one after 10 s (the first chunk of each
     is not scored)."""
-    long_s = minutes * 60.0
+    mark_s = minutes * 60.0
+    if mark_s < 2 * AFTER_S:  # [10 s, 20 s) must come before the later mark
+        raise ValueError(f"flatness: --long-minutes {minutes} is under {2 * AFTER_S / 60:.3g} (20 s of stream time)")
+    long_s = mark_s + AFTER_S
     frames = demo_frames(long_s + control_s)
     n_long, chunk = int(long_s * FPS_IN), int(FPS_IN)
     costs: list = []
     st = _window_costs(sty, sty.init_state(), frames, range(n_long), costs)
-    a = np.array([c for i, c in costs if i / FPS_IN < 10.0]) * 1000
-    b = np.array([c for i, c in costs if i / FPS_IN >= long_s - 10.0]) * 1000
+
+    def median_ms(lo: float, hi: float) -> float:  # window ticks whose frame is in [lo, hi) s
+        return float(np.median([c for i, c in costs if lo <= i / FPS_IN < hi])) * 1000
+
+    a, b = median_ms(0.0, AFTER_S), median_ms(mark_s - AFTER_S, mark_s)  # the earlier reading
+    a10, b10 = median_ms(AFTER_S, 2 * AFTER_S), median_ms(mark_s, mark_s + AFTER_S)
     n_young = int(young_s * FPS_IN)
     young_frames = demo_frames(young_s + control_s)
     young = _window_costs(sty, sty.init_state(seed=1), young_frames, range(n_young), [])
@@ -242,9 +276,10 @@ def flatness(sty, minutes: float, control_s: float = 20.0, young_s: float = 10.0
                                   young_c if k >= 2 else [])
     ma = float(np.median([c for _, c in aged_c])) * 1000
     my = float(np.median([c for _, c in young_c])) * 1000
-    return {"minutes": minutes, "window_ms_median_first_10s": round(float(np.median(a)), 3),
-            "window_ms_median_last_10s": round(float(np.median(b)), 3),
-            "ratio_last_over_first": round(float(np.median(b) / np.median(a)), 3),
+    return {"minutes": minutes, "window_ms_median_after_10s": round(a10, 3),
+            "window_ms_median_after_minutes": round(b10, 3), "ratio_after_minutes_over_after_10s": round(b10 / a10, 3),
+            "window_ms_median_first_10s": round(a, 3), "window_ms_median_last_10s": round(b, 3),
+            "ratio_last_over_first": round(b / a, 3),
             "control_s": control_s, "young_s": young_s, "window_ms_median_aged": round(ma, 3),
             "window_ms_median_young": round(my, 3), "ratio_aged_over_young": round(ma / my, 3)}
 

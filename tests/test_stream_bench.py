@@ -36,18 +36,37 @@ def test_bench_quick_json(tmp_path):
         assert abs(r["nominal_latency_ms_p99"] - nominal) < 0.02
         # a frame's own style waits for its lookahead frames (33.3 ms each at 30 fps) and its window
         assert r["style_latency_ms_median"] >= 1000 * r["lookahead"] / 30.0 - 1.0
+        # per 60 fps input frame: the one right after a grid frame waits 2 (hop + lookahead) - 1
+        # input frames for the grid frame its style needs (one in 2 hop frames: above the 1 %)
+        wait = 1000 * (2 * (r["hop"] + r["lookahead"]) - 1) / 60.0
+        assert r["frame_latency_ms_p99"] >= wait - 0.5, (r["setting"], r["frame_latency_ms_p99"], wait)
+        assert r["frame_latency_ms_p99"] >= r["frame_latency_ms_median"] > 0
     # the default is causal (hop 1, lookahead 0): it styles a frame the moment it arrives, well
     # under one model frame; one frame of lookahead waits a model frame more
     assert (runs[("default", 1)]["hop"], runs[("default", 1)]["lookahead"]) == (1, 0)
     assert runs[("default", 1)]["style_latency_ms_median"] < 1000 / 30.0
+    # ...and half its input frames (those on the grid) wait for nothing but compute
+    assert runs[("default", 1)]["frame_latency_ms_median"] < 1000 / 60.0 + runs[("default", 1)]["window_ms_median"]
     assert runs[("lookahead1", 1)]["lookahead"] == 1
     assert runs[("lookahead1", 1)]["style_latency_ms_median"] >= 1000 / 30.0 - 1.0
-    assert d["speed_ratio"]["speedup_vs_1000"] > 1 and d["flatness"]["ratio_last_over_first"] > 0
+    assert d["speed_ratio"]["speedup_vs_1000"] > 1
     pc = d["paced_1_stream"]  # real time: 2 s scored after the 1 s warm-up, at 60 fps
     assert pc["seconds"] == 2.0 and pc["frames"] == 120 and pc["wall_s"] >= 2.9
     assert pc["amortized_ms_per_output_frame"] > 0 and pc["window_ms_p99"] >= pc["window_ms_median"] > 0
     assert 0 <= pc["late_frames"] <= pc["frames"]
     fl = d["flatness"]  # the drift control: the aged and a young (5 s old) stream at the same moment
     assert fl["young_s"] == 5.0 and fl["minutes"] == 0.5
+    # the literal reading, [10 s, 20 s) against [30 s, 40 s) here, and the earlier first / last 10 s
+    for num, den, ratio in (("window_ms_median_after_minutes", "window_ms_median_after_10s",
+                             "ratio_after_minutes_over_after_10s"),
+                            ("window_ms_median_last_10s", "window_ms_median_first_10s", "ratio_last_over_first")):
+        assert fl[num] > 0 and fl[den] > 0 and abs(fl[ratio] - fl[num] / fl[den]) < 0.01
     assert fl["window_ms_median_aged"] > 0 and fl["window_ms_median_young"] > 0
     assert abs(fl["ratio_aged_over_young"] - fl["window_ms_median_aged"] / fl["window_ms_median_young"]) < 0.01
+
+
+def test_flatness_refuses_a_run_too_short_for_its_two_marks():
+    from runtime.bench import flatness
+
+    with pytest.raises(ValueError, match="--long-minutes 0.2"):  # 12 s: no room for [10 s, 20 s) before it
+        flatness(None, 0.2)
