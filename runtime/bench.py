@@ -44,7 +44,7 @@ def add_arguments(p) -> None:
     p.add_argument("--streams", default="1,4,16,32")
     p.add_argument("--threads", default="1,2")
     p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
-    p.add_argument("--long-minutes", type=float, default=10.0, help="length of the flatness run")
+    p.add_argument("--long-minutes", type=float, default=10.0, help="the flatness run's later mark, in stream minutes (the stream runs 10 s past it)")
     p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
     p.add_argument("--no-compile", action="store_false", dest="compile",
                    help="trace the window graphs instead of compiling them (StreamSettings.compile); by default "
@@ -150,7 +150,7 @@ def measure(sty, frames, n_streams: int) -> dict:
     T = T - w0
     lat = np.array(lat) * 1000
     slat = np.array(style_lat) * 1000
-    flat = np.array(frame_lat) * 1000
+    flm = np.array(frame_lat) * 1000
     wc = np.array(win_cost) * 1000
     h, la = sty.settings.hop, sty.settings.lookahead
     return {
@@ -163,8 +163,8 @@ def measure(sty, frames, n_streams: int) -> dict:
         "latency_ms_p99": round(float(np.percentile(lat, 99)), 2),
         "style_latency_ms_median": round(float(np.median(slat)), 2) if len(slat) else None,
         "style_latency_ms_p99": round(float(np.percentile(slat, 99)), 2) if len(slat) else None,
-        "frame_latency_ms_median": round(float(np.median(flat)), 2) if len(flat) else None,
-        "frame_latency_ms_p99": round(float(np.percentile(flat, 99)), 2) if len(flat) else None,
+        "frame_latency_ms_median": round(float(np.median(flm)), 2) if len(flm) else None,
+        "frame_latency_ms_p99": round(float(np.percentile(flm, 99)), 2) if len(flm) else None,
         "nominal_latency_ms_p99": round(1000 * (h + la) / MODEL_FPS + float(np.percentile(wc, 99)), 2)
         if len(wc) else None,
         "realtime_factor": round(stream_s / total, 2),
@@ -247,7 +247,10 @@ def flatness(sty, minutes: float, control_s: float = 20.0, young_s: float = 10.0
     as a control for the VM's own drift over those minutes, the aged stream and a young one
     (streamed young_s seconds first, unscored) alternating 1 s chunks for control_s seconds:
     the same moment, a stream after 10 minutes and one after 10 s (the first chunk of each
-    is not scored)."""
+    is not scored). Back to back, 10 minutes of stream take about 20 s of wall time, and each
+    10 s window about 0.35 s: the sequential readings sample the VM's drift (measured within
+    one stream: window medians 1.0-1.47 ms, up and down, on a scale of seconds), the
+    same-moment ratio does not."""
     mark_s = minutes * 60.0
     if mark_s < 2 * AFTER_S:  # [10 s, 20 s) must come before the later mark
         raise ValueError(f"flatness: --long-minutes {minutes} is under {2 * AFTER_S / 60:.3g} (20 s of stream time)")
