@@ -1,7 +1,8 @@
 """Does a stream's window cost drift with its age, or with the machine?
 
-One stream is run back to back for `--minutes` of stream time on the compiled runtime (1
-thread), recording every window tick's cost and wall-clock moment; then a fresh stream runs
+One stream is run back to back for `--minutes` of stream time on the compiled runtime
+(`--no-compile`: traced graphs), 1 thread, recording every window tick's cost and wall-clock
+moment; then a fresh stream runs
 `--young-s` seconds right after it. Printed as JSON: the window median per 0.25 s of wall time
 (the first `--bins`), per stream-time span (as `umsd bench`'s flatness reads them), and the fresh
 stream's. With `--pool` the bench's preceding section (the 2-process pool, 4-24 streams) runs
@@ -33,14 +34,15 @@ def run_stream(sty, frames, st, n: int, rec: list):
     return st
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--young-s", type=float, default=60.0)
     ap.add_argument("--bins", type=int, default=16, help="0.25 s wall-time bins printed")
     ap.add_argument("--pool", action="store_true", help="run the bench's pool section first")
+    ap.add_argument("--no-compile", action="store_false", dest="compile", help="traced window graphs")
     ap.add_argument("--json")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     import torch
 
@@ -48,12 +50,12 @@ def main() -> int:
     from runtime.stream import StreamSettings, Stylizer
 
     torch.set_num_threads(1)
-    sty = Stylizer.from_checkpoint(None, settings=StreamSettings(compile=True))
+    sty = Stylizer.from_checkpoint(None, settings=StreamSettings(compile=args.compile))
     sty.warmup(1)
     out: dict = {"minutes": args.minutes, "pool_first": args.pool, "graphs": sty.graphs()}
     if args.pool:
         short = demo_frames(7.0)
-        pool = _runner(None, StreamSettings(compile=True), 2)
+        pool = _runner(None, StreamSettings(compile=args.compile), 2)
         for n in (4, 8, 16, 24):
             pool.warmup(n)
             out.setdefault("pool_rtf", {})[n] = measure(pool, short, n)["realtime_factor"]
@@ -82,11 +84,11 @@ def main() -> int:
     out["wall_s_total"] = round(float(wall.max()), 2)
     out["young_stream_first_10s_ms"] = med(y[y[:, 1] < 10, 2])
     out["young_stream_all_ms"] = med(y[:, 2])
-    text = json.dumps(out, indent=1)
     if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
-    print(text)
+        from model.eval.evaluate import write_json
+
+        write_json(out, args.json)
+    print(json.dumps(out, indent=1))
     return 0
 
 

@@ -70,3 +70,27 @@ def test_flatness_refuses_a_run_too_short_for_its_two_marks():
 
     with pytest.raises(ValueError, match="--long-minutes 0.2"):  # 12 s: no room for [10 s, 20 s) before it
         flatness(None, 0.2)
+
+
+def test_flatness_drift_script_reads_one_stream_by_wall_and_by_stream_time(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_flatness_drift.py"
+    spec = importlib.util.spec_from_file_location("bench_flatness_drift", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "drift.json"
+    assert mod.main(["--no-compile", "--minutes", "0.5", "--young-s", "12", "--bins", "3", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["minutes"] == 0.5 and d["pool_first"] is False and d["graphs"]["compile"] is False
+    # 30 s of stream: the spans that fit, in stream order and in wall-time order, none overlapping
+    spans = d["aged_stream_spans"]
+    assert [s["stream_s"] for s in spans] == [[0, 10], [10, 20], [20.0, 30.0]]
+    for a, b in zip(spans, spans[1:]):
+        assert a["wall_s"][1] <= b["wall_s"][0]
+    assert all(s["window_ms_median"] > 0 for s in spans)
+    bins = d["wall_bins_0.25s"]
+    assert 1 <= len(bins) <= 3 and [b["wall_s"] for b in bins] == sorted(b["wall_s"] for b in bins)
+    assert d["wall_s_total"] >= spans[-1]["wall_s"][1]
+    assert d["young_stream_first_10s_ms"] > 0 and d["young_stream_all_ms"] > 0
