@@ -72,7 +72,7 @@ def test_flatness_refuses_a_run_too_short_for_its_two_marks():
         flatness(None, 0.2)
 
 
-def test_flatness_drift_script_reads_one_stream_by_wall_and_by_stream_time(tmp_path):
+def test_flatness_drift_script_reads_one_stream_by_elapsed_and_by_stream_time(tmp_path):
     import importlib.util
     from pathlib import Path
 
@@ -84,13 +84,14 @@ def test_flatness_drift_script_reads_one_stream_by_wall_and_by_stream_time(tmp_p
     assert mod.main(["--no-compile", "--minutes", "0.5", "--young-s", "12", "--bins", "3", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["minutes"] == 0.5 and d["pool_first"] is False and d["graphs"]["compile"] is False
-    # 30 s of stream: the spans that fit, in stream order and in wall-time order, none overlapping
+    # 30 s of stream: the spans that fit, in stream order and in elapsed-time order, none overlapping
     spans = d["aged_stream_spans"]
     assert [s["stream_s"] for s in spans] == [[0, 10], [10, 20], [20.0, 30.0]]
     for a, b in zip(spans, spans[1:]):
-        assert a["wall_s"][1] <= b["wall_s"][0]
+        assert a["elapsed_s"][1] <= b["elapsed_s"][0]
     assert all(s["window_ms_median"] > 0 for s in spans)
-    bins = d["wall_bins_0.25s"]
-    assert 1 <= len(bins) <= 3 and [b["wall_s"] for b in bins] == sorted(b["wall_s"] for b in bins)
-    assert d["wall_s_total"] >= spans[-1]["wall_s"][1]
+    bins = d["elapsed_bins_0.25s"]
+    assert 1 <= len(bins) <= 3 and [b["elapsed_s"] for b in bins] == sorted(b["elapsed_s"] for b in bins)
+    assert bins[0]["elapsed_s"] == 0.0 and bins[0]["stream_s"][0] == 0.0  # the first window opens both clocks
+    assert d["elapsed_s_total"] >= spans[-1]["elapsed_s"][1] > 0
     assert d["young_stream_first_10s_ms"] > 0 and d["young_stream_all_ms"] > 0

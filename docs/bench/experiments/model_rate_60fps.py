@@ -1,5 +1,5 @@
-"""One-off measurement (session 8): the cost of the same student graph ticked at 60 fps (as a 60 fps student of the same size would be)
-against the committed 30 fps grid, alternating, same process. Features are wrong at 60 fps (the
+"""One-off measurement (session 8): the cost of the same student graph ticked at 60 fps (as a
+60 fps student of the same size would be) against the committed 30 fps grid, alternating, same process. Features are wrong at 60 fps (the
 student was trained at 30): this measures cost and latency only.
 
     .venv/bin/python docs/bench/experiments/model_rate_60fps.py docs/bench/experiments/model_rate_60fps.json
@@ -21,7 +21,7 @@ frames = rb.demo_frames(11.0)
 res = {30: [], 60: []}
 stys = {30: build(30.0)}
 stys[60] = build(60.0)
-for rnd in range(3):
+for _ in range(3):
     for fps in (30, 60):
         for m in (rs, rio, rb):
             m.MODEL_FPS = float(fps)
