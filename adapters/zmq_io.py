@@ -2,9 +2,10 @@
 
 The sink is an XPUB (wire-compatible with PUB for subscribers) so that it sees each new
 subscription and answers it with the skeleton messages at once: a late subscriber gets the
-skeleton immediately instead of waiting for the periodic resend. Sends never block: with a
-small send HWM a slow subscriber loses frames inside ZeroMQ (PUB semantics) and we count
-`zmq.Again` when the whole socket is full. LINGER 0 so closing never waits on peers.
+skeleton immediately instead of waiting for the periodic resend. Sends never block: a
+subscriber that stops reading loses frames inside ZeroMQ once its queue holds SEND_HWM
+messages (PUB semantics: silently, the newest first), and we count `zmq.Again` when the whole
+socket is full. LINGER 0 so closing never waits on peers.
 """
 from __future__ import annotations
 
@@ -51,10 +52,19 @@ class _OwnedSocket:
             self._own_ctx = False
 
 
+# Per-subscriber send queue, in messages. One tick publishes every frame that waited for it:
+# after a slow tick (a VM stall, a late worker) that is a burst of avatars x fps x stall, and
+# ZeroMQ drops what does not fit, the newest frames first, even for a subscriber that reads at
+# once (it was 32: a 300-frame burst reached a reading subscriber as 64 frames, the others lost
+# without a trace; tests/test_adapters_zmq.py). 4096 takes a 2 s stall of 32 avatars at 60 fps
+# and bounds a subscriber that stops reading to about 2 MB (pose messages are ~500 bytes).
+SEND_HWM = 4096
+
+
 class ZmqPubSink(_OwnedSocket, Sink):
     kind = "zmq"
 
-    def __init__(self, endpoint: str, bind_all: bool = False, hwm: int = 32, skeleton_every_s: float = 2.0,
+    def __init__(self, endpoint: str, bind_all: bool = False, hwm: int = SEND_HWM, skeleton_every_s: float = 2.0,
                  ctx: zmq.Context | None = None) -> None:
         super().__init__()
         self.endpoint = check_bind_endpoint(endpoint, bind_all)
