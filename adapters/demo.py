@@ -18,9 +18,9 @@ import math
 import numpy as np
 import torch
 
-from model.motion.fk import forward_kinematics
-from model.motion.quat import quat_conj, quat_from_axis_angle, quat_mul, quat_normalize
-from model.motion.skeleton import JOINTS, NUM_JOINTS, OFFSETS, PARENTS
+from umsd_live.model.motion.fk import forward_kinematics
+from umsd_live.model.motion.quat import quat_conj, quat_from_axis_angle, quat_mul, quat_normalize
+from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, OFFSETS, PARENTS
 
 from .replay import ClockedSource
 

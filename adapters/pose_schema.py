@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import msgpack
 import numpy as np
 
-from model.motion.skeleton import JOINTS, NUM_JOINTS, OFFSETS, PARENTS, UNITY_NAMES
+from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, OFFSETS, PARENTS, UNITY_NAMES
 
 VERSION = 1
 POSE_PREFIX = b"pose.v1."

@@ -13,10 +13,10 @@ from abc import abstractmethod
 
 import numpy as np
 
-from model.motion.bvh import read_bvh, write_bvh
-from model.motion.skeleton import Motion, canonical_to_bvh
-from model.retarget import any_to_canonical
-from runtime.frames import PoseFrames
+from umsd_live.model.motion.bvh import read_bvh, write_bvh
+from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
+from umsd_live.model.retarget import any_to_canonical
+from umsd_live.runtime.frames import PoseFrames
 
 from .base import OutFrame, Sink, Source, SourceClosed, now
 

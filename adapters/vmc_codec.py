@@ -25,7 +25,7 @@ import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
-from model.motion.skeleton import NUM_JOINTS, UNITY_NAMES
+from umsd_live.model.motion.skeleton import NUM_JOINTS, UNITY_NAMES
 
 from .base import Counters
 

@@ -19,7 +19,7 @@ from pythonosc import osc_packet
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import AsyncIOOSCUDPServer
 
-from runtime.frames import PoseFrames
+from umsd_live.runtime.frames import PoseFrames
 
 from .base import Counters, OutFrame, QueueSource, Sink, now
 from .control import ControlCommand, ControlError, command_from_osc
@@ -38,7 +38,7 @@ def check_bind_host(host: str, bind_all: bool, what: str) -> str:
 def _vrm():
     """model.retarget.vrm (issue 6), imported when first needed so the rest runs without it."""
     try:
-        from model.retarget import vrm
+        from umsd_live.model.retarget import vrm
     except ImportError as e:
         raise RuntimeError("VMC needs model/retarget/vrm.py (canonical <-> VRM T-pose retargeting), "
                            f"which is not installed: {e}") from None

@@ -32,7 +32,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
-from model.motion.skeleton import JOINTS, OFFSETS, PARENTS
+from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS
 
 from .base import Counters, OutFrame, Sink
 from .control import MAX_JSON_BYTES, ControlCommand, ControlError, parse_json_command

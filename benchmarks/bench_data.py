@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
-from model.motion.dataset import load_dataset  # noqa: E402
+from umsd_live.model.motion.dataset import load_dataset  # noqa: E402
 
 
 def main() -> None:

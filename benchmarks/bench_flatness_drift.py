@@ -22,7 +22,7 @@ def run_stream(sty, frames, st, n: int, t0: float):
     """Feed frames[0:n] back to back (runtime/bench.py's loop) -> (state, rows (W, 3): elapsed
     seconds at the window tick's start counted from t0, its stream time, its cost), t0 + the
     stream's elapsed time."""
-    from runtime.bench import FPS_IN, _window_costs
+    from umsd_live.runtime.bench import FPS_IN, _window_costs
 
     windows, ticks = [], []
     st = _window_costs(sty, st, frames, range(n), windows, ticks)
@@ -44,8 +44,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from runtime.bench import FPS_IN, _runner, demo_frames, measure
-    from runtime.stream import StreamSettings, Stylizer
+    from umsd_live.runtime.bench import FPS_IN, _runner, demo_frames, measure
+    from umsd_live.runtime.stream import StreamSettings, Stylizer
 
     torch.set_num_threads(1)
     sty = Stylizer.from_checkpoint(None, settings=StreamSettings(compile=args.compile))
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     out["young_stream_first_10s_ms"] = med(y[y[:, 1] < 10, 2])
     out["young_stream_all_ms"] = med(y[:, 2])
     if args.json:
-        from model.eval.evaluate import write_json
+        from umsd_live.model.eval.evaluate import write_json
 
         write_json(out, args.json)
     print(json.dumps(out, indent=1))

@@ -25,13 +25,13 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from runtime.live import build_server, choose_stylizer  # noqa: E402
-from runtime.passthrough import PassThroughStylizer  # noqa: E402
-from runtime.server import LiveConfig  # noqa: E402
+from umsd_live.runtime.live import build_server, choose_stylizer  # noqa: E402
+from umsd_live.runtime.passthrough import PassThroughStylizer  # noqa: E402
+from umsd_live.runtime.server import LiveConfig  # noqa: E402
 
 SUBSCRIBER = r"""
 import json, sys, time, zmq
-from adapters.pose_schema import decode_pose
+from umsd_live.adapters.pose_schema import decode_pose
 ctx = zmq.Context(); s = ctx.socket(zmq.SUB); s.setsockopt(zmq.LINGER, 0)
 s.setsockopt(zmq.RCVHWM, 100000); s.setsockopt(zmq.SUBSCRIBE, b"pose.v1."); s.connect(sys.argv[1])
 print("ready", flush=True)

@@ -23,9 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
-from model.net.config import UMSDConfig  # noqa: E402
-from model.net.denoiser import UMSDNet  # noqa: E402
-from model.net.fast_step import FastDenoiser  # noqa: E402
+from umsd_live.model.net.config import UMSDConfig  # noqa: E402
+from umsd_live.model.net.denoiser import UMSDNet  # noqa: E402
+from umsd_live.model.net.fast_step import FastDenoiser  # noqa: E402
 
 SHAPES = [(1, 1, 0, 90), (1, 1, 1, 90), (1, 2, 1, 90), (4, 1, 1, 90), (16, 1, 1, 90)]
 
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     if args.checkpoint:
-        from model.net.checkpoint import load_checkpoint
+        from umsd_live.model.net.checkpoint import load_checkpoint
 
         model = load_checkpoint(args.checkpoint)[0]
     else:
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     model = model.float().eval()
     fast, fast_plain = FastDenoiser(model), FastDenoiser(model, trace=False)
     rows = [bench(model, fast, fast_plain, *s, calls=args.calls) for s in SHAPES]
-    from model.net.config import CONFIG_VERSION
+    from umsd_live.model.net.config import CONFIG_VERSION
 
     out = {"threads": torch.get_num_threads(), "calls": args.calls, "torch": torch.__version__,
            "config_version": CONFIG_VERSION, "params": sum(q.numel() for q in model.parameters()), "results": rows}

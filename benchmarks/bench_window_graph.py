@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from runtime.stream import StreamSettings, Stylizer  # noqa: E402
+from umsd_live.runtime.stream import StreamSettings, Stylizer  # noqa: E402
 
 KINDS = ("traced", "torch.compile", "aoti")
 

@@ -35,7 +35,7 @@ import time
 import numpy as np
 
 FPS_IN = 60.0
-from model.motion.resample import MODEL_FPS  # noqa: E402
+from umsd_live.model.motion.resample import MODEL_FPS  # noqa: E402
 
 
 def add_arguments(p) -> None:
@@ -53,15 +53,15 @@ def add_arguments(p) -> None:
 
 def demo_frames(seconds: float):
     """A 60 fps input: a real walk from the data when present, else the built-in test walk."""
-    from model.motion.resample import resample_motion
+    from umsd_live.model.motion.resample import resample_motion
 
     from .frames import PoseFrames
 
     mo = None
     try:
-        from model.motion.bvh import read_bvh
-        from model.motion.dataset import data_root
-        from model.motion.skeleton import canonical_from_bvh
+        from umsd_live.model.motion.bvh import read_bvh
+        from umsd_live.model.motion.dataset import data_root
+        from umsd_live.model.motion.skeleton import canonical_from_bvh
 
         p = data_root() / "bandai/dataset-2/dataset-2_walk_normal_001.bvh"
         if p.is_file():
@@ -71,7 +71,7 @@ def demo_frames(seconds: float):
         mo = None
     n = int(seconds * FPS_IN)
     if mo is None:  # no data here: the built-in procedural walk (a test signal), sampled at 60 fps
-        from adapters.demo import DemoWalk
+        from umsd_live.adapters.demo import DemoWalk
 
         walk = DemoWalk()
         poses = [walk.pose(i / FPS_IN) for i in range(n)]

@@ -17,16 +17,16 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 # name -> (module, one-line help); modules are added by the issues that build them
 COMMANDS: dict[str, tuple[str, str]] = {
-    "data": ("model.motion.datacheck", "load the dataset, print counts, hours and skipped files"),
-    "retarget": ("model.retarget.cli", "retarget a BVH between humanoid rigs (canonical, cmu31, mt19, vrm)"),
-    "live": ("runtime.live", "restyle live pose streams; publish to ZeroMQ, VMC/OSC and the browser viewer"),
-    "train": ("model.net.train", "train the UMSD network (AdamW, checkpoints, --resume, curve PNG)"),
-    "eval": ("model.eval.evaluate", "score a checkpoint on validation transfer pairs (FMD, KMD, Diversity, CRA, SRA, skate, jerk)"),
-    "distill": ("model.net.distill", "distil the few-step streaming student from the offline teacher"),
-    "stream": ("runtime.stream_cli", "run a BVH through the streaming path (windows, recurrent state, K steps)"),
-    "eval-stream": ("runtime.stream_eval", "umsd eval on the output of the real streaming path (student, windows)"),
-    "bench": ("runtime.bench", "benchmark the streaming stylizer (per-window cost, latency, streams sustained)"),
-    "transfer": ("model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
+    "data": ("umsd_live.model.motion.datacheck", "load the dataset, print counts, hours and skipped files"),
+    "retarget": ("umsd_live.model.retarget.cli", "retarget a BVH between humanoid rigs (canonical, cmu31, mt19, vrm)"),
+    "live": ("umsd_live.runtime.live", "restyle live pose streams; publish to ZeroMQ, VMC/OSC and the browser viewer"),
+    "train": ("umsd_live.model.net.train", "train the UMSD network (AdamW, checkpoints, --resume, curve PNG)"),
+    "eval": ("umsd_live.model.eval.evaluate", "score a checkpoint on validation transfer pairs (FMD, KMD, Diversity, CRA, SRA, skate, jerk)"),
+    "distill": ("umsd_live.model.net.distill", "distil the few-step streaming student from the offline teacher"),
+    "stream": ("umsd_live.runtime.stream_cli", "run a BVH through the streaming path (windows, recurrent state, K steps)"),
+    "eval-stream": ("umsd_live.runtime.stream_eval", "umsd eval on the output of the real streaming path (student, windows)"),
+    "bench": ("umsd_live.runtime.bench", "benchmark the streaming stylizer (per-window cost, latency, streams sustained)"),
+    "transfer": ("umsd_live.model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
 }
 
 

@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 
 import torch
 
-from model.net.attention import StyleCache
-from model.net.denoiser import DenoiserState, UMSDNet
-from model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps  # noqa: F401 (re-export)
-from model.net.fast_step import FastDenoiser, FastStyle
-from model.net.rollout import sample_chain
-from model.net.ssm import SSMState
+from umsd_live.model.net.attention import StyleCache
+from umsd_live.model.net.denoiser import DenoiserState, UMSDNet
+from umsd_live.model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps  # noqa: F401 (re-export)
+from umsd_live.model.net.fast_step import FastDenoiser, FastStyle
+from umsd_live.model.net.rollout import sample_chain
+from umsd_live.model.net.ssm import SSMState
 
 NOISE_SALT = 1_000_003
 _NO_FRAMES = torch.zeros(0, 88)  # shared, read-only: "no frames completed" for a stream

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from model.motion.skeleton import NUM_JOINTS
+from umsd_live.model.motion.skeleton import NUM_JOINTS
 
 
 @dataclass

@@ -17,12 +17,12 @@ import signal
 import sys
 import tomllib
 
-from adapters.base import NullSink, Source
-from adapters.demo import DemoSource
-from adapters.replay import BvhRecorderSink, BvhReplaySource
-from adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
-from adapters.ws_io import WebSocketServer
-from adapters.zmq_io import ZmqPubSink, ZmqSubSource
+from umsd_live.adapters.base import NullSink, Source
+from umsd_live.adapters.demo import DemoSource
+from umsd_live.adapters.replay import BvhRecorderSink, BvhReplaySource
+from umsd_live.adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
+from umsd_live.adapters.ws_io import WebSocketServer
+from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
 
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
@@ -143,15 +143,15 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     if passthrough:
         return PassThroughStylizer(style=style), "pass-through (--passthrough): output = input"
     try:
-        from runtime.stream import Stylizer  # issue 4
+        from umsd_live.runtime.stream import Stylizer  # issue 4
     except ImportError as e:
         return PassThroughStylizer(style=style), f"pass-through: the streaming model is not installed ({e})"
     try:
-        from model.net.checkpoint import CheckpointError
+        from umsd_live.model.net.checkpoint import CheckpointError
     except ImportError:
         CheckpointError = FileNotFoundError
     try:
-        from runtime.stream import StreamSettings
+        from umsd_live.runtime.stream import StreamSettings
 
         st = Stylizer.from_checkpoint(path=checkpoint, style=style, settings=StreamSettings(compile=compile))
     except (FileNotFoundError, CheckpointError) as e:

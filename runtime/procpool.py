@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from model.motion.skeleton import NUM_JOINTS
+from umsd_live.model.motion.skeleton import NUM_JOINTS
 
 from .frames import PoseFrames
 from .stream import StreamInputError, StreamSettings, _raise_or_return

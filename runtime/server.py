@@ -22,9 +22,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from adapters.base import Sink, Source, SourceClosed, now
-from adapters.control import ControlCommand, MAX_SPEC
-from adapters.pose_schema import AVATAR_RE
+from umsd_live.adapters.base import Sink, Source, SourceClosed, now
+from umsd_live.adapters.control import ControlCommand, MAX_SPEC
+from umsd_live.adapters.pose_schema import AVATAR_RE
 
 from .server_stream import AvatarStream
 

@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from adapters.base import OutFrame, Source, now, wall
-from model.motion.quat import quat_slerp
-from runtime.frames import PoseFrames
+from umsd_live.adapters.base import OutFrame, Source, now, wall
+from umsd_live.model.motion.quat import quat_slerp
+from umsd_live.runtime.frames import PoseFrames
 
 HISTORY_S = 4.0
 

@@ -28,14 +28,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from model.motion.features import D_STYLE, encode, style_positions
-from model.motion import quat_np as qn
-from model.motion.skeleton import NUM_JOINTS
-from model.net.attention import StyleCache
-from model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj
-from model.net.denoiser import UMSDNet
+from umsd_live.model.motion.features import D_STYLE, encode, style_positions
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.skeleton import NUM_JOINTS
+from umsd_live.model.net.attention import StyleCache
+from umsd_live.model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj
+from umsd_live.model.net.denoiser import UMSDNet
 
-from model.motion.resample import MODEL_FPS
+from umsd_live.model.motion.resample import MODEL_FPS
 
 from .engine import EngineState, WindowEngine, default_timesteps
 from .frames import PoseFrames
@@ -459,7 +459,7 @@ def settle_heap() -> None:
 
 def style_clip_positions(path: str) -> np.ndarray:
     """An example clip (any rig the project reads) -> (S, 63) float32 root-relative positions."""
-    from model.eval.transfer import read_canonical, to_model_rate
+    from umsd_live.model.eval.transfer import read_canonical, to_model_rate
 
     pos = style_positions(encode(to_model_rate(read_canonical(path))))  # (S, J, 3)
     return pos.reshape(pos.shape[0], -1)

@@ -35,9 +35,9 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import torch
 
-    from model.eval.transfer import read_canonical
-    from model.motion.bvh import write_bvh
-    from model.motion.skeleton import Motion, canonical_to_bvh
+    from umsd_live.model.eval.transfer import read_canonical
+    from umsd_live.model.motion.bvh import write_bvh
+    from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
 
     from .frames import PoseFrames
     from .stream import StreamSettings, Stylizer
@@ -55,7 +55,7 @@ def run(args) -> int:
     except (ValueError, OSError) as e:  # TransferError, CheckpointError, bad style: all ValueErrors
         print(f"umsd stream: {e}")
         return 2
-    from model.motion.resample import nominal_fps
+    from umsd_live.model.motion.resample import nominal_fps
 
     fps = nominal_fps(mo.fps)  # Bandai's 0.0333333 s frame time means 30 Hz
     T = mo.num_frames

@@ -26,8 +26,8 @@ class StreamTransfer:
     def __call__(self, content: np.ndarray, style_pos: np.ndarray, content_info=None, style_info=None) -> np.ndarray:
         import torch
 
-        from model.motion.features import MotionFeatures, decode, encode
-        from model.motion.skeleton import Motion
+        from umsd_live.model.motion.features import MotionFeatures, decode, encode
+        from umsd_live.model.motion.skeleton import Motion
 
         from .frames import PoseFrames
 
@@ -78,9 +78,9 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import torch
 
-    from model.eval.classifiers import load_or_train
-    from model.eval.evaluate import evaluate, report
-    from model.motion.dataset import load_dataset
+    from umsd_live.model.eval.classifiers import load_or_train
+    from umsd_live.model.eval.evaluate import evaluate, report
+    from umsd_live.model.motion.dataset import load_dataset
 
     from .stream import StreamSettings, Stylizer
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from model.motion import quat_np as qn
-from model.motion.features import D_MOTION
-from model.motion.resample import MODEL_FPS
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.features import D_MOTION
+from umsd_live.model.motion.resample import MODEL_FPS
 
 from .frames import PoseFrames
 

@@ -52,7 +52,7 @@ def dataset_cache_dir(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def motion_dataset(data_dir, dataset_cache_dir):
     """The whole shared dataset, built (cold) once per session into a temporary cache."""
-    from model.motion.dataset import load_dataset
+    from umsd_live.model.motion.dataset import load_dataset
 
     return load_dataset(data_dir, cache_dir=dataset_cache_dir, use_cache=True, progress=False)
 
@@ -63,7 +63,7 @@ WALK_FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") f
 def link_walk_clips(root: Path) -> Path:
     """A small data folder under root: links to six real dataset-2 walks (normal and elderly,
     takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
-    from model.motion.dataset import data_root
+    from umsd_live.model.motion.dataset import data_root
 
     d = root / "bandai" / "dataset-2"
     d.mkdir(parents=True)

@@ -11,15 +11,15 @@ import pytest
 import torch
 from pythonosc.osc_packet import OscPacket
 
-from adapters.control import ControlError, command_from_dict, command_from_osc, parse_json_command
-from adapters.demo import DemoWalk
-from adapters.pose_schema import (ROT_BYTES, SchemaError, decode_pose, decode_skeleton, encode_pose,
+from umsd_live.adapters.control import ControlError, command_from_dict, command_from_osc, parse_json_command
+from umsd_live.adapters.demo import DemoWalk
+from umsd_live.adapters.pose_schema import (ROT_BYTES, SchemaError, decode_pose, decode_skeleton, encode_pose,
                                   encode_skeleton)
-from adapters.vmc_codec import VmcAssembler, encode_vmc_frame, vmc_messages
-from model.motion.quat import quat_angle
-from model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS, UNITY_NAMES, Motion, heading_angle
-from runtime.passthrough import PassThroughStylizer
-from runtime.frames import PoseFrames
+from umsd_live.adapters.vmc_codec import VmcAssembler, encode_vmc_frame, vmc_messages
+from umsd_live.model.motion.quat import quat_angle
+from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS, UNITY_NAMES, Motion, heading_angle
+from umsd_live.runtime.passthrough import PassThroughStylizer
+from umsd_live.runtime.frames import PoseFrames
 
 
 def _pose(seed=0):

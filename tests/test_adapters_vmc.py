@@ -14,14 +14,14 @@ from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.osc_server import AsyncIOOSCUDPServer
 
-from adapters.base import NullSink, now
-from adapters.vmc_io import VmcSenderSink
-from model.motion.skeleton import UNITY_NAMES
-from runtime.live import build_server
-from runtime.passthrough import PassThroughStylizer
-from runtime.server import LiveConfig
+from umsd_live.adapters.base import NullSink, now
+from umsd_live.adapters.vmc_io import VmcSenderSink
+from umsd_live.model.motion.skeleton import UNITY_NAMES
+from umsd_live.runtime.live import build_server
+from umsd_live.runtime.passthrough import PassThroughStylizer
+from umsd_live.runtime.server import LiveConfig
 
-vrm = pytest.importorskip("model.retarget.vrm", reason="VMC needs model/retarget/vrm.py (issue 6)")
+vrm = pytest.importorskip("umsd_live.model.retarget.vrm", reason="VMC needs model/retarget/vrm.py (issue 6)")
 
 
 def osc_type_tags(dgram: bytes) -> str:
@@ -215,7 +215,7 @@ def test_fuzzed_vmc_input_dropped_and_counted_other_streams_unaffected():
                 await asyncio.sleep(0.002)
         bad, ignored, received = c.dropped, sum(c.ignored.values()), c.received
         for k in range(10):  # then a valid Performer frame stream
-            from adapters.vmc_codec import encode_vmc_frame
+            from umsd_live.adapters.vmc_codec import encode_vmc_frame
             rot = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
             for dg in encode_vmc_frame(k / 60, (0, 0, 0), (0, 0, 0, 1), vrm.vrm_rest_offsets(), rot):
                 tx.sendto(dg, ("127.0.0.1", port))

@@ -13,10 +13,10 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import InvalidStatus
 
-from adapters.base import OutFrame, Sink, now
-from runtime.live import build_server
-from runtime.passthrough import PassThroughStylizer
-from runtime.server import LiveConfig
+from umsd_live.adapters.base import OutFrame, Sink, now
+from umsd_live.runtime.live import build_server
+from umsd_live.runtime.passthrough import PassThroughStylizer
+from umsd_live.runtime.server import LiveConfig
 
 
 class PublishLog(Sink):

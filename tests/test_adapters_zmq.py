@@ -7,10 +7,10 @@ import time
 import numpy as np
 import zmq
 
-from adapters.base import OutFrame
-from adapters.pose_schema import decode_pose
-from adapters.zmq_io import ZmqPubSink
-from model.motion.skeleton import NUM_JOINTS
+from umsd_live.adapters.base import OutFrame
+from umsd_live.adapters.pose_schema import decode_pose
+from umsd_live.adapters.zmq_io import ZmqPubSink
+from umsd_live.model.motion.skeleton import NUM_JOINTS
 
 
 def frames(avatar: str, seqs) -> list[OutFrame]:

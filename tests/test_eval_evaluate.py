@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from model.eval import classifiers as C
-from model.eval import evaluate as E
-from model.motion.features import D_ROT
+from umsd_live.model.eval import classifiers as C
+from umsd_live.model.eval import evaluate as E
+from umsd_live.model.motion.features import D_ROT
 
 torch.set_num_threads(1)
 # small enough for seconds of training, big enough to learn (measured: content ~60%, style ~75%
@@ -30,7 +30,7 @@ def test_channels_and_mirror(motion_dataset):
     m = C.mirror_channels(c)
     np.testing.assert_allclose(C.mirror_channels(m), c, atol=1e-6)  # an involution
     pos, mpos = c[:, :63].reshape(-1, 21, 3), m[:, :63].reshape(-1, 21, 3)
-    from model.motion.skeleton import JOINTS
+    from umsd_live.model.motion.skeleton import JOINTS
     hl, hr = JOINTS.index("Hand_L"), JOINTS.index("Hand_R")
     np.testing.assert_allclose(mpos[:, hl], pos[:, hr] * [-1, 1, 1], atol=1e-6)
     with pytest.raises(ValueError, match="expected motion"):
@@ -168,7 +168,7 @@ def test_bad_transfer_output_is_named(tiny_models, motion_dataset):
 def test_eval_cli_with_cached_classifiers(tiny_models, motion_dataset, data_dir, dataset_cache_dir, tmp_path,
                                          monkeypatch, capsys):
     """`umsd eval --no-model` end to end, the classifiers served from the cache."""
-    from runtime.cli import main
+    from umsd_live.runtime.cli import main
 
     monkeypatch.setenv("UMSD_CACHE", str(dataset_cache_dir))  # the session dataset cache: a warm load
     key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())
@@ -189,7 +189,7 @@ def test_eval_cli_with_cached_classifiers(tiny_models, motion_dataset, data_dir,
 def test_eval_cli_eval_data_folder_and_score(tiny_models, motion_dataset, data_dir, dataset_cache_dir, tmp_path,
                                             monkeypatch, capsys):
     """Pairs from any folder of labelled BVH files; `--score` classifies arbitrary files."""
-    from runtime.cli import main
+    from umsd_live.runtime.cli import main
 
     monkeypatch.setenv("UMSD_CACHE", str(dataset_cache_dir))
     key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from model.eval import metrics as M
-from model.motion.bvh import read_bvh
-from model.motion.features import D_ROT, encode
-from model.motion.skeleton import canonical_from_bvh
+from umsd_live.model.eval import metrics as M
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.features import D_ROT, encode
+from umsd_live.model.motion.skeleton import canonical_from_bvh
 
 torch.set_num_threads(1)
 

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 import torch
 
-from model.eval.transfer import (MIN_STYLE_FRAMES, ModelTransfer, apply_root, load_model, pad_frames,
+from umsd_live.model.eval.transfer import (MIN_STYLE_FRAMES, ModelTransfer, apply_root, load_model, pad_frames,
                                  read_canonical, sample_features)
-from model.motion.bvh import read_bvh, write_bvh
-from model.motion.features import D_ROT, encode, style_positions
-from model.net.checkpoint import save_checkpoint
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from runtime.cli import main
+from umsd_live.model.motion.bvh import read_bvh, write_bvh
+from umsd_live.model.motion.features import D_ROT, encode, style_positions
+from umsd_live.model.net.checkpoint import save_checkpoint
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.runtime.cli import main
 
 torch.set_num_threads(1)
 WALK = "dataset-2_walk_normal_008.bvh"  # validation walk, 255 frames

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adapters.demo import DemoWalk
-from model.motion.bvh import write_bvh
-from model.motion.skeleton import Motion, canonical_to_bvh
+from umsd_live.adapters.demo import DemoWalk
+from umsd_live.model.motion.bvh import write_bvh
+from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
 
 REPO = Path(__file__).resolve().parents[1]
 CHROMIUM = Path("/usr/bin/chromium")
@@ -32,7 +32,7 @@ pytestmark = pytest.mark.skipif(bool(missing), reason="browser test needs " + ",
 
 def start_server(port: int, log: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
-    p = subprocess.Popen([sys.executable, "-m", "runtime.cli", "live", "--http-port", str(port), "--zmq-pub", "off",
+    p = subprocess.Popen([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--http-port", str(port), "--zmq-pub", "off",
                           "--vmc-out", "off", "--osc-control-port", "0", "--stats-every", "0", "--duration", "60"],
                          cwd=REPO, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
     t_end = time.monotonic() + 120  # the default compiles the window graphs first (~30 s on a cold cache)

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import zmq
 
-from adapters.pose_schema import decode_pose, decode_skeleton
-from adapters.replay import load_canonical
-from model.motion.skeleton import JOINTS
+from umsd_live.adapters.pose_schema import decode_pose, decode_skeleton
+from umsd_live.adapters.replay import load_canonical
+from umsd_live.model.motion.skeleton import JOINTS
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("UMSD_DATA", REPO.parent / "shared" / "data"))
@@ -44,7 +44,7 @@ def port_is_free(port: int) -> bool:
 
 def start_live(args: list[str], log: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
-    return subprocess.Popen([sys.executable, "-m", "runtime.cli", "live", *args], cwd=REPO, env=env,
+    return subprocess.Popen([sys.executable, "-m", "umsd_live.runtime.cli", "live", *args], cwd=REPO, env=env,
                             stdout=open(log, "w"), stderr=subprocess.STDOUT)
 
 
@@ -174,18 +174,18 @@ def test_sigterm_shuts_down_cleanly(tmp_path):
 
 
 def test_bad_input_spec_is_a_clear_error(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "live", "--input", "bvh:/no/such.bvh",
+    r = subprocess.run([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--input", "bvh:/no/such.bvh",
                         "--duration", "1", "--http-port", "0", "--osc-control-port", "0", "--zmq-pub", "off",
                         "--vmc-out", "off", "--passthrough"], cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "/no/such.bvh" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "live", "--zmq-pub", "tcp://0.0.0.0:5999",
+    r = subprocess.run([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--zmq-pub", "tcp://0.0.0.0:5999",
                         "--duration", "1", "--http-port", "0", "--vmc-out", "off", "--passthrough"],
                        cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--bind-all" in r.stderr
 
 
 def test_vmc_input_on_the_vmc_output_port_is_refused():
-    r = subprocess.run([sys.executable, "-m", "runtime.cli", "live", "--input", "vmc:127.0.0.1:39539",
+    r = subprocess.run([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--input", "vmc:127.0.0.1:39539",
                         "--duration", "1", "--http-port", "0", "--osc-control-port", "0", "--zmq-pub", "off",
                         "--passthrough"], cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "feed back" in r.stderr

@@ -15,13 +15,13 @@ import zmq
 from pythonosc.osc_message_builder import OscMessageBuilder
 from websockets.asyncio.client import connect
 
-from adapters.base import NullSink, now
-from adapters.demo import DemoWalk
-from adapters.pose_schema import encode_pose
-from model.motion.quat import quat_angle, quat_from_axis_angle, quat_mul
-from runtime.live import build_server
-from runtime.passthrough import PassThroughStylizer
-from runtime.server import LiveConfig
+from umsd_live.adapters.base import NullSink, now
+from umsd_live.adapters.demo import DemoWalk
+from umsd_live.adapters.pose_schema import encode_pose
+from umsd_live.model.motion.quat import quat_angle, quat_from_axis_angle, quat_mul
+from umsd_live.runtime.live import build_server
+from umsd_live.runtime.passthrough import PassThroughStylizer
+from umsd_live.runtime.server import LiveConfig
 
 STYLES = ("neutral", "old", "proud")
 
@@ -364,11 +364,11 @@ def test_stopped_input_holds_goes_stale_and_resumes_without_jump():
 def test_real_stylizer_interface_runs_in_the_server_batched():
     """The streaming Stylizer (issue 4) on a tiny random network: the server batches avatars
     through step_many, publishes its output, and routes controls to it."""
-    stream = pytest.importorskip("runtime.stream", reason="runtime/stream.py (issue 4) not installed")
-    from model.net.config import UMSDConfig
-    from model.net.denoiser import UMSDNet
-    from model.net.losses import Normalizer
-    from adapters.control import ControlCommand
+    stream = pytest.importorskip("umsd_live.runtime.stream", reason="runtime/stream.py (issue 4) not installed")
+    from umsd_live.model.net.config import UMSDConfig
+    from umsd_live.model.net.denoiser import UMSDNet
+    from umsd_live.model.net.losses import Normalizer
+    from umsd_live.adapters.control import ControlCommand
 
     torch.manual_seed(0)
     net = UMSDNet(UMSDConfig(d_model=32, d_state=8, d_time=16, n_heads=4)).eval()
@@ -474,7 +474,7 @@ def test_config_refuses_a_compile_setting_that_is_not_a_boolean():
 def test_no_compile_flag_and_toml_key(tmp_path):
     import argparse
 
-    from runtime import live
+    from umsd_live.runtime import live
 
     p = argparse.ArgumentParser()
     live.add_arguments(p)
@@ -495,7 +495,7 @@ def test_the_stylizer_thread_keeps_the_main_threads_openmp_team():
     import concurrent.futures
     import ctypes
 
-    from runtime.server import LiveServer
+    from umsd_live.runtime.server import LiveServer
 
     libs = sorted({line.split()[-1] for line in open("/proc/self/maps") if "libgomp" in line.split()[-1]})
     if not libs:

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import BvhError, format_bvh, parse_bvh, read_bvh, write_bvh
-from model.motion.fk import bvh_positions
-from model.motion.quat import euler_to_quat, quat_angle, quat_normalize, quat_to_euler
+from umsd_live.model.motion.bvh import BvhError, format_bvh, parse_bvh, read_bvh, write_bvh
+from umsd_live.model.motion.fk import bvh_positions
+from umsd_live.model.motion.quat import euler_to_quat, quat_angle, quat_normalize, quat_to_euler
 
 D1_FILE = "dataset-1_walk_normal_001.bvh"
 D2_FILE = "dataset-2_walk_elderly_003.bvh"

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.contacts import foot_contacts, joint_speed
-from model.motion.dataset import (CONTENTS, STYLE_ALIASES, STYLES, NormStats, PairSampler, WindowSampler,
+from umsd_live.model.motion.contacts import foot_contacts, joint_speed
+from umsd_live.model.motion.dataset import (CONTENTS, STYLE_ALIASES, STYLES, NormStats, PairSampler, WindowSampler,
                                   convert_clip, load_dataset, parse_name, split_of)
-from model.motion.features import D_MOTION, D_STYLE
-from model.motion.skeleton import FOOT_JOINTS
-from runtime.cli import main as umsd
+from umsd_live.model.motion.features import D_MOTION, D_STYLE
+from umsd_live.model.motion.skeleton import FOOT_JOINTS
+from umsd_live.runtime.cli import main as umsd
 
 
 def test_index_counts(motion_dataset):
@@ -118,8 +118,8 @@ def test_contacts(motion_dataset):
     assert (walk[:, 0] & walk[:, 2]).mean() < walk[:, 0].mean()  # not both planted all the time
     assert bow.mean() > 0.9  # standing still
     # a swinging foot is never in contact: check speeds on a real walk
-    from model.motion.bvh import read_bvh
-    from model.motion.skeleton import canonical_from_bvh
+    from umsd_live.model.motion.bvh import read_bvh
+    from umsd_live.model.motion.skeleton import canonical_from_bvh
     mo = canonical_from_bvh(read_bvh(ds.clips[by_name["dataset-1_walk_normal_001.bvh"]].path))
     P = mo.positions()
     speed = joint_speed(P[:, FOOT_JOINTS], 30.0)
@@ -275,7 +275,7 @@ def test_data_check_missing_dir(tmp_path, capsys):
 def test_xfer_pairs_are_the_inference_task(motion_dataset):
     """Transfer pairs: content A, style example C (B's style, another content), target = B (A's
     content in C's style) warped onto A's window, its root velocities scaled by the warp."""
-    from model.motion.sampler import MAX_WARP
+    from umsd_live.model.motion.sampler import MAX_WARP
 
     ds, W = motion_dataset, 40
     s = PairSampler(ds, "train", window=W, seed=3)

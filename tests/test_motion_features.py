@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import format_bvh, parse_bvh, read_bvh
-from model.motion.features import (D_MOTION, D_STYLE, decode, encode, from_vector, local_positions,
+from umsd_live.model.motion.bvh import format_bvh, parse_bvh, read_bvh
+from umsd_live.model.motion.features import (D_MOTION, D_STYLE, decode, encode, from_vector, local_positions,
                                    style_positions)
-from model.motion.fk import bvh_positions
-from model.motion.quat import (quat_angle, quat_continuous, quat_continuous_ref, quat_mul,
+from umsd_live.model.motion.fk import bvh_positions
+from umsd_live.model.motion.quat import (quat_angle, quat_continuous, quat_continuous_ref, quat_mul,
                                quat_normalize)
-from model.motion.skeleton import (JOINTS, NUM_JOINTS, UNITY_NAMES, Motion, SkeletonError,
+from umsd_live.model.motion.skeleton import (JOINTS, NUM_JOINTS, UNITY_NAMES, Motion, SkeletonError,
                                    canonical_from_bvh, canonical_to_bvh, heading_angle, yaw_quat)
 
 CLIPS = [("d1", "dataset-1_walk_normal_001.bvh"), ("d1", "dataset-1_walk-back_angry_001.bvh"),
@@ -136,7 +136,7 @@ def test_style_positions_are_root_relative_world_positions(clips):
     yaw = heading_angle(torch.from_numpy(m.rot[:, 0]))
     rel = world - torch.stack((world[:, 0, 0], torch.zeros_like(yaw), world[:, 0, 2]), -1)[:, None]
     inv = yaw_quat(-yaw)[:, None].expand(-1, NUM_JOINTS, 4)
-    from model.motion.quat import quat_rotate
+    from umsd_live.model.motion.quat import quat_rotate
     ref = quat_rotate(inv, rel).numpy()
     assert np.abs(sp - ref).max() < 1e-3
     assert np.abs(sp[:, 0, [0, 2]]).max() < 1e-4  # Hips on the vertical axis

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from model.motion.bvh import read_bvh
-from model.motion.fk import bvh_positions, forward_kinematics
-from model.motion.quat import euler_to_quat, quat_normalize, quat_to_matrix
-from model.motion.skeleton import JOINTS, OFFSETS, PARENTS, canonical_from_bvh
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.fk import bvh_positions, forward_kinematics
+from umsd_live.model.motion.quat import euler_to_quat, quat_normalize, quat_to_matrix
+from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS, canonical_from_bvh
 
 
 def _fk_matrices(rot: np.ndarray, offsets: np.ndarray, parents, root_pos=None) -> np.ndarray:

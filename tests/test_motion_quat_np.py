@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion import quat as tq
-from model.motion import quat_np as nq
-from model.motion.skeleton import heading_angle, yaw_quat
+from umsd_live.model.motion import quat as tq
+from umsd_live.model.motion import quat_np as nq
+from umsd_live.model.motion.skeleton import heading_angle, yaw_quat
 
 
 def _q(rng, *shape):

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import read_bvh
-from model.motion.quat import quat_angle, quat_from_axis_angle, quat_mul, quat_normalize, quat_slerp
-from model.motion.resample import (grid_times, interpolate, nominal_fps, num_output_frames,
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.quat import quat_angle, quat_from_axis_angle, quat_mul, quat_normalize, quat_slerp
+from umsd_live.model.motion.resample import (grid_times, interpolate, nominal_fps, num_output_frames,
                                    resample_arrays, resample_bvh, resample_motion, resample_timestamps)
-from model.motion.skeleton import canonical_from_bvh
+from umsd_live.model.motion.skeleton import canonical_from_bvh
 
 
 def _slerp_ref(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:

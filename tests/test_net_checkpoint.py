@@ -4,10 +4,10 @@ import json
 import pytest
 import torch
 
-from model.net.checkpoint import (CheckpointError, default_checkpoint_path, export_half, load_checkpoint,
+from umsd_live.model.net.checkpoint import (CheckpointError, default_checkpoint_path, export_half, load_checkpoint,
                                   read_checkpoint, save_checkpoint)
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
 
 torch.set_num_threads(1)
 STATS = {"motion_mean": [0.0] * 88, "motion_std": [1.0] * 88, "style_mean": [0.0] * 63, "style_std": [1.0] * 63}

@@ -2,8 +2,8 @@
 import pytest
 import torch
 
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
 
 torch.set_num_threads(1)
 B, T, S = 2, 23, 9

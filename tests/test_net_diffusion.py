@@ -2,7 +2,7 @@
 import pytest
 import torch
 
-from model.net.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule, make_alpha_bar, make_scheduler
+from umsd_live.model.net.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule, make_alpha_bar, make_scheduler
 
 
 @pytest.mark.parametrize("kind", ["cosine", "linear"])

@@ -6,11 +6,11 @@ import argparse
 import pytest
 import torch
 
-from model.net import distill, train
-from model.net.checkpoint import load_checkpoint_obj
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from model.net.distill import make_student
+from umsd_live.model.net import distill, train
+from umsd_live.model.net.checkpoint import load_checkpoint_obj
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.distill import make_student
 
 from conftest import link_walk_clips
 
@@ -71,8 +71,8 @@ def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path
     # the runtime runs it
     import numpy as np
 
-    from runtime.bench import demo_frames
-    from runtime.stream import Stylizer
+    from umsd_live.runtime.bench import demo_frames
+    from umsd_live.runtime.stream import Stylizer
 
     sty = Stylizer.from_checkpoint(tmp_path / "student.pt", style="old")
     assert sty.distilled

@@ -3,10 +3,10 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from model.net.attention import StyleCache
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from model.net.fast_step import FastDenoiser, FastStyle
+from umsd_live.model.net.attention import StyleCache
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.fast_step import FastDenoiser, FastStyle
 
 torch.set_num_threads(1)
 TOL = {torch.float64: 1e-8, torch.float32: 1e-4}
@@ -222,7 +222,7 @@ def test_one_frame_window_depends_on_style(size, dtype):
 def test_sample_window_equals_k_step_windows(jit, B, H, L, K):
     """FastDenoiser.sample_window (all K steps in one graph) == K step_window calls with the
     DDIM update between them (its reference twin), over several windows with carried states."""
-    from model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
+    from umsd_live.model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
 
     m = _net(TINY, torch.float32)
     fd = FastDenoiser(m, trace=jit)

@@ -5,10 +5,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from model.motion.dataset import convert_clip, data_root
-from model.motion.sampler import PairBatch
-from model.net.diffusion import NoiseSchedule
-from model.net.losses import Normalizer, umsd_loss
+from umsd_live.model.motion.dataset import convert_clip, data_root
+from umsd_live.model.motion.sampler import PairBatch
+from umsd_live.model.net.diffusion import NoiseSchedule
+from umsd_live.model.net.losses import Normalizer, umsd_loss
 
 torch.set_num_threads(1)
 W = 40

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from model.net import distill
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from model.net.diffusion import default_timesteps
-from model.net.losses import MODEL_FPS, joint_acceleration, joint_velocity
-from model.net.rollout import sample_chain
-from runtime.engine import frame_noise
+from umsd_live.model.net import distill
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.diffusion import default_timesteps
+from umsd_live.model.net.losses import MODEL_FPS, joint_acceleration, joint_velocity
+from umsd_live.model.net.rollout import sample_chain
+from umsd_live.runtime.engine import frame_noise
 
 from test_net_distill import _distill, teacher  # noqa: F401 (the tiny real-data teacher fixture)
 from test_stream_engine import _stream_features
@@ -42,7 +42,7 @@ def test_rollout_is_the_streamed_chain(K, hop, la):
 def test_rollout_gradients_pass_through_the_first_step():
     """Training the chain, not each step alone: the loss on the final x0 reaches the parameters
     through step 1's prediction too (detaching it changes the gradient)."""
-    from model.net.diffusion import DDIMScheduler, NoiseSchedule
+    from umsd_live.model.net.diffusion import DDIMScheduler, NoiseSchedule
 
     torch.manual_seed(1)
     net = UMSDNet(UMSDConfig(d_model=16, d_state=4, n_heads=2, d_time=8)).train()
@@ -100,14 +100,14 @@ def test_rollout_finetune_resumes_exactly_and_exports(teacher, tmp_path, monkeyp
         assert torch.equal(v, b["model"][k]), k
         moved += not torch.equal(v, base[k])
     assert moved > 0  # it trained from the init, and changed it
-    from model.net.checkpoint import load_checkpoint_obj
+    from umsd_live.model.net.checkpoint import load_checkpoint_obj
     obj = load_checkpoint_obj(tmp_path / "s.pt")[3]
     assert obj["distill"]["rollout"] is True and obj["distill"]["acc_weight"] == 0.05
 
 
 def test_rollout_loss_terms_add_up(teacher):  # noqa: F811
-    from model.net.checkpoint import load_checkpoint
-    from model.net.rollout import rollout_loss
+    from umsd_live.model.net.checkpoint import load_checkpoint
+    from umsd_live.model.net.rollout import rollout_loss
 
     net, cfg, norm = load_checkpoint(teacher / "teacher.pt")
     torch.manual_seed(2)

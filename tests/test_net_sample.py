@@ -2,10 +2,10 @@
 import pytest
 import torch
 
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from model.net.losses import Normalizer
-from model.net.sample import sample_clip
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.losses import Normalizer
+from umsd_live.model.net.sample import sample_clip
 
 torch.set_num_threads(1)
 
@@ -40,7 +40,7 @@ def test_sample_bad_inputs():
 
 def test_style_guidance():
     """w = 0 is plain sampling; w > 0 extrapolates away from the content-as-its-own-style result."""
-    from model.net.sample import guided_styles
+    from umsd_live.model.net.sample import guided_styles
 
     m, st, c, s = _setup()
     c = c.clone()

@@ -2,7 +2,7 @@
 import pytest
 import torch
 
-from model.net.ssm import DA_MAX, Mamba
+from umsd_live.model.net.ssm import DA_MAX, Mamba
 
 torch.set_num_threads(1)
 
@@ -59,7 +59,7 @@ def test_kept_states_resume_exactly():
     u = torch.randn(2, 30, 8, dtype=torch.float64)
     y, _, kept = m(u, keep=torch.tensor([0, 9, 29]))
     for i, k in enumerate([0, 9]):
-        from model.net.ssm import SSMState
+        from umsd_live.model.net.ssm import SSMState
         s = SSMState(kept.h[:, i], kept.conv[:, i])
         y2, _, _ = m(u[:, k + 1:], s)
         assert (y2 - y[:, k + 1:]).abs().max() < 1e-10

@@ -5,8 +5,8 @@ import json
 import pytest
 import torch
 
-from model.net import train
-from model.net.checkpoint import CheckpointError, load_checkpoint
+from umsd_live.model.net import train
+from umsd_live.model.net.checkpoint import CheckpointError, load_checkpoint
 
 from conftest import link_walk_clips
 

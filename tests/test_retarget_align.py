@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import read_bvh, write_bvh
-from model.motion.features import decode, encode, style_positions
-from model.motion.fk import bvh_positions
-from model.motion.quat import euler_to_quat
-from model.motion.skeleton import JOINTS, canonical_from_bvh
-from model.retarget import make_plan, profile_rig, retarget_bvh, retarget_to_canonical
-from model.retarget.api import source_rig
+from umsd_live.model.motion.bvh import read_bvh, write_bvh
+from umsd_live.model.motion.features import decode, encode, style_positions
+from umsd_live.model.motion.fk import bvh_positions
+from umsd_live.model.motion.quat import euler_to_quat
+from umsd_live.model.motion.skeleton import JOINTS, canonical_from_bvh
+from umsd_live.model.retarget import make_plan, profile_rig, retarget_bvh, retarget_to_canonical
+from umsd_live.model.retarget.api import source_rig
 
 WALK = "dataset-1/dataset-1_walk_normal_001.bvh"
 # the limbs compared (bone = joint -> next joint); CMU's Chest -> Neck has zero length
@@ -129,7 +129,7 @@ def test_target_extra_joints_keep_rest_and_source_extra_joints_fold(walk):
     # without the per-frame swing the bend would be lost
     plan = make_plan(source_rig(m)[0], profile_rig("canonical"))
     rot_nofix, root_nofix = plan.apply(m.rotations, m.positions, fix_directions=False)
-    from model.motion.skeleton import Motion
+    from umsd_live.model.motion.skeleton import Motion
 
     cp2 = Motion(rot_nofix, root_nofix, 30.0).positions()
     assert _max_angle(_dirs(pos, r, [("Neck", "Head")]), _dirs(cp2, croles, [("Neck", "Head")])) > 5.0
@@ -174,8 +174,8 @@ def test_rest_frame_for_a_rig_whose_zero_pose_is_not_a_pose(walk):
     twist matches the canonical path (bone directions match either way)."""
     import copy
 
-    from model.retarget import canonical_to_vrm
-    from model.retarget.vrm import rh_to_unity_quat
+    from umsd_live.model.retarget import canonical_to_vrm
+    from umsd_live.model.retarget.vrm import rh_to_unity_quat
 
     ren = {"joint_Root": "root", "Hips": "pelvis", "Spine": "spine_01", "Chest": "spine_02",
            "Neck": "neck_01", "Head": "head"}

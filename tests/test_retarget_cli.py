@@ -6,15 +6,15 @@ import tomllib
 
 import numpy as np
 
-from model.motion.bvh import read_bvh
-from model.motion.skeleton import UNITY_NAMES
-from runtime.cli import COMMANDS, main
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.skeleton import UNITY_NAMES
+from umsd_live.runtime.cli import COMMANDS, main
 
 WALK = "bandai/dataset-1/dataset-1_walk_normal_001.bvh"
 
 
 def test_registered():
-    assert COMMANDS["retarget"][0] == "model.retarget.cli"
+    assert COMMANDS["retarget"][0] == "umsd_live.model.retarget.cli"
 
 
 def test_bandai_walk_to_cmu_with_png(data_dir, tmp_path, capsys):

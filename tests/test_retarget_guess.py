@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from model.motion.bvh import BvhMotion, BvhSkeleton, format_bvh, parse_bvh, read_bvh
-from model.retarget import MappingError, get_profile, guess_roles, load_map_file, resolve_map, retarget_bvh
-from model.retarget.guess import detect_profile, split_name
+from umsd_live.model.motion.bvh import BvhMotion, BvhSkeleton, format_bvh, parse_bvh, read_bvh
+from umsd_live.model.retarget import MappingError, get_profile, guess_roles, load_map_file, resolve_map, retarget_bvh
+from umsd_live.model.retarget.guess import detect_profile, split_name
 
 FILES = {"cmu31": "other-skeletons/cmu31_rest.bvh", "mt19": "other-skeletons/mt19_walk_angry.bvh",
          "canonical": "bandai/dataset-1/dataset-1_walk_normal_001.bvh"}

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model.motion.bvh import read_bvh
-from model.motion.skeleton import JOINTS, OFFSETS, UNITY_NAMES, canonical_from_bvh
-from model.retarget import canonical_to_vrm, get_profile, profile_rig, vrm_rest_offsets
-from model.retarget.align import initial_misalignment, rest_axes_local
-from model.retarget.profiles import FLAT_ROLES, STANDARD_DIR
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, UNITY_NAMES, canonical_from_bvh
+from umsd_live.model.retarget import canonical_to_vrm, get_profile, profile_rig, vrm_rest_offsets
+from umsd_live.model.retarget.align import initial_misalignment, rest_axes_local
+from umsd_live.model.retarget.profiles import FLAT_ROLES, STANDARD_DIR
 
 
 def _angle(a, b):

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import read_bvh
-from model.motion.fk import bvh_positions
-from model.motion.quat import quat_conj, quat_from_axis_angle, quat_mul
-from model.motion.skeleton import JOINTS, PARENTS, UNITY_NAMES, canonical_from_bvh
-from model.retarget import (VrmPose, canonical_to_vrm, make_plan, profile_rig, retarget_bvh,
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.fk import bvh_positions
+from umsd_live.model.motion.quat import quat_conj, quat_from_axis_angle, quat_mul
+from umsd_live.model.motion.skeleton import JOINTS, PARENTS, UNITY_NAMES, canonical_from_bvh
+from umsd_live.model.retarget import (VrmPose, canonical_to_vrm, make_plan, profile_rig, retarget_bvh,
                             vrm_positions, vrm_rest_offsets, vrm_to_canonical)
-from model.retarget.vrm import rh_to_unity_quat, unity_to_rh_pos
+from umsd_live.model.retarget.vrm import rh_to_unity_quat, unity_to_rh_pos
 
 WALK = "dataset-2/dataset-2_walk_normal_001.bvh"
 
@@ -87,7 +87,7 @@ def test_fast_path_equals_general_retargeting(walk):
     """Reference twin: the per-joint sandwich of vrm.py equals align.py's FK-based map."""
     m, mo = walk
     plan = make_plan(profile_rig("canonical"), profile_rig("vrm"))
-    from model.motion.skeleton import canonical_to_bvh
+    from umsd_live.model.motion.skeleton import canonical_to_bvh
 
     b = canonical_to_bvh(mo)
     rot, root = plan.apply(b.rotations, b.positions)
@@ -140,7 +140,7 @@ def test_vmc_input_from_another_avatar(walk):
     splayed = VrmPose(pose.rot, pose.root_pos, off.astype(np.float32))
     rot, root = vrm_to_canonical(splayed)
     want = _bone_dirs(unity_to_rh_pos(vrm_positions(splayed)))
-    from model.motion.skeleton import Motion
+    from umsd_live.model.motion.skeleton import Motion
 
     got = _bone_dirs(Motion(rot.astype(np.float64), root.astype(np.float64), 30.0).positions())
     assert _max_angle(want, got) < 1e-3

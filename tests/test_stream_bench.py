@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from runtime.cli import main as umsd
-from runtime.stream import student_checkpoint_path
+from umsd_live.runtime.cli import main as umsd
+from umsd_live.runtime.stream import student_checkpoint_path
 
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 
@@ -66,7 +66,7 @@ def test_bench_quick_json(tmp_path):
 
 
 def test_flatness_refuses_a_run_too_short_for_its_two_marks():
-    from runtime.bench import flatness
+    from umsd_live.runtime.bench import flatness
 
     with pytest.raises(ValueError, match="--long-minutes 0.2"):  # 12 s: no room for [10 s, 20 s) before it
         flatness(None, 0.2)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from model.net.fast_step import FastDenoiser, FastStyle
-from runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
+from umsd_live.model.net.fast_step import FastDenoiser, FastStyle
+from umsd_live.runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
 
 from test_net_fast_step import TINY, _net, _styles
 
@@ -62,7 +62,7 @@ def _broken(*a, **k):
 
 
 def test_compile_failure_falls_back_to_the_trace(monkeypatch):
-    import model.net.fast_step as fsm
+    import umsd_live.model.net.fast_step as fsm
 
     m = _net(TINY, torch.float32)
     fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
@@ -80,7 +80,7 @@ def test_compile_failure_falls_back_to_the_trace(monkeypatch):
 def test_a_compiler_error_without_a_message_still_falls_back(monkeypatch):
     """Some compiler errors carry no message: the reason is then the type alone, and the
     window still falls back (AOTInductor, then torch.compile, then the trace)."""
-    import model.net.fast_step as fsm
+    import umsd_live.model.net.fast_step as fsm
 
     def silent(*a, **k):
         raise RuntimeError()
@@ -100,7 +100,7 @@ def test_a_compiler_error_without_a_message_still_falls_back(monkeypatch):
 def test_aoti_failure_falls_back_to_torch_compile(monkeypatch):
     """Where export or AOTInductor fails, torch.compile makes the graph: the same numbers over
     two windows with the carried state."""
-    import model.net.fast_step as fsm
+    import umsd_live.model.net.fast_step as fsm
 
     m = _net(TINY, torch.float32)
     fd, ref = FastDenoiser(m, compile=True), FastDenoiser(m, trace=False)
@@ -119,7 +119,7 @@ def test_aoti_failure_falls_back_to_torch_compile(monkeypatch):
 def test_aoti_packages_are_cached_and_reused(tmp_path, monkeypatch):
     """A second FastDenoiser of the same weights loads the first one's package instead of
     compiling (the compiler is broken for it); other weights make another package."""
-    import model.net.aot_window as aw
+    import umsd_live.model.net.aot_window as aw
 
     monkeypatch.setenv("UMSD_CACHE_DIR", str(tmp_path))
     m = _net(TINY, torch.float32)
@@ -157,7 +157,7 @@ def test_aoti_packages_are_cached_and_reused(tmp_path, monkeypatch):
 
 def test_aoti_cache_dir_must_be_private(tmp_path, monkeypatch):
     """Packages are shared libraries: a cache directory others can write to is not used."""
-    from model.net.aot_window import cache_dir
+    from umsd_live.model.net.aot_window import cache_dir
 
     monkeypatch.setenv("UMSD_CACHE_DIR", str(tmp_path))
     assert cache_dir() == tmp_path / "aoti"
@@ -170,7 +170,7 @@ def test_aoti_cache_dir_must_be_private(tmp_path, monkeypatch):
 def test_aoti_cache_keeps_the_most_recently_used(tmp_path):
     import os
 
-    from model.net.aot_window import prune
+    from umsd_live.model.net.aot_window import prune
 
     for i in range(5):
         f = tmp_path / f"window-{i}.pt2"
@@ -182,7 +182,7 @@ def test_aoti_cache_keeps_the_most_recently_used(tmp_path):
 
 
 def test_live_warmup_line_names_the_compiler():
-    from runtime.live import _graphs_note
+    from umsd_live.runtime.live import _graphs_note
 
     class G:
         def __init__(self, **g):
@@ -213,7 +213,7 @@ def compiled_sty():
 def test_compiled_stylizer_streams_the_traced_numbers(compiled_sty):
     """The committed student, default settings, compiled in its warm-up: a real walk streamed
     frame by frame gives the traced stylizer's output."""
-    from runtime.bench import demo_frames
+    from umsd_live.runtime.bench import demo_frames
 
     fr = demo_frames(4.0)
     traced = Stylizer.from_checkpoint()
@@ -232,7 +232,7 @@ def test_compiled_stylizer_streams_the_traced_numbers(compiled_sty):
 
 @needs_student
 def test_bench_traced_twin_reports_both_paths(compiled_sty):
-    from runtime.bench import demo_frames, traced_twin
+    from umsd_live.runtime.bench import demo_frames, traced_twin
 
     r = traced_twin(compiled_sty, None, demo_frames(2.0), rounds=1)
     assert r["rounds"] == 1
@@ -246,7 +246,7 @@ def test_bench_traced_twin_reports_both_paths(compiled_sty):
 def test_large_batches_are_traced_not_compiled(monkeypatch):
     """Past COMPILE_MAX_ROWS rows the window is arithmetic-bound and compiling gains nothing:
     such shapes are traced even inside compiling()."""
-    import model.net.fast_step as fsm
+    import umsd_live.model.net.fast_step as fsm
 
     monkeypatch.setattr(fsm, "COMPILE_MAX_ROWS", 1)
     m = _net(TINY, torch.float32)

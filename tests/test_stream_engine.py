@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import read_bvh
-from model.motion.resample import resample_motion
-from model.motion.skeleton import canonical_from_bvh
-from model.net.config import UMSDConfig
-from model.net.denoiser import UMSDNet
-from model.net.losses import Normalizer
-from runtime.engine import EngineState, WindowEngine, default_timesteps, frame_noise, reference_clip
-from runtime.frames import PoseFrames
-from runtime.stream import StreamInputError, StreamSettings, Stylizer
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.resample import resample_motion
+from umsd_live.model.motion.skeleton import canonical_from_bvh
+from umsd_live.model.net.config import UMSDConfig
+from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.losses import Normalizer
+from umsd_live.runtime.engine import EngineState, WindowEngine, default_timesteps, frame_noise, reference_clip
+from umsd_live.runtime.frames import PoseFrames
+from umsd_live.runtime.stream import StreamInputError, StreamSettings, Stylizer
 
 
 @pytest.fixture(scope="module")
@@ -66,9 +66,9 @@ def test_golden_window_by_window_equals_whole_clip(tiny, hop, lookahead, steps, 
 
 @pytest.mark.parametrize("sizes", [[1], [3, 7, 2], [50]])
 def test_streaming_encoder_equals_whole_clip_encode(data_dir, sizes):
-    from model.motion.features import encode
-    from model.motion.skeleton import heading_angle
-    from runtime.stream_io import EncoderState, encode_frames
+    from umsd_live.model.motion.features import encode
+    from umsd_live.model.motion.skeleton import heading_angle
+    from umsd_live.runtime.stream_io import EncoderState, encode_frames
 
     c = canonical_from_bvh(read_bvh(data_dir / "bandai/dataset-2/dataset-2_walk-turn-left_normal_001.bvh"))
     fr = PoseFrames(np.arange(c.num_frames) / 30.0, c.rot.astype(np.float32), c.root_pos.astype(np.float32))

@@ -3,10 +3,10 @@ in-process, keeps bad input and a dead worker to their own streams, and forwards
 import numpy as np
 import pytest
 
-from runtime.bench import demo_frames
-from runtime.frames import PoseFrames
-from runtime.procpool import ProcessPool
-from runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
+from umsd_live.runtime.bench import demo_frames
+from umsd_live.runtime.frames import PoseFrames
+from umsd_live.runtime.procpool import ProcessPool
+from umsd_live.runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
 
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 
@@ -120,7 +120,7 @@ def test_warmup_takes_the_live_heap_out_of_full_collections():
 
 
 def test_a_stylizer_built_here_serves_as_the_local_share():
-    from runtime.stream import StreamSettings
+    from umsd_live.runtime.stream import StreamSettings
 
     sty = Stylizer.from_checkpoint()
     p = ProcessPool(sty.checkpoint_path, settings=sty.settings, workers=1, local=sty)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from model.motion.bvh import read_bvh
-from model.motion.skeleton import Motion, canonical_from_bvh
-from runtime.frames import PoseFrames
-from runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
+from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.skeleton import Motion, canonical_from_bvh
+from umsd_live.runtime.frames import PoseFrames
+from umsd_live.runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
 
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(),
                                 reason="no committed student checkpoint (model/checkpoints/student.pt)")
@@ -44,7 +44,7 @@ def _world(frames: PoseFrames) -> np.ndarray:
 def test_default_stream_is_as_smooth_as_its_input(bandai_d2):
     """At the default hop of 1 every frame is a window boundary, so seams show up as jerk of the
     whole output: it must stay within 1.5x the input's own jerk on validation clips."""
-    from model.eval.metrics import mean_jerk
+    from umsd_live.model.eval.metrics import mean_jerk
 
     sty = Stylizer.from_checkpoint()
     ratios = []
@@ -62,7 +62,7 @@ def test_window_seams_at_hop_4(bandai_d2):
     """Issue #4's seam check where windows have an inside: hop 4 (lookahead 2), streamed frame by
     frame; mean jerk on the samples that straddle a window boundary within 15% of the rest
     (model/eval/metrics.seam_jerk_ratio, the metric `umsd eval --mode stream` reports)."""
-    from model.eval.metrics import seam_jerk_ratio
+    from umsd_live.model.eval.metrics import seam_jerk_ratio
 
     sty = Stylizer.from_checkpoint(settings=StreamSettings(hop=4, lookahead=2))
     ratios = []
@@ -76,8 +76,8 @@ def test_window_seams_at_hop_4(bandai_d2):
 
 def test_style_switch_has_no_jump(motion_dataset, bandai_d2):
     # the data's 99th percentile of per-frame joint speed (cm/s), over the training clips
-    from model.motion.contacts import joint_speed
-    from model.motion.features import decode
+    from umsd_live.model.motion.contacts import joint_speed
+    from umsd_live.model.motion.features import decode
 
     speeds = []
     for i in motion_dataset.indices("train")[::6]:

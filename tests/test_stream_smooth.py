@@ -4,9 +4,9 @@ input are one rotation."""
 import numpy as np
 import pytest
 
-from model.motion import quat_np as qn
-from model.motion.skeleton import NUM_JOINTS
-from runtime.stream import StreamSettings, StreamState, Stylizer, student_checkpoint_path
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.skeleton import NUM_JOINTS
+from umsd_live.runtime.stream import StreamSettings, StreamState, Stylizer, student_checkpoint_path
 
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 FPS = 30.0

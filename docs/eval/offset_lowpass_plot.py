@@ -13,8 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from model.motion.skeleton import NUM_JOINTS  # noqa: E402
-from runtime.stream import StreamSettings, StreamState, Stylizer  # noqa: E402
+from umsd_live.model.motion.skeleton import NUM_JOINTS  # noqa: E402
+from umsd_live.runtime.stream import StreamSettings, StreamState, Stylizer  # noqa: E402
 
 FPS = 30.0
 

@@ -46,7 +46,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from model.motion.features import D_MOTION, from_vector, local_positions
+from umsd_live.model.motion.features import D_MOTION, from_vector, local_positions
 
 CODE_VERSION = "eval-classifiers-2"  # bump when inputs, network or training change
 C_IN = 63 + 63 + 4
@@ -75,7 +75,7 @@ def clip_channels(x: np.ndarray | torch.Tensor) -> np.ndarray:
 
 
 def _mirror_perm() -> np.ndarray:
-    from model.motion.skeleton import JOINTS
+    from umsd_live.model.motion.skeleton import JOINTS
 
     swap = {n: n[:-2] + ("_R" if n.endswith("_L") else "_L") for n in JOINTS if n[-2:] in ("_L", "_R")}
     return np.array([JOINTS.index(swap.get(n, n)) for n in JOINTS])

@@ -285,7 +285,7 @@ def score_files(models: EvalModels, paths: list[str], json_out: str | None = Non
     """`umsd eval --score`: what the classifiers see in any BVH, plus foot skate and jerk."""
     import sys
 
-    from model.motion.features import encode
+    from umsd_live.model.motion.features import encode
 
     from .transfer import TransferError, read_canonical, to_model_rate
 
@@ -349,7 +349,7 @@ def run(args) -> int:
 
     import torch
 
-    from model.motion.dataset import load_dataset
+    from umsd_live.model.motion.dataset import load_dataset
 
     from .classifiers import load_or_train
     from .transfer import ModelTransfer, TransferError, load_model
@@ -370,7 +370,7 @@ def run(args) -> int:
         except TransferError as e:
             print(f"umsd eval: {e} (--no-model scores the baselines alone)", file=sys.stderr)
             return 2
-        from model.net.checkpoint import default_checkpoint_path
+        from umsd_live.model.net.checkpoint import default_checkpoint_path
 
         ckpt = str(args.checkpoint or default_checkpoint_path())
         hop = args.hop if args.mode == "stream" else None

@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from model.motion.features import D_MOTION, decode_tensor, from_vector
-from model.motion.fk import forward_kinematics
-from model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS
+from umsd_live.model.motion.features import D_MOTION, decode_tensor, from_vector
+from umsd_live.model.motion.fk import forward_kinematics
+from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS
 
 FOOT_CONTACT_MARGIN = 2.5  # cm above the joint's ground level still counts as planted
 GROUND_PERCENTILE = 5.0  # the joint's ground level in a clip (ignores single-frame dips)

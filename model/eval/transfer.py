@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from model.motion.bvh import BvhError, read_bvh, write_bvh
-from model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
-from model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
-from model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
+from umsd_live.model.motion.bvh import BvhError, read_bvh, write_bvh
+from umsd_live.model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
+from umsd_live.model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
+from umsd_live.model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
 
 DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
@@ -62,7 +62,7 @@ def read_canonical(path: str | Path) -> Motion:
         raise TransferError(f"cannot read BVH: {e}") from None
     if bvh.num_frames < 1:
         raise TransferError(f"{path}: BVH has no frames")
-    from model.retarget import any_to_canonical
+    from umsd_live.model.retarget import any_to_canonical
 
     try:
         return any_to_canonical(bvh)
@@ -91,7 +91,7 @@ def load_model(path: str | Path | None = None):
 
     Every failure (missing, corrupt, foreign, another config) is a TransferError naming the file.
     """
-    from model.net.checkpoint import CheckpointError, default_checkpoint_path, load_checkpoint
+    from umsd_live.model.net.checkpoint import CheckpointError, default_checkpoint_path, load_checkpoint
 
     path = Path(path) if path is not None else default_checkpoint_path()
     try:
@@ -120,7 +120,7 @@ def sample_features(model, stats, content: np.ndarray, style_pos: np.ndarray, st
 
     Applies the padding rules of the module docstring around model.net.sample.sample_clip.
     """
-    from model.net.sample import sample_clip
+    from umsd_live.model.net.sample import sample_clip
 
     content = np.asarray(content, np.float32)
     style_pos = np.asarray(style_pos, np.float32).reshape(len(style_pos), -1)

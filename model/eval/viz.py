@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from model.motion.features import encode, local_positions
-from model.motion.skeleton import JOINTS, PARENTS, Motion
+from umsd_live.model.motion.features import encode, local_positions
+from umsd_live.model.motion.skeleton import JOINTS, PARENTS, Motion
 
 FILM_FRAMES = 6
 TRACE_JOINTS = ("Head", "Hand_L", "Hand_R", "Toes_L", "Toes_R")

@@ -22,7 +22,7 @@ from .losses import Normalizer
 FORMAT = "umsd-checkpoint"
 FORMAT_VERSION = 1
 CHECKPOINT_ENV = "UMSD_CHECKPOINT"
-_REPO = Path(__file__).resolve().parents[2]
+_CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"  # model/checkpoints, in the tree and in an installed wheel
 
 
 class CheckpointError(ValueError):
@@ -32,7 +32,7 @@ class CheckpointError(ValueError):
 def default_checkpoint_path() -> Path:
     """The committed default model (model/checkpoints/default.pt); env UMSD_CHECKPOINT overrides."""
     env = os.environ.get(CHECKPOINT_ENV)
-    return Path(env) if env else _REPO / "model" / "checkpoints" / "default.pt"
+    return Path(env) if env else _CHECKPOINTS / "default.pt"
 
 
 def save_checkpoint(path: str | Path, model: UMSDNet, config: UMSDConfig, stats: dict, step: int,

@@ -11,7 +11,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from model.motion.features import D_MOTION, D_STYLE
+from umsd_live.model.motion.features import D_MOTION, D_STYLE
 
 CONFIG_VERSION = 2  # 2: inner residuals in UMSD attention
 

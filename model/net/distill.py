@@ -129,7 +129,7 @@ def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: 
                guidance: float = 0.0) -> dict:
     from tqdm import tqdm
 
-    from model.motion.sampler import PairSampler
+    from umsd_live.model.motion.sampler import PairSampler
 
     sampler = PairSampler(ds, "train", window, seed=seed)
     g = torch.Generator().manual_seed(seed + 11)
@@ -221,7 +221,7 @@ def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
-    from model.motion.dataset import load_dataset
+    from umsd_live.model.motion.dataset import load_dataset
 
     if args.threads:
         torch.set_num_threads(args.threads)

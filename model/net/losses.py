@@ -26,13 +26,13 @@ from dataclasses import dataclass
 
 import torch
 
-from model.motion.features import from_vector, integrate_root, local_positions
-from model.motion.quat import quat_rotate
-from model.motion.skeleton import FOOT_JOINTS, yaw_quat
+from umsd_live.model.motion.features import from_vector, integrate_root, local_positions
+from umsd_live.model.motion.quat import quat_rotate
+from umsd_live.model.motion.skeleton import FOOT_JOINTS, yaw_quat
 
 from .diffusion import NoiseSchedule
 
-from model.motion.resample import MODEL_FPS  # noqa: E402
+from umsd_live.model.motion.resample import MODEL_FPS  # noqa: E402
 
 
 @dataclass

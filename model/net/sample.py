@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import torch
 
-from model.motion.features import D_ROT, from_vector, local_positions
+from umsd_live.model.motion.features import D_ROT, from_vector, local_positions
 
 from .denoiser import UMSDNet
 from .diffusion import NoiseSchedule, make_scheduler

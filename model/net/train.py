@@ -174,8 +174,8 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path, log_path = out / "last.pt", out / "log.jsonl"
 
-    from model.motion.dataset import load_dataset
-    from model.motion.sampler import PairSampler
+    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.motion.sampler import PairSampler
 
     ds = load_dataset(args.data)
     stats = ds.stats.to_dict()

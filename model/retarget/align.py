@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from model.motion.fk import forward_kinematics
-from model.motion.quat import (matrix_to_quat, quat_conj, quat_continuous, quat_mul,
+from umsd_live.model.motion.fk import forward_kinematics
+from umsd_live.model.motion.quat import (matrix_to_quat, quat_conj, quat_continuous, quat_mul,
                                quat_normalize, quat_rotate, quat_yaw)
 
 from .profiles import CHAIN_NEXT, END_SITE_ROLES, FLAT_ROLES, ROLES, SECONDARY, STANDARD_DIR, Profile

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from model.motion.bvh import BvhMotion, BvhSkeleton, read_bvh
-from model.motion.skeleton import Motion
+from umsd_live.model.motion.bvh import BvhMotion, BvhSkeleton, read_bvh
+from umsd_live.model.motion.skeleton import Motion
 
 from .align import (RetargetPlan, Rig, build_rig, initial_misalignment, make_plan, rest_axes_local,
                     rig_from_profile)
@@ -148,7 +148,7 @@ def any_to_canonical(bvh_motion: BvhMotion) -> Motion:
     """Any BVH -> canonical clip: the Bandai rig directly (exact, no plan to build), every other
     humanoid rig through `retarget_to_canonical`. Raises SkeletonError (MappingError) naming
     the joints that could not be placed."""
-    from model.motion.skeleton import SkeletonError, canonical_from_bvh
+    from umsd_live.model.motion.skeleton import SkeletonError, canonical_from_bvh
 
     try:
         return canonical_from_bvh(bvh_motion)

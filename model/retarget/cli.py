@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from model.motion.bvh import BvhError, read_bvh, write_bvh
-from model.motion.fk import bvh_positions
-from model.motion.skeleton import SkeletonError
+from umsd_live.model.motion.bvh import BvhError, read_bvh, write_bvh
+from umsd_live.model.motion.fk import bvh_positions
+from umsd_live.model.motion.skeleton import SkeletonError
 
 from .profiles import profile_names
 

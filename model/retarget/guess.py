@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from model.motion.bvh import BvhSkeleton
-from model.motion.skeleton import SkeletonError
+from umsd_live.model.motion.bvh import BvhSkeleton
+from umsd_live.model.motion.skeleton import SkeletonError
 
 from .profiles import REQUIRED, ROLE_PARENT, ROLES, Profile, get_profile, profile_names, role_name
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from model.motion.skeleton import JOINTS, OFFSETS, PARENTS, UNITY_NAMES
+from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS, UNITY_NAMES
 
 ROLES: list[str] = list(JOINTS)
 ROLE_PARENT: dict[str, str | None] = {r: (JOINTS[p] if p >= 0 else None) for r, p in zip(JOINTS, PARENTS)}

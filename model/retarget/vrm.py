@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from model.motion.fk import forward_kinematics
-from model.motion.quat import quat_conj, quat_continuous, quat_mul, quat_normalize
-from model.motion.skeleton import JOINTS, NUM_JOINTS, PARENTS, UNITY_NAMES
+from umsd_live.model.motion.fk import forward_kinematics
+from umsd_live.model.motion.quat import quat_conj, quat_continuous, quat_mul, quat_normalize
+from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, PARENTS, UNITY_NAMES
 
 from .align import Rig, build_rig
 from .api import profile_rig

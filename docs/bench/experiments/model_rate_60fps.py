@@ -7,8 +7,8 @@ student was trained at 30): this measures cost and latency only.
 import json, sys
 import torch
 torch.set_num_threads(1)
-import runtime.stream as rs, runtime.stream_io as rio, runtime.bench as rb
-from runtime.stream import StreamSettings, Stylizer
+import umsd_live.runtime.stream as rs, umsd_live.runtime.stream_io as rio, umsd_live.runtime.bench as rb
+from umsd_live.runtime.stream import StreamSettings, Stylizer
 
 def build(fps):
     for m in (rs, rio, rb):

@@ -8,12 +8,12 @@ import sys, json, time
 from pathlib import Path
 import numpy as np, torch
 sys.path.insert(0, ".")
-from model.eval.transfer import load_model, sample_features, apply_root
-from model.eval import evaluate as E
-from model.eval.classifiers import load_or_train
-from model.motion.dataset import load_dataset
-from model.motion.features import D_ROT, from_vector, local_positions
-from model.motion.quat import quat_mul, quat_conj, quat_slerp, quat_identity
+from umsd_live.model.eval.transfer import load_model, sample_features, apply_root
+from umsd_live.model.eval import evaluate as E
+from umsd_live.model.eval.classifiers import load_or_train
+from umsd_live.model.motion.dataset import load_dataset
+from umsd_live.model.motion.features import D_ROT, from_vector, local_positions
+from umsd_live.model.motion.quat import quat_mul, quat_conj, quat_slerp, quat_identity
 torch.set_num_threads(2)
 model, cfg, stats = load_model(None)
 ds = load_dataset(None, progress=False)

@@ -3,11 +3,11 @@ on 31 windows of the distillation pool (the last 124, every 4th), per student tr
 against the teacher, mean joint acceleration (m/s^2) and its error. Usage: rollout_probe.py CKPT [CKPT ...]"""
 import sys, torch, numpy as np
 torch.set_num_threads(1)
-from model.net.checkpoint import load_checkpoint
-from model.net.distill import make_student, student_timesteps
-from model.net.losses import joint_acceleration as _acc
-from model.net.rollout import sample_chain
-from model.net.losses import motion_positions
+from umsd_live.model.net.checkpoint import load_checkpoint
+from umsd_live.model.net.distill import make_student, student_timesteps
+from umsd_live.model.net.losses import joint_acceleration as _acc
+from umsd_live.model.net.rollout import sample_chain
+from umsd_live.model.net.losses import motion_positions
 teacher, cfg, norm = load_checkpoint(None)
 pool = torch.load("runs/student2/pool.pt", weights_only=True)
 idx = torch.arange(900, 1024, 4)
