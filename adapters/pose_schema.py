@@ -34,7 +34,7 @@ AVATAR_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,32}$")
 _F32 = np.dtype("<f4")
 ROT_BYTES = NUM_JOINTS * 4 * 4
 ROOT_BYTES = 3 * 4
-MAX_ROOT_CM = 1e6  # 10 km: beyond this a value is garbage, not motion
+MAX_ROOT_CM = 1e5  # 1 km from the origin: beyond it a value is garbage, not motion (10 km drove the model to NaN)
 
 
 class SchemaError(ValueError):

@@ -15,10 +15,19 @@ Receiving (from a mocap app as Performer): `VmcAssembler` is fed OSC messages an
 `VmcFrame` whenever a frame is complete: on /VMC/Ext/T, or, for senders that never send T,
 when a bone repeats before a T. Unknown bones (fingers, eyes) are ignored and counted;
 UpperChest is folded into Chest (the canonical skeleton has no UpperChest).
+
+Parsing (`parse_packet`) is our own, not python-osc's: its bundle loop trusts the element size
+(a size of -4 steps back onto itself for good) and it reads a float cut off by the datagram's
+end as 0.0. Ours is bounded by construction: every size is checked against the bytes that are
+left before anything is read, a bundle element is at least 8 bytes (so a datagram of n bytes
+has at most n / 8 of them), nesting is at most MAX_DEPTH deep, a datagram yields at most
+MAX_MESSAGES messages, and a message's arguments must end exactly where its element ends.
+Any violation drops the whole datagram with one `OscError(reason)`.
 """
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +39,10 @@ from umsd_live.model.motion.skeleton import NUM_JOINTS, UNITY_NAMES
 from .base import Counters
 
 MAX_DATAGRAM = 1500
+MAX_OSC_DATAGRAM = 16 * 1024  # received datagrams; a VMC frame sends ~2 of 1500 bytes
+MAX_DEPTH = 4  # nested bundles
+MAX_MESSAGES = 256  # per datagram: a VMC frame is 24 messages, a hand-tracked one ~60
+MAX_ARGS = 64  # per message
 BONE_INDEX = {n: i for i, n in enumerate(UNITY_NAMES)}
 CHEST = BONE_INDEX["Chest"]
 
@@ -92,6 +105,118 @@ def encode_vmc_frame(t: float, root_pos, root_rot, bone_pos, bone_rot, bundle: b
     return pack_datagrams(vmc_messages(t, root_pos, root_rot, bone_pos, bone_rot), bundle, max_bytes)
 
 
+# ---------------------------------------------------------------- parsing (OSC 1.0)
+class OscError(ValueError):
+    """A malformed OSC datagram; `reason` is one short key for the drop counters."""
+
+    def __init__(self, reason: str, message: str):
+        self.reason = reason
+        super().__init__(f"{reason}: {message}")
+
+
+@dataclass(frozen=True)
+class OscMessage:
+    address: str
+    args: tuple
+    types: str  # the type tags as received, without the comma
+
+
+# fixed-size argument types: tag -> (bytes, struct format or None for no value)
+_FIXED = {"i": (4, ">i"), "f": (4, ">f"), "d": (8, ">d"), "h": (8, ">q"), "t": (8, ">Q"), "c": (4, ">i"),
+          "r": (4, ">I"), "m": (4, ">I")}
+_NO_DATA = {"T": True, "F": False, "N": None, "I": math.inf}
+
+
+def _string(data: bytes, i: int, end: int, what: str) -> tuple[str, int]:
+    """OSC-string at data[i:end] -> (text, index after its padding)."""
+    z = data.find(b"\0", i, end)
+    if z < 0:
+        raise OscError("truncated", f"{what} not terminated")
+    nxt = i + ((z - i) // 4 + 1) * 4  # the NUL plus padding to a multiple of 4
+    if nxt > end:
+        raise OscError("truncated", f"{what} padding past the end")
+    try:
+        return data[i:z].decode("utf-8"), nxt
+    except UnicodeDecodeError:
+        raise OscError("bad_string", f"{what} is not UTF-8") from None
+
+
+def _message(data: bytes, i: int, end: int) -> OscMessage:
+    address, i = _string(data, i, end, "address")
+    if not address.startswith("/"):
+        raise OscError("address", f"address {address[:40]!r} does not start with '/'")
+    if i == end:  # OSC 1.0 allows a message without a type tag string: no arguments
+        return OscMessage(address, (), "")
+    if data[i:i + 1] != b",":
+        raise OscError("type_tag", "type tag string does not start with ','")
+    tags, i = _string(data, i, end, "type tags")
+    tags = tags[1:]
+    if len(tags) > MAX_ARGS:
+        raise OscError("too_many", f"{len(tags)} arguments, at most {MAX_ARGS}")
+    args = []
+    for ty in tags:
+        if ty in _NO_DATA:
+            args.append(_NO_DATA[ty])
+        elif ty in _FIXED:
+            n, fmt = _FIXED[ty]
+            if i + n > end:  # a value cut off by the datagram's end is an error, never 0
+                raise OscError("truncated", f"argument {ty!r} of {address[:40]} cut off")
+            args.append(struct.unpack_from(fmt, data, i)[0])
+            i += n
+        elif ty in "sS":
+            v, i = _string(data, i, end, "string argument")
+            args.append(v)
+        elif ty == "b":
+            if i + 4 > end:
+                raise OscError("truncated", "blob size cut off")
+            n = struct.unpack_from(">i", data, i)[0]
+            if n < 0 or i + 4 + n > end:
+                raise OscError("bad_size", f"blob of {n} bytes, {end - i - 4} left")
+            args.append(bytes(data[i + 4:i + 4 + n]))
+            i += 4 + -(-n // 4) * 4
+            if i > end:
+                raise OscError("truncated", "blob padding past the end")
+        else:  # arrays ('[', ']') and unknown tags
+            raise OscError("type_tag", f"unsupported type tag {ty!r}")
+    if i != end:
+        raise OscError("trailing", f"{end - i} byte(s) after the arguments of {address[:40]}")
+    return OscMessage(address, tuple(args), tags)
+
+
+def _element(data: bytes, i: int, end: int, depth: int, out: list) -> None:
+    if data.startswith(b"#bundle\0", i):
+        if depth >= MAX_DEPTH:
+            raise OscError("depth", f"bundles nested deeper than {MAX_DEPTH}")
+        if end - i < 16:
+            raise OscError("truncated", "bundle header cut off")
+        i += 16  # "#bundle\0" + 8-byte time tag (ignored: we apply poses on arrival)
+        while i < end:
+            if end - i < 4:
+                raise OscError("truncated", "bundle element size cut off")
+            n = struct.unpack_from(">i", data, i)[0]
+            # n >= 4 and a multiple of 4: every element moves i forward by at least 8
+            if n <= 0 or n % 4 or n > end - i - 4:
+                raise OscError("bad_size", f"bundle element of {n} bytes, {end - i - 4} left")
+            _element(data, i + 4, i + 4 + n, depth + 1, out)
+            i += 4 + n
+        return
+    if len(out) >= MAX_MESSAGES:
+        raise OscError("too_many", f"more than {MAX_MESSAGES} messages in one datagram")
+    out.append(_message(data, i, end))
+
+
+def parse_packet(data: bytes, max_bytes: int = MAX_OSC_DATAGRAM) -> list[OscMessage]:
+    """One UDP datagram (an OSC message or bundle) -> its messages, in order; OscError when
+    any part of it is malformed (the whole datagram is dropped, never half of it)."""
+    if len(data) > max_bytes:
+        raise OscError("oversize", f"{len(data)} bytes > {max_bytes}")
+    if not data or len(data) % 4:  # OSC 1.0: sizes are multiples of 4
+        raise OscError("alignment", f"{len(data)} bytes is not a multiple of 4")
+    out: list[OscMessage] = []
+    _element(bytes(data), 0, len(data), 0, out)
+    return out
+
+
 @dataclass
 class VmcFrame:
     """One received frame in Unity coordinates; bones never received stay at identity."""
@@ -123,15 +248,24 @@ def qrot_xyzw(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + 2.0 * (w * uv + np.cross(u, uv))
 
 
-def _floats(args, n: int) -> np.ndarray | None:
-    """args[0:n] as finite floats, or None (ints are tolerated: some senders emit them)."""
-    if len(args) < n:
-        return None
-    vals = args[:n]
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in vals):
-        return None
-    a = np.array(vals, np.float64)
-    return a if np.isfinite(a).all() else None
+MAX_POS_M = 1000.0  # 1 km from the origin: a mocap volume is tens of metres (1e4 m drove the model to NaN)
+QUAT_NORM = (0.5, 2.0)  # senders round; anything further from 1 is not a rotation
+
+
+def _floats(args, what: str) -> np.ndarray:
+    """args as finite floats (ints are tolerated: some senders emit them), else VmcError."""
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in args):
+        raise VmcError("type", f"{what}: expected numbers")
+    a = np.array(args, np.float64)
+    if not np.isfinite(a).all():
+        raise VmcError("nan", f"{what}: NaN/inf")
+    return a
+
+
+class VmcError(ValueError):
+    def __init__(self, reason: str, message: str):
+        self.reason = reason
+        super().__init__(f"{reason}: {message}")
 
 
 @dataclass
@@ -139,7 +273,7 @@ class VmcAssembler:
     """Sans-I/O VMC receiver: feed(address, args) -> completed VmcFrame or None."""
 
     counters: Counters = field(default_factory=Counters)
-    max_abs: float = 1e4  # metres; larger values are garbage
+    max_abs: float = MAX_POS_M  # metres; larger values are garbage
     _root_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _root_rot: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.0, 1.0]))
     _pos: np.ndarray = field(default_factory=lambda: np.zeros((NUM_JOINTS, 3)))
@@ -149,40 +283,43 @@ class VmcAssembler:
     _known: np.ndarray = field(default_factory=lambda: np.zeros(NUM_JOINTS, bool))
     _dirty: bool = False
 
-    def feed(self, address: str, args: list) -> VmcFrame | None:
+    def feed(self, address: str, args: list | tuple) -> VmcFrame | None:
+        """One message; a bad one is dropped and counted by reason (arity, type, nan, range)."""
+        try:
+            return self._feed(address, args)
+        except VmcError as e:
+            self.counters.drop(e.reason)
+            return None
+
+    def _feed(self, address: str, args) -> VmcFrame | None:
         if address == "/VMC/Ext/Bone/Pos":
             return self._bone(args)
         if address == "/VMC/Ext/Root/Pos":
-            if not args or not isinstance(args[0], str):
-                self.counters.drop("malformed")
-                return None
-            v = _floats(args[1:], 7)
-            if v is None or not self._sane(v):
-                self.counters.drop("malformed")
-                return None
+            # v2.0: name + 7 numbers; v2.1 adds scale and offset (6 more), which we do not use
+            if len(args) not in (8, 14):
+                raise VmcError("arity", f"Root/Pos with {len(args)} arguments, expected 8 or 14")
+            if not isinstance(args[0], str):
+                raise VmcError("type", "Root/Pos name is not a string")
+            v = self._pose(_floats(args[1:8], "Root/Pos"))
             self._root_pos, self._root_rot = v[:3], self._unit(v[3:7])
             self._dirty = True
             return None
         if address == "/VMC/Ext/T":
-            v = _floats(args, 1)
-            if v is None:
-                self.counters.drop("malformed")
-            return self._emit(float(v[0]) if v is not None else None)
+            if len(args) != 1:
+                raise VmcError("arity", f"T with {len(args)} arguments, expected 1")
+            return self._emit(float(_floats(args, "T")[0]))
         if address.startswith("/VMC/"):
             self.counters.ignore("other_vmc")  # blend shapes, camera, trackers: not ours
             return None
-        self.counters.drop("unknown_address")
-        return None
+        raise VmcError("unknown_address", address[:40])
 
-    def _bone(self, args: list) -> VmcFrame | None:
-        if len(args) < 8 or not isinstance(args[0], str):
-            self.counters.drop("malformed")
-            return None
+    def _bone(self, args) -> VmcFrame | None:
+        if len(args) != 8:  # a cut message must never read as a rotation (a lost w flips a bone)
+            raise VmcError("arity", f"Bone/Pos with {len(args)} arguments, expected 8")
+        if not isinstance(args[0], str):
+            raise VmcError("type", "Bone/Pos name is not a string")
         name = args[0]
-        v = _floats(args[1:], 7)
-        if v is None or not self._sane(v):
-            self.counters.drop("malformed")
-            return None
+        v = self._pose(_floats(args[1:], "Bone/Pos"))
         if name == "UpperChest":
             self._upper_chest = self._unit(v[3:7])
             return None
@@ -199,8 +336,14 @@ class VmcAssembler:
         self._dirty = True
         return out
 
-    def _sane(self, v: np.ndarray) -> bool:
-        return bool(np.abs(v[:3]).max() <= self.max_abs) and 0.5 <= float(np.linalg.norm(v[3:7])) <= 2.0
+    def _pose(self, v: np.ndarray) -> np.ndarray:
+        """(px, py, pz, qx, qy, qz, qw) inside the physical ranges, else VmcError("range")."""
+        if float(np.abs(v[:3]).max()) > self.max_abs:
+            raise VmcError("range", f"position {np.abs(v[:3]).max():.3g} m beyond {self.max_abs:g} m")
+        n = float(np.linalg.norm(v[3:7]))
+        if not QUAT_NORM[0] <= n <= QUAT_NORM[1]:
+            raise VmcError("range", f"quaternion norm {n:.3g}, expected ~1")
+        return v
 
     @staticmethod
     def _unit(q: np.ndarray) -> np.ndarray:

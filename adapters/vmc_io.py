@@ -1,9 +1,10 @@
 """VMC/OSC drivers: the UDP sender to a Marionette, the receiver for mocap apps, OSC control.
 
-The receivers use python-osc's asyncio UDP server with a dispatcher that has strict timing
-off (python-osc would otherwise sleep on bundles with future timetags) and that counts what
-it cannot parse instead of swallowing it. asyncio reads whole datagrams (python-osc's
-socketserver variants truncate at 8192 bytes); we drop anything over `max_datagram`.
+The receivers are a plain asyncio datagram protocol around the bounded parser in
+adapters/vmc_codec.py (`parse_packet`; python-osc's parser loops for good on a bundle element
+of size -4). One bad datagram is dropped whole and counted by its reason; the receiver never
+logs per datagram (the server reports the counters, rate-limited). asyncio reads whole
+datagrams; anything over `max_datagram` is dropped as "oversize".
 
 Canonical <-> VRM/Unity conversion is model/retarget/vrm.py (the VRM T-pose rest with
 identity local rotations, Unity's left-handed coordinates); this file only moves bytes.
@@ -15,18 +16,13 @@ import socket
 from typing import Awaitable, Callable
 
 import numpy as np
-from pythonosc import osc_packet
-from pythonosc.dispatcher import Dispatcher
-from pythonosc.osc_server import AsyncIOOSCUDPServer
 
 from umsd_live.runtime.frames import PoseFrames
 
 from .base import Counters, OutFrame, QueueSource, Sink, now
 from .control import ControlCommand, ControlError, command_from_osc
-from .vmc_codec import VmcAssembler, encode_vmc_frame
+from .vmc_codec import MAX_OSC_DATAGRAM, OscError, VmcAssembler, encode_vmc_frame, parse_packet
 from .zmq_io import LOOPBACK
-
-MAX_OSC_DATAGRAM = 16 * 1024
 
 
 def check_bind_host(host: str, bind_all: bool, what: str) -> str:
@@ -45,43 +41,40 @@ def _vrm():
     return vrm
 
 
-class PacketDispatcher(Dispatcher):
-    """A python-osc Dispatcher that hands every parsed message to `on_message(address, args)`,
-    calls `on_packet_end()` after each datagram, and counts oversized/unparsable datagrams."""
+class OscPacketProtocol(asyncio.DatagramProtocol):
+    """UDP datagrams -> `on_message(address, args)` per message, then `on_packet_end()`.
 
-    def __init__(self, on_message: Callable[[str, list], None], on_packet_end: Callable[[], None] | None = None,
+    Malformed datagrams are counted in `counters.reasons` (oversize, alignment, truncated,
+    bad_size, depth, too_many, type_tag, trailing, address, bad_string) and go no further."""
+
+    def __init__(self, on_message: Callable[[str, tuple], None], on_packet_end: Callable[[], None] | None = None,
                  counters: Counters | None = None, max_datagram: int = MAX_OSC_DATAGRAM) -> None:
-        super().__init__(strict_timing=False)
         self.on_message, self.on_packet_end = on_message, on_packet_end
         self.counters = counters or Counters()
         self.max_datagram = max_datagram
 
-    def call_handlers_for_packet(self, data: bytes, client_address) -> list:
+    def datagram_received(self, data: bytes, addr) -> None:
         self.counters.received += 1
-        if len(data) > self.max_datagram:
-            self.counters.drop("oversize")
-            return []
-        if len(data) % 4:  # OSC 1.0: packet sizes are multiples of 4 (python-osc would zero-fill a cut float)
-            self.counters.drop("malformed")
-            return []
         try:
-            msgs = [tm.message for tm in osc_packet.OscPacket(data).messages]
-        except Exception:  # ParseError, but also struct/index/unicode errors on garbage
-            self.counters.drop("malformed")
-            return []
+            msgs = parse_packet(data, self.max_datagram)
+        except OscError as e:
+            self.counters.drop(e.reason)
+            return
         for m in msgs:
             try:
-                self.on_message(m.address, list(m.params))
+                self.on_message(m.address, m.args)
             except Exception:  # a handler bug must not kill the receiver; count it
                 self.counters.drop("handler_error")
         if self.on_packet_end is not None:
             self.on_packet_end()
-        return []
+
+    def error_received(self, exc: Exception) -> None:  # ICMP errors on a UDP socket: not fatal
+        self.counters.drop("socket_error")
 
 
-async def _serve_udp(host: str, port: int, dispatcher: Dispatcher):
-    server = AsyncIOOSCUDPServer((host, port), dispatcher, asyncio.get_running_loop())
-    transport, _ = await server.create_serve_endpoint()
+async def _serve_udp(host: str, port: int, protocol: OscPacketProtocol):
+    transport, _ = await asyncio.get_running_loop().create_datagram_endpoint(lambda: protocol,
+                                                                             local_addr=(host, port))
     sock = transport.get_extra_info("socket")
     if sock is not None:  # room for bursts (a mocap app sends ~2-4 datagrams per frame); capped by the OS
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -97,16 +90,16 @@ class VmcReceiverSource(QueueSource):
         super().__init__()
         self.host, self.port = check_bind_host(host, bind_all, "VMC receiver"), port
         self.assembler = VmcAssembler(self.counters)
-        self.dispatcher = PacketDispatcher(self._on_message, counters=self.counters)
+        self.protocol = OscPacketProtocol(self._on_message, counters=self.counters)
         self.vrm = _vrm()
         self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float32)
         self.transport = None
 
     async def start(self) -> None:
-        self.transport = await _serve_udp(self.host, self.port, self.dispatcher)
+        self.transport = await _serve_udp(self.host, self.port, self.protocol)
         self.port = self.transport.get_extra_info("sockname")[1]
 
-    def _on_message(self, address: str, args: list) -> None:
+    def _on_message(self, address: str, args: tuple) -> None:
         f = self.assembler.feed(address, args)
         if f is None:
             return
@@ -146,18 +139,18 @@ class OscControlServer:
         self.host, self.port = check_bind_host(host, bind_all, "OSC control"), port
         self.on_command = on_command
         self.counters = Counters()
-        self.dispatcher = PacketDispatcher(self._on_message, counters=self.counters)
+        self.protocol = OscPacketProtocol(self._on_message, counters=self.counters)
         self.transport = None
         self.last_error = ""
         self._tasks: set[asyncio.Task] = set()
 
     async def start(self) -> None:
-        self.transport = await _serve_udp(self.host, self.port, self.dispatcher)
+        self.transport = await _serve_udp(self.host, self.port, self.protocol)
         self.port = self.transport.get_extra_info("sockname")[1]
 
-    def _on_message(self, address: str, args: list) -> None:
+    def _on_message(self, address: str, args: tuple) -> None:
         try:
-            cmd = command_from_osc(address, args)
+            cmd = command_from_osc(address, list(args))
         except ControlError as e:
             self.counters.drop("invalid")
             self.last_error = str(e)

@@ -10,11 +10,20 @@ A stylizer that is not `runs_inline` steps on one worker thread so sockets stay 
 Control commands (WebSocket, OSC) are validated by adapters/control.py, then checked here
 against the avatars and styles, and applied between steps, never while a step holds the
 states. Adding or removing avatars works the same way.
+
+Guards (docs/LIVE.md, reliability): a source's rate must lie in [MIN_SOURCE_FPS,
+MAX_SOURCE_FPS]; every frame a source hands over is checked (finite, quaternion norms ~1,
+and for live inputs |root| <= MAX_ROOT_CM) before it reaches a stream; the reader yields to the loop after each
+batch, so a source that never suspends cannot starve it; a stylizer output that is not finite
+never reaches a sink: the stream's state is replaced by a fresh one with the same style and
+strength, and the server says so. Drops are reported at most once per DROP_LOG_EVERY_S per
+input, as counts by reason.
 """
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import math
 import os
 import re
 import sys
@@ -22,13 +31,18 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 from umsd_live.adapters.base import Sink, Source, SourceClosed, now
 from umsd_live.adapters.control import ControlCommand, MAX_SPEC
-from umsd_live.adapters.pose_schema import AVATAR_RE
+from umsd_live.adapters.pose_schema import AVATAR_RE, MAX_ROOT_CM
 
+from .frames import PoseFrames
 from .server_stream import AvatarStream
 
 MAX_AVATARS = 16
+MIN_SOURCE_FPS, MAX_SOURCE_FPS = 1.0, 1000.0  # frames per second of a source, speed included
+DROP_LOG_EVERY_S = 2.0
 WEB_VIEWER_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "web_viewer")
 
 
@@ -96,6 +110,9 @@ class LiveServer:
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer", initializer=_same_threads,
                                                   initargs=(_torch_threads(),))
         self._next_id = 0
+        self._setup: dict[str, dict] = {}  # avatar -> the style/strength calls to rebuild its state
+        self.resets: dict[str, int] = {}  # avatar -> states replaced after a non-finite output
+        self._drops_seen: dict[str, dict] = {}  # counter name -> reasons at the last drop report
         self.ticks = 0
         self.step_ms: list[float] = []
         self.started = False
@@ -158,11 +175,16 @@ class LiveServer:
         if not AVATAR_RE.match(name) or name in self.avatars:
             raise ValueError(f"avatar name {name!r} is taken or invalid (1-32 of A-Z a-z 0-9 _ . -)")
         src = self.make_source(inp, self.cfg)
+        fps = float(src.fps_hint)
+        if not (math.isfinite(fps) and MIN_SOURCE_FPS <= fps <= MAX_SOURCE_FPS):
+            src.stop()
+            raise ValueError(f"input {str(inp['spec'])[:80]}: {fps:g} frames/s, expected "
+                             f"{MIN_SOURCE_FPS:g}-{MAX_SOURCE_FPS:g} (rate x speed)")
         await src.start()
-        state = self.stylizer.init_state()
+        setup = {"style": ("set_style", (self.cfg.style, 0.0)) if self.cfg.style else None, "strength": None}
+        state = self._fresh_state(setup)
         style = self.cfg.style or getattr(self.stylizer, "default_style", None) or self.stylizer.styles[0]
-        if self.cfg.style:
-            state = _apply(self.stylizer.set_style, state, self.cfg.style, 0.0)
+        self._setup[name] = setup
         a = AvatarStream(name, src, inp["spec"], state, _label(style), stale_after_s=self.cfg.stale_after_s,
                          resume_s=self.cfg.resume_s)
         a.task = asyncio.get_running_loop().create_task(self._read(a), name=f"source-{name}")
@@ -171,8 +193,54 @@ class LiveServer:
         self._announce()
         return name
 
+    def _fresh_state(self, setup: dict):
+        """A new stylizer state with the avatar's style (no crossfade) and strength applied."""
+        state = self.stylizer.init_state()
+        for key in ("style", "strength"):
+            if setup.get(key) is not None:
+                fn, args = setup[key]
+                state = _apply(getattr(self.stylizer, fn), state, *args)
+        return state
+
+    def _reset_state(self, a: AvatarStream, lost: int) -> None:
+        """The stream's output went non-finite: its state is bad for good; start it afresh."""
+        old, n = a.state, self.resets.get(a.name, 0) + 1
+        self.resets[a.name] = n
+        a.stats.dropped += lost
+        a.state = self._fresh_state(self._setup.get(a.name, {}))
+        close_state = getattr(self.stylizer, "close_state", None)
+        if close_state is not None:
+            try:
+                close_state(old)
+            except Exception:  # noqa: BLE001 - the fresh state is what matters
+                pass
+        self.log(f"  [{a.name}] stylizer output not finite: {lost} frame(s) dropped, stream state reset "
+                 f"(reset {n})")
+
+    def _checked(self, a: AvatarStream, fr: PoseFrames) -> PoseFrames | None:
+        """The frames a source handed over that are finite and physical; the rest counted."""
+        rot = np.asarray(fr.rot, np.float64)
+        root = np.asarray(fr.root_pos, np.float64)
+        finite = np.isfinite(fr.t) & np.isfinite(rot).all(axis=(1, 2)) & np.isfinite(root).all(axis=1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            norm = np.linalg.norm(rot, axis=-1)
+            ok = finite & ((norm >= 0.5) & (norm <= 2.0)).all(axis=1)
+            if not a.source.clocked:  # a looping replay's ground travel grows by design; live input does not
+                ok &= np.abs(root).max(axis=1) <= MAX_ROOT_CM
+        if ok.all():
+            return fr
+        c = a.source.counters
+        if (~finite).any():
+            c.drop("nonfinite", int((~finite).sum()))
+        if (finite & ~ok).any():
+            c.drop("range", int((finite & ~ok).sum()))
+        if not ok.any():
+            return None
+        return PoseFrames(fr.t[ok], fr.rot[ok], fr.root_pos[ok])
+
     async def _remove(self, name: str, quiet: bool = False) -> None:
         a = self.avatars.pop(name)
+        self._setup.pop(name, None)
         a.closed = True
         a.source.stop()
         if a.task is not None:
@@ -206,8 +274,13 @@ class LiveServer:
             except Exception as e:  # a source bug: stop that stream only, keep the server up
                 self.log(f"  input  [{a.name}] failed: {type(e).__name__}: {e}")
                 return
-            a.push(fr)
-            self._wake.set()
+            fr = self._checked(a, fr)
+            if fr is not None:
+                a.push(fr)
+                self._wake.set()
+            # a source whose recv() returns without suspending (a clock far behind, a burst)
+            # must not starve the loop: the sockets, the controls and --duration
+            await asyncio.sleep(0)
 
     # -- control ------------------------------------------------------------------------------
     async def control(self, cmd: ControlCommand) -> dict:
@@ -249,17 +322,20 @@ class LiveServer:
             for a in self._targets(cmd.avatar):
                 a.state = _apply(st.set_style, a.state, cmd.style, cmd.crossfade)
                 a.style = _label(cmd.style)
+                self._setup.setdefault(a.name, {})["style"] = ("set_style", (cmd.style, 0.0))
             return {"style": cmd.style}
         if cmd.op == "strength":
             for a in self._targets(cmd.avatar):
                 a.state = _apply(st.set_strength, a.state, cmd.value)
                 a.strength = cmd.value
+                self._setup.setdefault(a.name, {})["strength"] = ("set_strength", (cmd.value,))
             return {"value": cmd.value}
         if cmd.op == "blend":
             self._check_style(cmd.a)
             self._check_style(cmd.b)
             for a in self._targets(cmd.avatar):
                 a.state = _apply(st.blend, a.state, cmd.a, cmd.b, cmd.w)
+                self._setup.setdefault(a.name, {})["style"] = ("blend", (cmd.a, cmd.b, cmd.w))
                 a.style = f"{_label(cmd.a)}*{1 - cmd.w:.2f}+{_label(cmd.b)}*{cmd.w:.2f}"
             return {"a": cmd.a, "b": cmd.b, "w": cmd.w}
         if cmd.op == "add_avatar":
@@ -276,7 +352,7 @@ class LiveServer:
 
     # -- processing -----------------------------------------------------------------------------
     async def _loop(self, t_end: float | None) -> None:
-        t_stats = now()
+        t_stats = t_drops = now()
         check = 0.02  # staleness / hold / stats checks run at least this often
         while not self._stop.is_set():
             timeout = check if t_end is None else max(0.0, min(check, t_end - now()))
@@ -292,6 +368,9 @@ class LiveServer:
             if self.cfg.stats_every_s and t - t_stats >= self.cfg.stats_every_s:
                 self._print_stats(t - t_stats)
                 t_stats = t
+            if t - t_drops >= DROP_LOG_EVERY_S:
+                self._report_drops(t - t_drops)
+                t_drops = t
             if t_end is not None and t >= t_end:
                 break
         if self._controls:  # answer anything still waiting so no caller hangs
@@ -318,6 +397,9 @@ class LiveServer:
             t_pub = now()
             for (a, _), (styled, state) in zip(batch, results):
                 if a.closed:
+                    continue
+                if not (np.isfinite(styled.rot).all() and np.isfinite(styled.root_pos).all()):
+                    self._reset_state(a, len(styled))
                     continue
                 a.state = state
                 out.extend(a.finish(styled, t_pub))
@@ -390,12 +472,34 @@ class LiveServer:
             self.ws.broadcast("stats", {"type": "stats", "streams": [a.stats_dict() for a in self.avatars.values()],
                                         "viewers": self.ws.client_stats()})
 
+    def _counter_sets(self) -> list[tuple[str, object]]:
+        sets = [(f"[{a.name}] input", a.source.counters) for a in self.avatars.values()]
+        if self.osc_control is not None:
+            sets.append(("OSC control", self.osc_control.counters))
+        if self.ws is not None:
+            sets.append(("WebSocket control", self.ws.control))
+        return sets + [(f"output {s.kind}", s.counters) for s in self.all_sinks]
+
+    def _report_drops(self, period: float) -> None:
+        """One line per counter set whose drops grew since the last report (never per message)."""
+        live = set()
+        for name, c in self._counter_sets():
+            live.add(name)
+            seen = self._drops_seen.get(name, {})
+            new = {k: v - seen.get(k, 0) for k, v in c.reasons.items() if v > seen.get(k, 0)}
+            self._drops_seen[name] = dict(c.reasons)
+            if new:
+                why = ", ".join(f"{k} {v}" for k, v in sorted(new.items(), key=lambda kv: -kv[1])[:6])
+                self.log(f"  {name}: dropped {sum(new.values())} in the last {period:.1f} s ({why})")
+        for name in set(self._drops_seen) - live:
+            del self._drops_seen[name]
+
     def stats(self) -> dict:
         return {"avatars": {n: a.stats_dict() for n, a in self.avatars.items()},
                 "sinks": {s.kind: s.counters.as_dict() for s in self.all_sinks},
                 "control": None if self.ws is None else self.ws.control.as_dict(),
                 "osc_control": None if self.osc_control is None else self.osc_control.counters.as_dict(),
-                "ticks": self.ticks}
+                "resets": dict(self.resets), "ticks": self.ticks}
 
 
 def _apply(fn, state, *args):
