@@ -108,7 +108,14 @@ class DemoSource(ClockedSource):
     kind = "demo"
     test_signal = True
 
+    MIN_FPS, MAX_FPS = 1.0, 1000.0  # `demo:inf` divided by zero; `demo:100000` starved the loop
+
     def __init__(self, fps: float = 60.0, speed: float = 1.0) -> None:
+        fps, speed = float(fps), float(speed)
+        if not (math.isfinite(fps) and self.MIN_FPS <= fps <= self.MAX_FPS):
+            raise ValueError(f"demo input: {fps:g} fps, expected {self.MIN_FPS:g}-{self.MAX_FPS:g}")
+        if not (math.isfinite(speed) and 0.0 < speed <= 100.0):
+            raise ValueError(f"demo input: speed {speed:g}, expected (0, 100]")
         super().__init__(fps, speed)
         self.walk = DemoWalk()
         self._fps = fps

@@ -12,6 +12,7 @@ identity local rotations, Unity's left-handed coordinates); this file only moves
 from __future__ import annotations
 
 import asyncio
+import ipaddress
 import socket
 from typing import Awaitable, Callable
 
@@ -203,6 +204,13 @@ class VmcSenderSink(Sink):
         self.sock = socket.socket(info[0], socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self._addr = info[4]
+        if ipaddress.ip_address(self._addr[0]).is_loopback:
+            # a loopback Marionette: the socket lives on loopback too (unbound, the first sendto
+            # bound it to 0.0.0.0, every interface)
+            self.sock.bind(("::1", 0) if info[0] == socket.AF_INET6 else ("127.0.0.1", 0))
+        else:  # another machine: connected, so the kernel picks the route's own address
+            self.sock.connect(self._addr)
+        self._connected = not ipaddress.ip_address(self._addr[0]).is_loopback
 
     def send(self, frames: list[OutFrame]) -> None:
         if self.sock is None:
@@ -216,13 +224,21 @@ class VmcSenderSink(Sink):
         pose = self.vrm.canonical_to_vrm(f.rot[None].astype(np.float32), f.root_pos[None].astype(np.float32))
         rot = np.asarray(pose.rot, np.float64)[0]  # (J, 4) xyzw Unity local
         hips = np.asarray(pose.root_pos, np.float64)[0]  # (3,) m Unity
+        if not (np.isfinite(rot).all() and np.isfinite(hips).all()):  # never a non-finite float on the wire
+            self.counters.drop("nonfinite")
+            return
         bone_pos = self.rest.copy()
         bone_pos[0] = (0.0, hips[1], 0.0)
         root_pos = (hips[0], 0.0, hips[2])
         for dg in encode_vmc_frame(f.t - self.t0, root_pos, (0.0, 0.0, 0.0, 1.0), bone_pos, rot, self.bundle):
             try:
-                self.sock.sendto(dg, self._addr)
+                if self._connected:
+                    self.sock.send(dg)
+                else:
+                    self.sock.sendto(dg, self._addr)
                 self.datagrams += 1
+            except ConnectionRefusedError:  # a connected socket hears the receiver is not there (yet)
+                self.counters.drop("no_receiver")
             except (BlockingIOError, OSError):
                 self.counters.drop("udp")
         self.counters.frames += 1

@@ -9,14 +9,19 @@ meanwhile its slots are overwritten (counted as dropped for that client) and eve
 client keeps getting every frame. Frames are encoded once per tick, not once per client.
 The socket's kernel send buffer is kept small so a stalled client holds little stale data.
 
-Security: bound to 127.0.0.1 unless --bind-all; a browser connection must be same-origin
-(Origin host:port = Host), so another web page cannot drive the controls; incoming messages
-are limited to MAX_JSON_BYTES and validated by adapters/control.py.
+Security: bound to 127.0.0.1 unless --bind-all. The WebSocket's Host header must name this
+server: a loopback name by default (a DNS-rebinding page reaches 127.0.0.1 under its own
+domain name, which is refused here), with --bind-all also any IP literal and this machine's
+host name, plus the names of `allowed_hosts`; a browser connection must moreover be
+same-origin (Origin host:port = Host), so another web page cannot drive the controls.
+Control messages over MAX_JSON_BYTES get an error reply (frames up to MAX_WS_FRAME are read;
+a larger frame closes that connection, 1009); all are validated by adapters/control.py.
 """
 from __future__ import annotations
 
 import asyncio
 import http
+import ipaddress
 import json
 import logging
 import mimetypes
@@ -40,6 +45,24 @@ from .vmc_io import check_bind_host
 
 logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
 SNDBUF = 64 * 1024
+MAX_WS_FRAME = 64 * 1024  # read and answered with an error above MAX_JSON_BYTES; beyond this: closed
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+
+
+def host_name(netloc: str) -> str:
+    """'Host' header / URL netloc -> its lower-case name without port or IPv6 brackets."""
+    netloc = netloc.strip().lower()
+    if netloc.startswith("["):
+        return netloc[1:netloc.find("]")] if "]" in netloc else ""
+    return netloc.rsplit(":", 1)[0] if netloc.count(":") == 1 else netloc
+
+
+def _is_ip(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+    except ValueError:
+        return False
+    return True
 
 
 def encode_frame_json(f: OutFrame) -> str:
@@ -83,9 +106,17 @@ class WebSocketServer(Sink):
 
     def __init__(self, host: str, port: int, static_dir: str,
                  on_control: Callable[[ControlCommand], Awaitable[dict]],
-                 hello: Callable[[], dict], bind_all: bool = False, max_clients: int = 32) -> None:
+                 hello: Callable[[], dict], bind_all: bool = False, max_clients: int = 32,
+                 allowed_hosts: list[str] | tuple = ()) -> None:
         super().__init__()
         self.host, self.port = check_bind_host(host, bind_all, "viewer server"), port
+        self.bind_all = bind_all
+        names = set(LOOPBACK_NAMES) | {host_name(h) for h in allowed_hosts}
+        if host not in ("0.0.0.0", "::", ""):
+            names.add(host_name(host))
+        if bind_all:
+            names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+        self.allowed_hosts = frozenset(n for n in names if n)
         self.static_dir = os.path.realpath(static_dir)
         self.on_control, self.hello = on_control, hello
         self.max_clients = max_clients
@@ -121,17 +152,31 @@ class WebSocketServer(Sink):
         if path != "/ws":
             self.http_requests += 1
             return self._file_response(path)
+        host = request.headers.get("Host", "")
+        if not self.host_allowed(host):
+            self.control.drop("bad_host")
+            return self._response(http.HTTPStatus.FORBIDDEN, b"unknown Host refused (see --allow-host)\n",
+                                  "text/plain")
         origin = request.headers.get("Origin")
-        if origin is not None and urlsplit(origin).netloc != request.headers.get("Host", ""):
+        if origin is not None and urlsplit(origin).netloc.lower() != host.lower():
+            self.control.drop("cross_origin")
             return self._response(http.HTTPStatus.FORBIDDEN, b"cross-origin WebSocket refused\n", "text/plain")
         if len(self.clients) >= self.max_clients:
             return self._response(http.HTTPStatus.SERVICE_UNAVAILABLE, b"too many viewers\n", "text/plain")
         return None
 
+    def host_allowed(self, host: str) -> bool:
+        """Is `host` (a Host header) a name this server serves? IP literals cannot be rebound by
+        DNS, so with --bind-all any of them is fine; names must be loopback or listed."""
+        name = host_name(host)
+        if not name:
+            return False
+        return name in self.allowed_hosts or (self.bind_all and _is_ip(name))
+
     # -- WebSocket ----------------------------------------------------------------------
     async def start(self) -> None:
         self.server = await serve(self._handler, self.host, self.port, process_request=self._process_request,
-                                  max_size=MAX_JSON_BYTES, max_queue=4, write_limit=2 ** 15,
+                                  max_size=MAX_WS_FRAME, max_queue=4, write_limit=2 ** 15,
                                   compression=None, ping_interval=20, ping_timeout=20, close_timeout=1)
         self.port = next(iter(self.server.sockets)).getsockname()[1]
 
@@ -151,8 +196,8 @@ class WebSocketServer(Sink):
             pass
         finally:
             sent = ws.protocol.close_sent
-            if sent is not None and sent.code == 1009:  # we closed it: a message over max_size
-                self.control.drop("oversize")
+            if sent is not None and sent.code == 1009:  # we closed it: a frame over MAX_WS_FRAME
+                self.control.drop("oversize_frame")
             self.clients.discard(c)
             sender.cancel()
             self.counters.drop("slow_client", c.dropped)
@@ -167,7 +212,7 @@ class WebSocketServer(Sink):
                 req_id = None
             cmd = parse_json_command(message)
         except ControlError as e:
-            self.control.drop("invalid")
+            self.control.drop("oversize" if len(message) > MAX_JSON_BYTES else "invalid")
             c.reply(json.dumps({"type": "error", "id": req_id if isinstance(req_id, (int, str)) else None,
                                 "error": str(e)}))
             return

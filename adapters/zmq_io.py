@@ -9,6 +9,7 @@ socket is full. LINGER 0 so closing never waits on peers.
 """
 from __future__ import annotations
 
+import asyncio
 import re
 
 import zmq
@@ -21,6 +22,7 @@ from .pose_schema import (MAX_MESSAGE_BYTES, SKELETON_PREFIX, SchemaError, decod
                           encode_skeleton)
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
+MAX_RECV_BYTES = 1 << 20  # per message, enforced inside ZeroMQ (decode_pose's own limit is 16 KiB)
 
 
 def check_bind_endpoint(endpoint: str, bind_all: bool) -> str:
@@ -81,7 +83,13 @@ class ZmqPubSink(_OwnedSocket, Sink):
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.SNDHWM, self.hwm)
         s.setsockopt(zmq.XPUB_VERBOSE, 1)  # report repeated subscriptions too (a second late joiner)
-        s.bind(self.endpoint)
+        if self.endpoint.startswith("tcp://["):  # an IPv6 literal: ZeroMQ says "No such device" without this
+            s.setsockopt(zmq.IPV6, 1)
+        try:
+            s.bind(self.endpoint)
+        except zmq.ZMQError as e:
+            s.close(linger=0)
+            raise OSError(f"ZeroMQ PUB {self.endpoint}: {e}") from None
         self.sock = s
         self.endpoint = s.getsockopt_string(zmq.LAST_ENDPOINT)  # resolves tcp://...:* to the port
 
@@ -136,6 +144,11 @@ class ZmqSubSource(_OwnedSocket, Source):
     `endpoint` is connected to (the publisher binds). One avatar per source: `avatar` picks
     one; without it the first avatar seen is followed and others are counted as "foreign".
     Each frame is stamped with its arrival time on the runtime clock.
+
+    Memory guard: ZeroMQ refuses a message over MAX_RECV_BYTES by dropping the connection,
+    and a SUB that connected does not reconnect after that by itself (one 1 MiB message cut
+    the input off for good, silently). A monitor task sees the disconnect, counts it
+    ("disconnect": the oversized message, or a publisher that went away) and connects again.
     """
 
     kind = "zmq"
@@ -151,15 +164,41 @@ class ZmqSubSource(_OwnedSocket, Source):
         self.sock = None
         self._stopped = False
         self.last_error = ""
+        self.reconnects = 0
+        self._monitor = None
+        self._watch_task = None
 
     async def start(self) -> None:
         s = self.ctx.socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
         s.setsockopt(zmq.RCVHWM, 256)
-        s.setsockopt(zmq.MAXMSGSIZE, 1 << 20)  # memory guard: a peer sending 1 MiB parts is cut off
+        s.setsockopt(zmq.MAXMSGSIZE, MAX_RECV_BYTES)  # memory guard (see the class docstring)
+        if self.endpoint.startswith("tcp://["):
+            s.setsockopt(zmq.IPV6, 1)
         s.setsockopt(zmq.SUBSCRIBE, b"pose.")  # other versions too, so they are counted, not invisible
+        self._monitor = s.get_monitor_socket(zmq.EVENT_DISCONNECTED)
         s.connect(self.endpoint)
         self.sock = s
+        self._watch_task = asyncio.get_running_loop().create_task(self._watch())
+
+    async def _watch(self) -> None:
+        """Reconnect after ZeroMQ dropped the connection (an oversized message, a peer gone)."""
+        try:
+            while self.sock is not None and not self._stopped:
+                await self._monitor.recv_multipart()  # [event id + value, endpoint]
+                if self.sock is None or self._stopped:
+                    return
+                self.counters.drop("disconnect")
+                self.last_error = f"connection to {self.endpoint} dropped (a message over {MAX_RECV_BYTES} " \
+                                  f"bytes, or the publisher went away); reconnecting"
+                try:
+                    self.sock.disconnect(self.endpoint)
+                except zmq.ZMQError:
+                    pass
+                self.sock.connect(self.endpoint)
+                self.reconnects += 1
+        except (zmq.ZMQError, asyncio.CancelledError):
+            return
 
     def _accept(self, parts: list[bytes]):
         self.counters.received += 1
@@ -205,6 +244,16 @@ class ZmqSubSource(_OwnedSocket, Source):
 
     def stop(self) -> None:
         self._stopped = True
+        if self._watch_task is not None:
+            self._watch_task.cancel()
+            self._watch_task = None
+        if self._monitor is not None and self.sock is not None:
+            try:
+                self.sock.disable_monitor()
+            except zmq.ZMQError:
+                pass
+            self._monitor.close(linger=0)
+            self._monitor = None
         self._close_socket()
 
     def describe(self) -> str:

@@ -19,7 +19,7 @@ import tomllib
 
 from umsd_live.adapters.base import NullSink, Source
 from umsd_live.adapters.demo import DemoSource
-from umsd_live.adapters.replay import BvhRecorderSink, BvhReplaySource
+from umsd_live.adapters.replay import BvhRecorderSink, BvhReplaySource, record_folder
 from umsd_live.adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
 from umsd_live.adapters.ws_io import WebSocketServer
 from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
@@ -27,7 +27,7 @@ from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
 
-TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all",
+TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all", "allowed_hosts",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
              "replay_speed", "loop_replay", "checkpoint", "passthrough"}
 
@@ -47,11 +47,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
     p.add_argument("--bind-all", action="store_true", default=None,
                    help="allow binding beyond 127.0.0.1 (viewer, control, VMC input, ZeroMQ)")
+    p.add_argument("--allow-host", action="append", dest="allowed_hosts", metavar="NAME",
+                   help="another Host name the viewer's WebSocket accepts (repeatable; loopback names always, "
+                        "with --bind-all also IP addresses and this machine's name)")
     p.add_argument("--no-bundle", action="store_true", default=None, help="VMC: one OSC message per datagram")
     p.add_argument("--checkpoint", metavar="PATH", help="model checkpoint (default: the packaged one)")
     p.add_argument("--passthrough", action="store_true", default=None,
                    help="no model: output = input (measures the plumbing alone)")
-    p.add_argument("--record", metavar="DIR", dest="record_dir", help="write each avatar's input/styled BVH on exit")
+    p.add_argument("--record", metavar="PATH", dest="record_dir",
+                   help="on exit write the styled motion to PATH.bvh (several avatars: PATH_<avatar>.bvh), or, "
+                        "for a folder, <avatar>_styled.bvh and <avatar>_input.bvh per avatar into it")
     p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="shares of the avatars, one per core: this process serves one, N - 1 worker "
@@ -62,6 +67,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(seconds once cached), at 1.3-1.7x the compute per window (umsd bench's traced twin)")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
+
+
+class StartupError(RuntimeError):
+    """A start-up problem reported as one line (exit code 2), never as a traceback."""
 
 
 def parse_hostport(text: str, what: str) -> tuple[str, int]:
@@ -75,7 +84,11 @@ def make_source(inp: dict, cfg: LiveConfig) -> Source:
     spec = str(inp["spec"])
     kind, _, rest = spec.partition(":")
     if kind == "demo":
-        return DemoSource(fps=float(rest) if rest else 60.0)
+        try:
+            fps = float(rest) if rest else 60.0
+        except ValueError:
+            raise ValueError(f"input {spec[:80]!r}: expected demo[:FPS], FPS a number") from None
+        return DemoSource(fps=fps)
     if kind == "bvh":
         if not rest:
             raise ValueError("bvh input needs a path: bvh:PATH")
@@ -116,7 +129,7 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
                              f"known: {', '.join(sorted(TOML_KEYS))}")
     for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
                 "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers",
-                "compile"):
+                "compile", "allowed_hosts"):
         v = getattr(args, key, None)
         if v is not None:
             d[key] = v
@@ -159,6 +172,11 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
         if checkpoint or "not found" not in str(e):
             raise
         return PassThroughStylizer(style=style), f"pass-through: no default checkpoint yet ({e})"
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as e:  # torch.load on a file that is no checkpoint: IndexError, UnpicklingError, ...
+        what = f"--checkpoint {checkpoint}" if checkpoint else "the default checkpoint"
+        raise StartupError(f"{what}: not a readable UMSD checkpoint ({type(e).__name__}: {str(e)[:120]})") from None
     return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
 
 
@@ -194,13 +212,13 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
         except RuntimeError as e:
             log(f"  output VMC off: {e}")
     if cfg.record_dir:
-        sinks.append(BvhRecorderSink(cfg.record_dir))
+        sinks.append(BvhRecorderSink(cfg.record_dir, avatars=len(cfg.inputs)))
     if not sinks:
         sinks.append(NullSink())
     server = LiveServer(cfg, stylizer, make_source, sinks, log=log)
     if cfg.http_port is not None:
         server.ws = WebSocketServer(cfg.host, cfg.http_port, cfg.web_dir, server.control, server.hello,
-                                    bind_all=cfg.bind_all)
+                                    bind_all=cfg.bind_all, allowed_hosts=cfg.allowed_hosts)
     if cfg.osc_control_port is not None:
         server.osc_control = OscControlServer(cfg.host, cfg.osc_control_port, server.control, bind_all=cfg.bind_all)
     return server
@@ -234,6 +252,10 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
     except Exception:
         await server.shutdown()
         raise
+    rec = next((s for s in server.sinks if isinstance(s, BvhRecorderSink)), None)
+    if rec is not None:  # name each avatar's file now, so the line below says where it will be
+        for name in server.avatars:
+            rec.paths(name)
     for s in server.sinks:
         if s.kind != "null":
             print(f"  output {s.describe()}")
@@ -252,10 +274,23 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         close = getattr(stylizer, "close", None)  # a ProcessPool: stop its workers
         if close is not None:
             close()
+        if rec is not None:
+            for path, n in rec.written:
+                print(f"  recorded {path} ({n} frames)")
+            if not rec.written:
+                print("  recorded nothing: no frames were published")
     return 0
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except KeyboardInterrupt:  # Ctrl-C before the server's own handler is installed (model load, warm-up)
+        print("umsd live: interrupted during start-up", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     import torch
 
     # the stylizer's ops are tiny (a few frames per call): one intra-op thread is the fastest,
@@ -269,10 +304,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         return asyncio.run(_main(cfg, extra))
     except (ValueError, FileNotFoundError, OSError, KeyError, RuntimeError) as e:
-        print(f"umsd live: {e}", file=sys.stderr)
+        print(f"umsd live: {_one_line(e)}", file=sys.stderr)
         return 2
-    except Exception as e:  # e.g. a corrupt checkpoint: say what, not a traceback
-        if type(e).__name__ != "CheckpointError":
+    except Exception as e:  # e.g. a corrupt checkpoint, a ZeroMQ endpoint it refuses: say what, not a traceback
+        if type(e).__name__ not in ("CheckpointError", "ZMQError"):
             raise
-        print(f"umsd live: {e}", file=sys.stderr)
+        print(f"umsd live: {_one_line(e)}", file=sys.stderr)
         return 2
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split()) or type(e).__name__
+    return text if not isinstance(e, KeyError) else f"missing {text}"

@@ -57,6 +57,7 @@ class LiveConfig:
     osc_control_port: int | None = 39570
     host: str = "127.0.0.1"
     bind_all: bool = False
+    allowed_hosts: list[str] = field(default_factory=list)  # extra Host names the viewer's WebSocket accepts
     no_bundle: bool = False
     duration: float | None = None
     stale_after_s: float = 0.5
@@ -75,6 +76,11 @@ class LiveConfig:
             raise ValueError(f"workers must be an integer in [1, 8], got {self.workers!r}")
         if not isinstance(self.compile, bool):  # a TOML string such as "no" would read as true
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
+        if not (isinstance(self.allowed_hosts, (list, tuple)) and all(isinstance(h, str) for h in self.allowed_hosts)):
+            raise ValueError(f"allowed_hosts must be a list of host names, got {self.allowed_hosts!r}")
+        if not (isinstance(self.replay_speed, (int, float)) and math.isfinite(self.replay_speed)
+                and 0.0 < self.replay_speed <= 100.0):
+            raise ValueError(f"replay_speed must be in (0, 100], got {self.replay_speed!r}")
         if self.bind_all and self.host == "127.0.0.1":
             self.host = "0.0.0.0"
 

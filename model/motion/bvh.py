@@ -7,6 +7,11 @@ kinematics never needs to know which joints carried positions.
 
 Every error is a `BvhError` naming the file, the line and what was expected, so that a data
 check can list the file as skipped instead of dying.
+
+Numbers from the file are checked against physical ranges before anything is sized by them
+(a `Frame Time: 1e6` clip asked a 30 fps resampler for 11 GiB; `1e-300` made a replay source
+with no bound on its rate): a frame time of MIN/MAX_FRAME_TIME, at most MAX_FRAMES frames,
+MAX_DURATION_S seconds, MAX_JOINTS joints and MAX_BVH_BYTES bytes.
 """
 from __future__ import annotations
 
@@ -17,6 +22,12 @@ import numpy as np
 import torch
 
 from .quat import euler_to_quat, quat_continuous, quat_to_euler
+
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-3, 1.0  # 1000 fps .. 1 fps
+MAX_FRAMES = 1_000_000  # 4.6 h at 60 fps
+MAX_DURATION_S = 4 * 3600.0
+MAX_JOINTS = 512
+MAX_BVH_BYTES = 256 * 1024 * 1024
 
 _POS = ("Xposition", "Yposition", "Zposition")
 _ROT = ("Xrotation", "Yrotation", "Zrotation")
@@ -116,6 +127,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
             parent = stack[-1] if stack else -1
             if parent == -2:
                 raise BvhError(path, ln, "JOINT inside an End Site")
+            if len(names) >= MAX_JOINTS:
+                raise BvhError(path, ln, f"more than {MAX_JOINTS} joints")
             names.append(" ".join(toks[1:]))
             parents.append(parent)
             offsets.append([0.0, 0.0, 0.0])
@@ -198,10 +211,18 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
         raise BvhError(path, ln, f"expected an integer frame count, got {val!r}") from None
     if frames < 1:
         raise BvhError(path, ln, f"expected at least 1 frame, got {frames}")
+    if frames > MAX_FRAMES:
+        raise BvhError(path, ln, f"Frames: {frames} is more than {MAX_FRAMES}")
     val, ln = header("Frame Time:")
     frame_time = _num(val, path, ln, "Frame Time")
     if frame_time <= 0:
         raise BvhError(path, ln, f"Frame Time must be > 0, got {val}")
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise BvhError(path, ln, f"Frame Time {val} s outside [{MIN_FRAME_TIME:g}, {MAX_FRAME_TIME:g}] "
+                       f"({1 / MAX_FRAME_TIME:g}-{1 / MIN_FRAME_TIME:g} fps)")
+    if frames * frame_time > MAX_DURATION_S:
+        raise BvhError(path, ln, f"{frames} frames x {frame_time:g} s = {frames * frame_time:.0f} s, "
+                       f"more than {MAX_DURATION_S:.0f} s")
 
     nch = sum(len(c) for c in channels)
     rows: list[list[str]] = []
@@ -296,8 +317,10 @@ def local_to_channels(skel: BvhSkeleton, rot: np.ndarray, pos: np.ndarray) -> np
 def read_bvh(path: str | os.PathLike) -> BvhMotion:
     path = os.fspath(path)
     try:
+        if os.path.getsize(path) > MAX_BVH_BYTES:
+            raise BvhError(path, None, f"{os.path.getsize(path)} bytes, more than {MAX_BVH_BYTES}")
         with open(path, "r", encoding="utf-8", errors="replace") as f:
-            text = f.read()
+            text = f.read(MAX_BVH_BYTES + 1)
     except OSError as e:
         raise BvhError(path, None, f"cannot read: {e.strerror}") from None
     return parse_bvh(text, path)

@@ -106,12 +106,21 @@ def vrm_rest_offsets() -> np.ndarray:
 
 
 def _input_rig(rest_offsets_m: np.ndarray) -> Rig:
-    """The T-pose reference of the avatar a VMC sender describes by its rest offsets."""
+    """The T-pose reference of the avatar a VMC sender describes by its rest offsets.
+
+    Built once per distinct skeleton, not per frame (a build costs ~70 ms, a frame ~0.7 ms;
+    a performer sends the same float32 offsets every frame, so the exact bytes are the key)."""
     off = np.asarray(rest_offsets_m, np.float64)
     if off.shape != (NUM_JOINTS, 3):
         raise ValueError(f"rest_offsets must be ({NUM_JOINTS}, 3), got {off.shape}")
     if np.allclose(off, _default_offsets_m(), atol=1e-6):
         return _vrm_rig()
+    return _input_rig_cached(off.tobytes())
+
+
+@functools.lru_cache(maxsize=16)
+def _input_rig_cached(key: bytes) -> Rig:
+    off = np.frombuffer(key, np.float64).reshape(NUM_JOINTS, 3)
     return build_rig("vrm-input", list(UNITY_NAMES), list(PARENTS), unity_to_rh_pos(off),
                      {r: j for j, r in enumerate(JOINTS)})
 
