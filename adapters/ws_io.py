@@ -152,7 +152,8 @@ class WebSocketServer(Sink):
         if path != "/ws":
             self.http_requests += 1
             return self._file_response(path)
-        host = request.headers.get("Host", "")
+        hosts = request.headers.get_all("Host")
+        host = hosts[0] if len(hosts) == 1 else ""  # two Host headers: refused, never guessed
         if not self.host_allowed(host):
             self.control.drop("bad_host")
             return self._response(http.HTTPStatus.FORBIDDEN, b"unknown Host refused (see --allow-host)\n",

@@ -225,6 +225,13 @@ def build_server(cfg: LiveConfig, stylizer, log=print) -> LiveServer:
 
 
 async def _main(cfg: LiveConfig, extra: dict) -> int:
+    # Start-up (model load, warm-up) is synchronous work inside this coroutine: asyncio.run's own
+    # SIGINT handler would only cancel the task, and the loop's first wait_for could swallow that
+    # cancel (the server then ran on, deaf to the Ctrl-C). Until the server's handler is installed
+    # below, Ctrl-C raises KeyboardInterrupt at once; run() reports it in one line.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    if cfg.record_dir:  # an unwritable --record fails now, not after the warm-up or at exit
+        record_folder(cfg.record_dir)
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile)
     if cfg.workers > 1 and hasattr(stylizer, "checkpoint_path"):  # the pass-through has nothing to share out
         from .procpool import ProcessPool
