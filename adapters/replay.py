@@ -8,7 +8,9 @@ the skipped frames as dropped ("late") instead of replaying a burst.
 from __future__ import annotations
 
 import asyncio
+import errno
 import os
+import tempfile
 from abc import abstractmethod
 
 import numpy as np
@@ -117,27 +119,73 @@ class BvhReplaySource(ClockedSource):
                f"{self.motion.fps:.0f} fps{', loop' if self.loop else ''})"
 
 
+def record_folder(target: str) -> str:
+    """The folder a `--record` target writes into, created when missing and probed by writing
+    a temporary file there, so that a path that cannot be written fails at start, not at exit.
+    -> the folder; ValueError (one line) when it cannot be written."""
+    to_file = target.lower().endswith(".bvh")
+    if to_file and os.path.isdir(target):
+        raise ValueError(f"--record {target}: is a folder; a path ending in .bvh names the file to write")
+    folder = os.path.dirname(os.path.abspath(target)) if to_file else os.path.abspath(target)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+        if to_file and os.path.exists(target) and not os.access(target, os.W_OK):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
+    except OSError as e:
+        raise ValueError(f"--record {target}: cannot write in {folder} ({e.strerror or e})") from None
+    return folder
+
+
 class BvhRecorderSink(Sink):
     """Records each avatar's styled (and input) frames; writes BVH files on close.
 
-    Files: `<dir>/<avatar>_styled.bvh` and `<dir>/<avatar>_input.bvh`, at the avatar's
-    nominal fps (the frames as published, no resampling). Held (stale) frames are skipped.
+    The target (`--record PATH`, docs/LIVE.md) says where:
+    - a path ending in `.bvh` is a file: the styled motion goes to that very file when one
+      avatar is recorded, and with several to the path with the avatar's name inserted before
+      the ending (`out.bvh` -> `out_a0.bvh`, `out_a1.bvh`); `avatars` is how many the server
+      starts with (one avatar added later writes beside the first's file, named the same way);
+    - any other path is a folder: `<dir>/<avatar>_styled.bvh` and `<dir>/<avatar>_input.bvh`.
+    The folder is created and checked at construction (`record_folder`). Frames are
+    written at the avatar's nominal fps as published (no resampling); held (stale) frames are
+    skipped.
     """
 
     kind = "bvh-record"
 
-    def __init__(self, directory: str, max_frames: int = 60 * 60 * 30) -> None:
+    def __init__(self, target: str, avatars: int = 1, max_frames: int = 60 * 60 * 30) -> None:
         super().__init__()
-        self.directory = directory
+        self.folder = record_folder(target)
+        self.target = os.path.abspath(target)
+        self.to_file = target.lower().endswith(".bvh")
+        self.single = avatars == 1
         self.max_frames = max_frames
         self._rec: dict[str, dict] = {}
-        self.written: list[str] = []
+        self._paths: dict[str, dict[str, str]] = {}  # avatar -> {tag: path}, fixed once named
+        self.written: list[tuple[str, int]] = []  # (path, frames)
+
+    def paths(self, avatar: str) -> dict[str, str]:
+        """{"styled": path[, "input": path]} of one avatar, fixed the first time it is asked
+        (the first of a single-avatar recording takes the target file itself)."""
+        if avatar not in self._paths:
+            if not self.to_file:
+                p = {tag: os.path.join(self.folder, f"{avatar}_{tag}.bvh") for tag in ("styled", "input")}
+            elif self.single and not self._paths:
+                p = {"styled": self.target}
+            else:
+                p = {"styled": f"{self.target[:-4]}_{avatar}{self.target[-4:]}"}
+            self._paths[avatar] = p
+        return self._paths[avatar]
 
     def send(self, frames: list[OutFrame]) -> None:
         for f in frames:
             if f.stale:
                 continue
-            r = self._rec.setdefault(f.avatar, {"fps": f.fps, "rot": [], "root": [], "irot": [], "iroot": []})
+            r = self._rec.get(f.avatar)
+            if r is None:
+                self.paths(f.avatar)
+                r = self._rec[f.avatar] = {"fps": f.fps, "rot": [], "root": [], "irot": [], "iroot": []}
             if len(r["rot"]) >= self.max_frames:
                 self.counters.drop("full")
                 continue
@@ -148,19 +196,18 @@ class BvhRecorderSink(Sink):
             self.counters.frames += 1
 
     def close(self) -> None:
-        if not self._rec:
-            return
-        os.makedirs(self.directory, exist_ok=True)
         for avatar, r in self._rec.items():
             if not r["rot"]:
                 continue
-            for tag, rk, pk in (("styled", "rot", "root"), ("input", "irot", "iroot")):
+            for tag, path in self.paths(avatar).items():
+                rk, pk = ("rot", "root") if tag == "styled" else ("irot", "iroot")
                 mo = Motion(np.stack(r[rk]).astype(np.float64), np.stack(r[pk]).astype(np.float64),
                             float(r["fps"]), f"{avatar}_{tag}")
-                path = os.path.join(self.directory, f"{avatar}_{tag}.bvh")
                 write_bvh(path, canonical_to_bvh(mo))
-                self.written.append(path)
+                self.written.append((path, len(r[rk])))
         self._rec.clear()
 
     def describe(self) -> str:
-        return f"BVH files in {self.directory}/"
+        named = [f"[{a}] {', '.join(p.values())}" for a, p in self._paths.items()]
+        where = "; ".join(named) if named else (self.target if self.to_file else f"{self.folder}/")
+        return f"BVH recording, written on exit: {where}"
