@@ -21,6 +21,8 @@ from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENT
 from umsd_live.runtime.passthrough import PassThroughStylizer
 from umsd_live.runtime.frames import PoseFrames
 
+from floats import assert_same_bits
+
 
 def _pose(seed=0):
     g = np.random.default_rng(seed)
@@ -48,7 +50,7 @@ def test_pose_roundtrip_bytes_and_fields():
     m = decode_pose(parts)
     assert (m.avatar, m.seq, m.style, m.stale) == ("a0", 7, "old", False)
     np.testing.assert_allclose(m.rot, rot, atol=1e-6)
-    np.testing.assert_array_equal(m.root_pos, root)
+    assert_same_bits(m.root_pos, root)  # copied bits: float32 -> '<f4' bytes -> float32
     assert m.t_pub - m.t_src == pytest.approx(0.001)
 
 

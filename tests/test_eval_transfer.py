@@ -17,6 +17,8 @@ from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.runtime.cli import main
 
+from floats import assert_same_bits
+
 torch.set_num_threads(1)
 WALK = "dataset-2_walk_normal_008.bvh"  # validation walk, 255 frames
 OLD = "dataset-1_bye_old_001.bvh"  # validation "old" clip of another content
@@ -67,9 +69,10 @@ def test_root_modes_differ_only_in_root(tiny_ckpt, motion_dataset):
     a = fn(c, s, motion_dataset.clips[i], motion_dataset.clips[j])
     b = fn.with_root("model")(c, s, motion_dataset.clips[i], motion_dataset.clips[j])  # no second sampling
     assert len(fn.raw) == 1
-    np.testing.assert_array_equal(a[:, :D_ROT], b[:, :D_ROT])
-    np.testing.assert_array_equal(a[:, D_ROT:D_ROT + 3], c[:, D_ROT:D_ROT + 3])  # content's velocity, yaw rate
-    np.testing.assert_array_equal(a[:, D_ROT + 3], b[:, D_ROT + 3])  # the model's Hips height in both
+    # copied bits: apply_root copies columns of the one shared sample (or of the content)
+    assert_same_bits(a[:, :D_ROT], b[:, :D_ROT])
+    assert_same_bits(a[:, D_ROT:D_ROT + 3], c[:, D_ROT:D_ROT + 3])  # content's velocity, yaw rate
+    assert_same_bits(a[:, D_ROT + 3], b[:, D_ROT + 3])  # the model's Hips height in both
     assert not np.allclose(b[:, D_ROT:D_ROT + 3], c[:, D_ROT:D_ROT + 3])
     q = a[:, :D_ROT].reshape(len(a), -1, 4)
     np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-5)

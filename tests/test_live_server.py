@@ -23,6 +23,8 @@ from umsd_live.runtime.live import build_server
 from umsd_live.runtime.passthrough import PassThroughStylizer
 from umsd_live.runtime.server import LiveConfig
 
+from floats import assert_same_bits
+
 STYLES = ("neutral", "old", "proud")
 
 
@@ -345,9 +347,9 @@ def test_stopped_input_holds_goes_stale_and_resumes_without_jump():
     assert len(held) >= 5  # held pose republished while stale, flagged stale
     i0 = frames.index(held[0])
     last_live = frames[i0 - 1]
-    for f in held:  # holds exactly the last pose
-        np.testing.assert_array_equal(f.rot, last_live.rot)
-        np.testing.assert_array_equal(f.root_pos, last_live.root_pos)
+    for f in held:  # holds exactly the last pose (copied bits: the held frame is republished as is)
+        assert_same_bits(f.rot, last_live.rot)
+        assert_same_bits(f.root_pos, last_live.root_pos)
     assert all(b.seq == a.seq + 1 for a, b in zip(frames, frames[1:]))  # seq continues through the gap
     after = frames[frames.index(held[-1]) + 1:]
     assert not any(f.stale for f in after)

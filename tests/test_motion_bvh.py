@@ -17,6 +17,8 @@ from umsd_live.model.motion.bvh import BvhError, format_bvh, parse_bvh, read_bvh
 from umsd_live.model.motion.fk import bvh_positions
 from umsd_live.model.motion.quat import euler_to_quat, quat_angle, quat_normalize, quat_to_euler
 
+from floats import same_bits
+
 D1_FILE = "dataset-1_walk_normal_001.bvh"
 D2_FILE = "dataset-2_walk_elderly_003.bvh"
 SMALL = "dataset-1_dash_normal_001.bvh"  # 20 frames
@@ -72,7 +74,8 @@ def test_crlf_and_tabs_parse_identically(real_files):
     text = real_files["mt19"].read_text()
     a = parse_bvh(text, "lf.bvh")
     b = parse_bvh(text.replace("\n", "\r\n").replace(" ", "\t"), "crlf.bvh")
-    assert np.array_equal(a.rotations, b.rotations) and np.array_equal(a.positions, b.positions)
+    # same bits: the same decimal numbers parse to the same doubles (correctly rounded, no arithmetic)
+    assert same_bits(a.rotations, b.rotations) and same_bits(a.positions, b.positions)
 
 
 def test_zero_spellings(real_files):
@@ -83,7 +86,8 @@ def test_zero_spellings(real_files):
     respelt = re.sub(r"(?<![\w.\-])(-?)0(?![\w.])", r"\g<1>0.000", t1)
     assert respelt != t1
     b = parse_bvh(respelt, "d1-respelt")
-    assert np.array_equal(a.rotations, b.rotations) and np.array_equal(a.positions, b.positions)
+    # same bits: `0`, `0.000` (and `-0`, `-0.000`) are one double each, read without arithmetic
+    assert same_bits(a.rotations, b.rotations) and same_bits(a.positions, b.positions)
 
 
 @pytest.mark.parametrize("order", ["".join(p) for p in itertools.permutations("XYZ")])

@@ -17,6 +17,8 @@ from umsd_live.model.motion.features import D_MOTION, D_STYLE
 from umsd_live.model.motion.skeleton import FOOT_JOINTS
 from umsd_live.runtime.cli import main as umsd
 
+from floats import assert_close_ulps, assert_same_bits, same_bits
+
 
 def test_index_counts(motion_dataset):
     ds = motion_dataset
@@ -79,12 +81,16 @@ def test_features_are_the_files(motion_dataset):
     ds = motion_dataset
     for i in (0, 300, 718):
         arr = convert_clip(ds.clips[i].path)
-        assert np.array_equal(arr.motion, ds.features[i].vector())
-        assert np.array_equal(arr.contacts, ds.contacts[i])
+        # the same conversion of the same file, here and when the dataset was built (maybe in
+        # another process): identical on one CPU; 16 float32 ulps of the features' magnitude
+        # leave room for MKL's alignment-dependent kernels, a wrong frame is off by far more
+        assert_close_ulps(arr.motion, ds.features[i].vector(), 16)
+        assert_same_bits(arr.contacts, ds.contacts[i])  # booleans
         motion, style = ds.clip_tensors(i)
         assert motion.shape == (ds.clips[i].num_frames, D_MOTION) and style.shape[1] == D_STYLE
-        assert motion.dtype == torch.float32 and torch.equal(motion, torch.from_numpy(arr.motion))
-        assert torch.equal(style, torch.from_numpy(arr.style_pos))
+        assert motion.dtype == torch.float32
+        assert_close_ulps(motion, arr.motion, 16)
+        assert_close_ulps(style, arr.style_pos, 16)
         assert ds.features[i].fps == 30.0
 
 
@@ -98,8 +104,8 @@ def test_norm_stats(motion_dataset):
     assert st.motion_std.dtype == np.float32 and st.motion_std.min() >= 1e-2
     d = json.loads(json.dumps(st.to_dict()))
     back = NormStats.from_dict(d)
-    for k in ("motion_mean", "motion_std", "style_mean", "style_std"):
-        assert np.array_equal(getattr(back, k), getattr(st, k))
+    for k in ("motion_mean", "motion_std", "style_mean", "style_std"):  # copied bits: JSON keeps every digit
+        assert_same_bits(getattr(back, k), getattr(st, k), k)
     x = torch.from_numpy(ds.motion[rows[:100]])
     assert torch.allclose(st.denormalize_motion(st.normalize_motion(x)), x, atol=1e-4)
     z = st.normalize_motion(ds.motion[rows])
@@ -124,7 +130,7 @@ def test_contacts(motion_dataset):
     P = mo.positions()
     speed = joint_speed(P[:, FOOT_JOINTS], 30.0)
     assert speed[walk].max() < 30.0 and speed[~walk].max() > 100.0
-    assert np.array_equal(foot_contacts(P, 30.0), walk)
+    assert_same_bits(foot_contacts(P, 30.0), walk)  # booleans
 
 
 def test_pair_sampler_rules(motion_dataset):
@@ -142,23 +148,26 @@ def test_pair_sampler_rules(motion_dataset):
         assert a.style == b.style and a.content != b.content  # every style has >= 2 contents
         assert int(dcc.content_label[k]) == ds.contents.index(a.content)
         assert int(dcc.style_label[k]) == ds.styles.index(b.style)
-    assert torch.equal(dcc.target, dcc.content)
+    # copied bits below: the sampler's targets and windows are slices of the dataset's arrays
+    assert_same_bits(dcc.target, dcc.content)
     dsc = s.sample(B, "dsc")
     for k in range(B):
         a, b = ds.clips[int(dsc.content_clip[k])], ds.clips[int(dsc.style_clip[k])]
         assert a.content == b.content and a.style != b.style
-    assert (dsc.kind == 1).all() and torch.equal(dsc.target, dsc.style_motion)
-    assert torch.equal(dsc.target_mask, dsc.style_mask)
+    assert (dsc.kind == 1).all()
+    assert_same_bits(dsc.target, dsc.style_motion)
+    assert_same_bits(dsc.target_mask, dsc.style_mask)
     # the windows are the clips' frames (style_pos belongs to the style clip)
     k = 3
     i, st = int(dsc.style_clip[k]), int(dsc.style_start[k])
     mo, sp, con, mask = ds.window(i, st, W)
-    assert torch.equal(dsc.style_motion[k], torch.from_numpy(mo)) and torch.equal(dsc.style_pos[k], torch.from_numpy(sp))
-    assert torch.equal(dsc.contacts[k], torch.from_numpy(con))
+    assert_same_bits(dsc.style_motion[k], mo)
+    assert_same_bits(dsc.style_pos[k], sp)
+    assert_same_bits(dsc.contacts[k], con)
     mixed = s.sample(256, "mixed")
     frac = float(mixed.kind.float().mean())
     assert 0.35 < frac < 0.65
-    assert torch.equal(mixed.target[mixed.kind == 1], mixed.style_motion[mixed.kind == 1])
+    assert_same_bits(mixed.target[mixed.kind == 1], mixed.style_motion[mixed.kind == 1])
 
 
 def test_pair_sampler_deterministic(motion_dataset):
@@ -166,9 +175,11 @@ def test_pair_sampler_deterministic(motion_dataset):
     b = PairSampler(motion_dataset, "train", window=32, seed=7)
     c = PairSampler(motion_dataset, "train", window=32, seed=8)
     xa, xb, xc = a.sample(16), b.sample(16), c.sample(16)
-    assert torch.equal(xa.content, xb.content) and torch.equal(xa.style_clip, xb.style_clip)
-    assert not torch.equal(xa.content_clip, xc.content_clip)
-    assert not torch.equal(a.sample(16).content, xa.content)  # the stream moves on
+    # copied bits: one seed draws the same clips and starts, and the windows are slices
+    assert_same_bits(xa.content, xb.content)
+    assert_same_bits(xa.style_clip, xb.style_clip)
+    assert not same_bits(xa.content_clip, xc.content_clip)  # clip indices (integers)
+    assert not same_bits(a.sample(16).content, xa.content)  # the stream moves on
     v = PairSampler(motion_dataset, "val", window=32, seed=0).sample(32, "mixed")
     val = set(motion_dataset.indices("val"))
     assert set(v.content_clip.tolist()) <= val and set(v.style_clip.tolist()) <= val
@@ -181,14 +192,16 @@ def test_short_clips_padded_with_mask(motion_dataset):
     W = 64
     mo, sp, con, mask = ds.window(i, 0, W)
     assert T < W and mask.sum() == T and mask[:T].all() and not mask[T:].any()
-    assert np.array_equal(mo[T:], np.repeat(mo[T - 1:T], W - T, 0))
-    assert np.array_equal(mo[:T], ds.features[i].vector())
+    # copied bits: the padding repeats the last frame, the rest is the clip's own rows
+    assert_same_bits(mo[T:], np.repeat(mo[T - 1:T], W - T, 0))
+    assert_same_bits(mo[:T], ds.features[i].vector())
     w = WindowSampler(ds, "all", window=W, seed=0).sample(512)
     short = w.mask.sum(1) < W
     assert short.any()  # short clips are drawn and masked
     for k in torch.nonzero(short).flatten()[:5].tolist():
         n = int(w.mask[k].sum())
-        assert n == ds.clips[int(w.clip[k])].num_frames and torch.equal(w.motion[k, n:], w.motion[k, n - 1:n].expand(W - n, -1))
+        assert n == ds.clips[int(w.clip[k])].num_frames
+        assert_same_bits(w.motion[k, n:], w.motion[k, n - 1:n].expand(W - n, -1))
     with pytest.raises(ValueError, match="outside clip"):
         ds.window(i, T, W)
 
@@ -198,13 +211,14 @@ def test_cache_round_trip_identical(motion_dataset, data_dir, dataset_cache_dir)
     assert ds.cache_status in ("miss", "hit") and ds.cache_path
     warm = load_dataset(data_dir, cache_dir=dataset_cache_dir, progress=False)
     assert warm.cache_status == "hit"
+    # copied bits: the cache stores the arrays themselves, and a hit reads them back
     for k in ("motion", "style_pos", "contact_frames", "offsets", "init_yaw", "init_xz"):
-        a, b = getattr(ds, k), getattr(warm, k)
-        assert a.dtype == b.dtype and np.array_equal(a, b), k
+        assert_same_bits(getattr(ds, k), getattr(warm, k), k)
     for k in ("motion_mean", "motion_std", "style_mean", "style_std"):
-        assert np.array_equal(getattr(ds.stats, k), getattr(warm.stats, k))
+        assert_same_bits(getattr(ds.stats, k), getattr(warm.stats, k), k)
     assert warm.clips == ds.clips and warm.skipped == ds.skipped
-    assert np.array_equal(warm.features[5].rot, ds.features[5].rot) and warm.features[5].init_yaw == ds.features[5].init_yaw
+    assert_same_bits(warm.features[5].rot, ds.features[5].rot)
+    assert warm.features[5].init_yaw == ds.features[5].init_yaw  # a float read back from the cache
     assert not any(f.endswith(".pkl") for f in os.listdir(dataset_cache_dir))
 
 
@@ -282,7 +296,8 @@ def test_xfer_pairs_are_the_inference_task(motion_dataset):
     if not s.xfer_anchors:
         pytest.skip("no content recorded in two styles at similar lengths in this data")
     b = s.sample(48, "xfer")
-    assert (b.kind == 2).all() and torch.equal(b.target, b.style_motion)
+    assert (b.kind == 2).all()
+    assert_same_bits(b.target, b.style_motion)  # copied bits: the target is the style window
     for k in range(48):
         a_i, c_i = int(b.content_clip[k]), int(b.style_clip[k])
         a, c = ds.clips[a_i], ds.clips[c_i]
@@ -305,7 +320,7 @@ def test_xfer_pairs_are_the_inference_task(motion_dataset):
             hits.append(np.abs(row - b.target[k, 0].numpy()).max() < 1e-6)
         assert any(hits)
         # the target mask follows A's window; the style mask follows C's crop
-        assert torch.equal(b.target_mask[k], torch.from_numpy(np.arange(a0, a0 + W) < Ta))
+        assert_same_bits(b.target_mask[k], np.arange(a0, a0 + W) < Ta)  # booleans
     mixed = s.sample(300, "mixed", mix=(0.2, 0.3, 0.5))
     counts = torch.bincount(mixed.kind, minlength=3).tolist()
     assert 30 < counts[0] < 90 and 55 < counts[1] < 125 and 115 < counts[2] < 185

@@ -7,6 +7,8 @@ from umsd_live.model.motion import quat as tq
 from umsd_live.model.motion import quat_np as nq
 from umsd_live.model.motion.skeleton import heading_angle, yaw_quat
 
+from floats import assert_same_bits
+
 
 def _q(rng, *shape):
     q = rng.normal(size=(*shape, 4))
@@ -44,6 +46,7 @@ def test_toward_picks_the_sign_in_refs_hemisphere():
     ref = nq.normalize(rng.normal(size=(50, 4)))
     out = nq.toward(q, ref)
     assert ((out * ref).sum(-1) >= 0).all()
-    assert np.array_equal(np.abs(out), np.abs(q))  # the same rotation: q or -q, never anything else
-    assert np.array_equal(nq.toward(-q, ref), out)
+    # copied bits: toward only flips signs (exact), so out is q's own bits up to the sign
+    assert_same_bits(np.abs(out), np.abs(q))  # the same rotation: q or -q, never anything else
+    assert_same_bits(nq.toward(-q, ref), out)
     assert nq.toward(q, q[0]).shape == q.shape and ((nq.toward(q, q[0]) * q[0]).sum(-1) >= 0).all()  # one ref broadcasts

@@ -14,6 +14,8 @@ from umsd_live.model.motion.resample import (grid_times, interpolate, nominal_fp
                                    resample_arrays, resample_bvh, resample_motion, resample_timestamps)
 from umsd_live.model.motion.skeleton import canonical_from_bvh
 
+from floats import assert_close_ulps, assert_same_bits
+
 
 def _slerp_ref(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
     """Reference twin, one quaternion at a time: q(s) = a * exp(s * log(a^-1 b)), shorter arc."""
@@ -61,10 +63,14 @@ def test_nominal_fps():
 def test_30_60_30_is_exact(walk):
     m60 = resample_motion(walk, 60)
     assert m60.num_frames == 2 * walk.num_frames - 1 and m60.fps == 60.0
-    assert np.array_equal(m60.rot[::2], walk.rot) and np.array_equal(m60.root_pos[::2], walk.root_pos)
+    # rotations: copied bits (alpha 0 or 1 copies the source frame); positions: exact values,
+    # since p * (1 - 0) + q * 0 is p in IEEE arithmetic on every CPU (0 ulps of tolerance)
+    assert_same_bits(m60.rot[::2], walk.rot)
+    assert_close_ulps(m60.root_pos[::2], walk.root_pos, 0)
     back = resample_motion(m60, 30)
     assert back.num_frames == walk.num_frames
-    assert np.array_equal(back.rot, walk.rot) and np.array_equal(back.root_pos, walk.root_pos)
+    assert_same_bits(back.rot, walk.rot)
+    assert_close_ulps(back.root_pos, walk.root_pos, 0)
     # the in-between frames are the slerp / lerp midpoints
     mid = np.array([[_slerp_ref(walk.rot[t, j], walk.rot[t + 1, j], 0.5) for j in range(21)]
                     for t in range(0, walk.num_frames - 1, 17)])
@@ -76,9 +82,11 @@ def test_30_to_120_and_bvh(bandai_d2):
     b = read_bvh(bandai_d2 / "dataset-2_wave-left-hand_elderly_002.bvh")
     b120 = resample_bvh(b, 120)
     assert b120.num_frames == 4 * (b.num_frames - 1) + 1 and abs(b120.fps - 120) < 1e-9
-    assert np.array_equal(b120.rotations[::4], b.rotations) and np.array_equal(b120.positions[::4], b.positions)
+    assert_same_bits(b120.rotations[::4], b.rotations)  # as above: copied rotations, exact positions
+    assert_close_ulps(b120.positions[::4], b.positions, 0)
     back = resample_bvh(b120, 30)
-    assert np.array_equal(back.rotations, b.rotations) and np.array_equal(back.positions, b.positions)
+    assert_same_bits(back.rotations, b.rotations)
+    assert_close_ulps(back.positions, b.positions, 0)
     t30 = np.arange(b.num_frames) / 30.0
     t120 = np.arange(b120.num_frames) / 120.0
     sel = slice(1, None, 7)
@@ -93,7 +101,7 @@ def test_100hz_file_to_30_and_back(other_skeletons):
     assert b.fps == 100.0
     b30 = resample_bvh(b, 30)
     assert b30.num_frames == num_output_frames(b.num_frames, 100, 30) == (b.num_frames - 1) * 3 // 10 + 1
-    assert np.array_equal(b30.rotations[::3], b.rotations[::10][: len(b30.rotations[::3])])
+    assert_same_bits(b30.rotations[::3], b.rotations[::10][: len(b30.rotations[::3])])  # copied frames
     t100 = np.arange(b.num_frames) / 100.0
     t30 = np.arange(b30.num_frames) / 30.0
     ref_r, ref_p = _resample_ref(b.rotations, b.positions[:, 0], t100, t30)
@@ -107,7 +115,7 @@ def test_100hz_file_to_30_and_back(other_skeletons):
 def test_float32_in_float32_out(walk):
     r, p = resample_arrays(walk.rot.astype(np.float32), walk.root_pos.astype(np.float32), 30, 60)
     assert r.dtype == np.float32 and p.dtype == np.float32
-    assert np.array_equal(r[::2], walk.rot.astype(np.float32))
+    assert_same_bits(r[::2], walk.rot.astype(np.float32))  # copied bits: the source frames
 
 
 def test_irregular_timestamps(walk):
@@ -121,19 +129,23 @@ def test_irregular_timestamps(walk):
     assert _qdiff(r, ref_r) < 1e-9 and np.abs(p - ref_p).max() < 1e-9
     # sampling at the source times returns the source frames exactly
     r2, p2 = interpolate(t, rot, pos, t)
-    assert np.array_equal(r2, rot) and np.array_equal(p2, pos)
+    assert_same_bits(r2, rot)  # copied
+    assert_close_ulps(p2, pos, 0)  # exact: p * (1 - 0) + q * 0
     # outside the span: hold the end frames
     r3, p3 = interpolate(t, rot, pos, np.array([t[0] - 1.0, t[-1] + 1.0]))
-    assert np.array_equal(r3[0], rot[0]) and np.array_equal(r3[1], rot[-1]) and np.array_equal(p3[1], pos[-1])
+    assert_same_bits(r3[0], rot[0])
+    assert_same_bits(r3[1], rot[-1])
+    assert_close_ulps(p3[1], pos[-1], 0)
 
 
 def test_interpolate_edge_cases(walk):
     rot, pos = walk.rot[:4], walk.root_pos[:4]
     t = np.array([0.0, 0.1, 0.1, 0.2])  # a repeated timestamp takes the later frame
     r, p = interpolate(t, rot, pos, np.array([0.1, 0.15]))
-    assert np.array_equal(r[0], rot[2]) and np.allclose(p[1], 0.5 * (pos[2] + pos[3]))
+    assert_same_bits(r[0], rot[2])  # copied
+    assert np.allclose(p[1], 0.5 * (pos[2] + pos[3]))
     r1, p1 = interpolate(np.array([5.0]), rot[:1], pos[:1], np.array([0.0, 5.0, 9.0]))
-    assert np.array_equal(r1, np.repeat(rot[:1], 3, 0))
+    assert_same_bits(r1, np.repeat(rot[:1], 3, 0))  # copied: one frame, held
     r0, p0 = interpolate(t, rot, None, np.array([0.05]))
     assert p0 is None and r0.shape == (1, 21, 4)
     with pytest.raises(ValueError, match=r"must not decrease; t\[2\]"):

@@ -9,6 +9,8 @@ from umsd_live.model.net.checkpoint import (CheckpointError, default_checkpoint_
 from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
 
+from floats import assert_close_ulps, assert_same_bits
+
 torch.set_num_threads(1)
 STATS = {"motion_mean": [0.0] * 88, "motion_std": [1.0] * 88, "style_mean": [0.0] * 63, "style_std": [1.0] * 63}
 
@@ -33,7 +35,11 @@ def test_round_trip_weights_only_and_fp16_export(tmp_path):
     m2, c2, st = load_checkpoint(p)
     x, t, co, s = _io()
     with torch.no_grad():
-        assert torch.equal(m(x, t, co, s, hop=4, lookahead=2), m2(x, t, co, s, hop=4, lookahead=2))
+        for k, v in m.state_dict().items():  # copied bits: the file stores the tensors themselves
+            assert_same_bits(v, m2.state_dict()[k], k)
+        # the same weights and ops: identical on one CPU; 64 float32 ulps of the output's size
+        # (the widest reduction here, d_model 16 x 4) leave room for MKL's alignment-dependent gemm
+        assert_close_ulps(m(x, t, co, s, hop=4, lookahead=2), m2(x, t, co, s, hop=4, lookahead=2), 64)
         info = export_half(p, tmp_path / "h.pt")
         assert info["step"] == 17 and info["bytes"] < p.stat().st_size
         h = torch.load(tmp_path / "h.pt", weights_only=True)

@@ -5,6 +5,8 @@ import torch
 from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
 
+from floats import assert_close_ulps
+
 torch.set_num_threads(1)
 B, T, S = 2, 23, 9
 
@@ -60,7 +62,7 @@ def test_state_not_mutated_and_shapes():
     with torch.no_grad():
         y, new = m.step_window(x[:, :5], t, c[:, :8], m.encode_style(s), st)
     assert y.shape == (B, 5, 88)
-    assert all(float(a.h.abs().max()) == 0.0 for a in st.ssm)  # the input state stays zero
+    assert all(float(a.h.abs().max()) == 0.0 for a in st.ssm)  # the input state stays zero (copied bits)
     assert len(new.ssm) == 3 and new.ssm[0].h.shape == (B, 16, 4) and new.ssm[0].conv.shape == (B, 16, 3)
     assert float(new.ssm[0].h.abs().max()) > 0
 
@@ -90,7 +92,9 @@ def test_offline_is_bidirectional_and_equals_one_window():
     x, t, c, s = _inputs()
     with torch.no_grad():
         off = m(x, t, c, s)
-        assert torch.equal(off, m(x, t, c, s, hop=T, lookahead=0))
+        # one window of T frames is the offline pass: the same ops (float64), identical on one
+        # CPU; 64 ulps of the output's size leave room for alignment-dependent gemm kernels
+        assert_close_ulps(off, m(x, t, c, s, hop=T, lookahead=0), 64)
         c2 = c.clone()
         c2[:, -1] += 1.0
         assert (m(x, t, c2, s)[:, 0] - off[:, 0]).abs().max() > 1e-4  # the last frame reaches the first
@@ -101,7 +105,7 @@ def test_style_cache_and_style_padding():
     x, t, c, s = _inputs()
     with torch.no_grad():
         ref = m(x, t, c, s, hop=8, lookahead=4)
-        assert torch.equal(m(x, t, c, m.encode_style(s), hop=8, lookahead=4), ref)
+        assert_close_ulps(m(x, t, c, m.encode_style(s), hop=8, lookahead=4), ref, 64)  # as above
         pad = torch.cat((s, torch.randn(B, 4, 63, dtype=s.dtype) * 9), 1)
         mask = torch.ones(B, S + 4, dtype=torch.bool)
         mask[:, S:] = False

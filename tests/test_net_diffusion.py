@@ -4,6 +4,8 @@ import torch
 
 from umsd_live.model.net.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule, make_alpha_bar, make_scheduler
 
+from floats import assert_close_ulps, assert_same_bits
+
 
 @pytest.mark.parametrize("kind", ["cosine", "linear"])
 def test_alpha_bar_decreasing_in_unit_interval(kind):
@@ -39,7 +41,7 @@ def test_oracle_x0_is_recovered(kind, n):
     for i, t in enumerate(sched.timesteps):
         out = sched.step(x0, i, x, torch.randn(x.shape, generator=g))
         x = out.prev_sample
-        assert torch.equal(out.pred_x0, x0)
+        assert_same_bits(out.pred_x0, x0)  # copied bits: the step hands the model's x0 on
     assert (x - x0).abs().max() < 1e-6
     assert len(sched.timesteps) == n and sched.timesteps[0] == 999 and (n == 1 or sched.timesteps[-1] == 0)
 
@@ -66,7 +68,7 @@ def test_ddim_eta0_deterministic_and_eta1_matches_ddpm_std():
     d0 = DDIMScheduler(s).set_timesteps(10)
     a = d0.step(x0, 3, xt, torch.randn(6)).prev_sample
     b = d0.step(x0, 3, xt, None).prev_sample
-    assert torch.equal(a, b)
+    assert_close_ulps(a, b, 4)  # a handful of elementwise ops on the same inputs; noise would add O(1)
     d1 = DDIMScheduler(s, eta=1.0).set_timesteps(10)
     p = DDPMScheduler(s).set_timesteps(10)
     n1, n2 = torch.zeros(6), torch.ones(6)

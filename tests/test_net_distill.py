@@ -14,6 +14,8 @@ from umsd_live.model.net.distill import make_student
 
 from conftest import link_walk_clips
 
+from floats import assert_close_ulps, assert_same_bits
+
 torch.set_num_threads(1)
 TINY = """
 d_model = 16
@@ -62,8 +64,12 @@ def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path
     a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
     assert a["step"] == b["step"] == 3
-    for k, v in a["model"].items():  # interrupted + resumed == uninterrupted (same pool, same batches)
-        assert torch.equal(v, b["model"][k]), k
+    # interrupted + resumed == uninterrupted (same pool, same batches)
+    # same batches and ops after the resume: identical on one CPU; 64 float32 ulps of each
+    # tensor's size leave room for MKL's alignment-dependent gemm in the last steps, while a wrong
+    # resume (another batch, a lost Adam moment) moves weights by about the learning rate
+    for k, v in a["model"].items():
+        assert_close_ulps(v, b["model"][k], 64, what=k)
     model, cfg, stats, obj = load_checkpoint_obj(tmp_path / "student.pt")
     assert cfg.n_msm == 2 and len(model.msm) == 2 and cfg.d_model == 16
     assert set(obj["student_timesteps"]) == {"1", "2", "4"} and obj["distill"]["student_msm"] == 2
@@ -89,13 +95,11 @@ def test_make_student_keeps_first_and_last_iterations():
     s = make_student(t, 2)
     assert s.config.n_msm == 2 and t.config.n_msm == 3
     ts, ss = t.state_dict(), s.state_dict()
-    for k, v in ss.items():
-        if k.startswith("msm.0."):
-            assert torch.equal(v, ts[k]), k
-        elif k.startswith("msm.1."):
-            assert torch.equal(v, ts["msm.2." + k[len("msm.1."):]]), k
+    for k, v in ss.items():  # copied bits: the student's tensors are copies of the teacher's
+        if k.startswith("msm.1."):
+            assert_same_bits(v, ts["msm.2." + k[len("msm.1."):]], k)
         else:
-            assert torch.equal(v, ts[k]), k
+            assert_same_bits(v, ts[k], k)
     assert make_student(t).config.n_msm == 3  # default: a copy of the teacher
     for bad in (0, 4, -1):
         with pytest.raises(ValueError, match="student-msm"):

@@ -8,6 +8,8 @@ from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.model.net.fast_step import FastDenoiser, FastStyle
 
+from floats import assert_same_bits, same_bits
+
 torch.set_num_threads(1)
 TOL = {torch.float64: 1e-8, torch.float32: 1e-4}
 TINY = dict(d_model=16, d_state=4, n_heads=2, d_time=8, chunk=4)
@@ -107,7 +109,8 @@ def test_prepare_padded_cache_equals_cat_of_rows():
     caches = _styles(m, [4, 9], torch.float64, g)
     a = fd.prepare_style(_padded(caches))
     b = FastStyle.cat([fd.prepare_style(c) for c in caches])
-    assert torch.equal(a.mask, b.mask) and a.k1.shape == b.k1.shape == (2, 2, 9, 8)
+    assert_same_bits(a.mask, b.mask)  # booleans
+    assert a.k1.shape == b.k1.shape == (2, 2, 9, 8)
     assert a.zb.shape == b.zb.shape == (2, 16, 9) and a.yb.shape == b.yb.shape == (2, 48, 9)
     st = m.zero_state(2, torch.float64)
     x, cw, t = torch.randn(2, 1, 88, generator=g, dtype=torch.float64), \
@@ -144,9 +147,10 @@ def test_inputs_not_mutated_and_state_is_carried():
     keep = [(s.h.clone(), s.conv.clone()) for s in st0.ssm], fs.k1.clone(), x.clone(), cw.clone(), \
         fs.zb.clone(), fs.yb.clone()
     y1, st1 = fd.step_window(x, t, cw, fs, st0)
-    assert all(torch.equal(s.h, h) and torch.equal(s.conv, c) for s, (h, c) in zip(st0.ssm, keep[0]))
-    assert torch.equal(fs.k1, keep[1]) and torch.equal(x, keep[2]) and torch.equal(cw, keep[3])
-    assert torch.equal(fs.zb, keep[4]) and torch.equal(fs.yb, keep[5])
+    # copied bits: an input left alone keeps the bits of its clone
+    assert all(same_bits(s.h, h) and same_bits(s.conv, c) for s, (h, c) in zip(st0.ssm, keep[0]))
+    assert same_bits(fs.k1, keep[1]) and same_bits(x, keep[2]) and same_bits(cw, keep[3])
+    assert same_bits(fs.zb, keep[4]) and same_bits(fs.yb, keep[5])
     y2, _ = fd.step_window(x, t, cw, fs, st1)
     assert (y2 - y1).abs().max() > 1e-6  # same window input, different carried state -> different output
     assert st1.ssm[0].h.shape == (1, 16, 4) and st1.ssm[0].conv.shape == (1, 16, 3)

@@ -86,7 +86,7 @@ def test_each_term_reacts(clips):
 
 def test_kinds_separate_dcc_and_dsc(clips):
     only_dcc = _loss(clips, lambda r: r + 0.5, kind=(0, 0))
-    assert only_dcc["dsc"] == 0.0 and only_dcc["dcc"] > 0
+    assert only_dcc["dsc"] == 0.0 and only_dcc["dcc"] > 0  # exact: a mean over no rows is defined as 0
     only_dsc = _loss(clips, lambda r: r + 0.5, kind=(1, 1))
     assert only_dsc["dcc"] == 0.0 and only_dsc["dsc"] > 0
 

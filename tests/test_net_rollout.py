@@ -19,6 +19,8 @@ from umsd_live.runtime.engine import frame_noise
 from test_net_distill import _distill, teacher  # noqa: F401 (the tiny real-data teacher fixture)
 from test_stream_engine import _stream_features
 
+from floats import assert_close_ulps, same_bits
+
 torch.set_num_threads(1)
 
 
@@ -96,9 +98,12 @@ def test_rollout_finetune_resumes_exactly_and_exports(teacher, tmp_path, monkeyp
     base = torch.load(init, weights_only=True)["model"]
     assert a["step"] == b["step"] == 3
     moved = 0
+    # same batches and ops after the resume: identical on one CPU; 64 float32 ulps of each
+    # tensor's size leave room for MKL's alignment-dependent gemm in the last steps, while a wrong
+    # resume (another batch, a lost Adam moment) moves weights by about the learning rate
     for k, v in a["model"].items():
-        assert torch.equal(v, b["model"][k]), k
-        moved += not torch.equal(v, base[k])
+        assert_close_ulps(v, b["model"][k], 64, what=k)
+        moved += not same_bits(v, base[k])  # a tensor training did not touch keeps the init's bits
     assert moved > 0  # it trained from the init, and changed it
     from umsd_live.model.net.checkpoint import load_checkpoint_obj
     obj = load_checkpoint_obj(tmp_path / "s.pt")[3]

@@ -7,6 +7,8 @@ from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.model.net.losses import Normalizer
 from umsd_live.model.net.sample import sample_clip
 
+from floats import assert_close_ulps, assert_same_bits
+
 torch.set_num_threads(1)
 
 
@@ -23,11 +25,14 @@ def test_sample_clip(sampler, hop, la):
     m, st, c, s = _setup()
     a = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(5))
     b = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(5))
-    assert a.shape == (2, 20, 88) and torch.equal(a, b)
+    # one seed, the same ops: identical on one CPU; 64 float32 ulps of the output's size leave
+    # room for MKL's alignment-dependent gemm (another noise would change it by O(1))
+    assert a.shape == (2, 20, 88)
+    assert_close_ulps(a, b, 64)
     q = a[..., :84].reshape(2, 20, 21, 4)
     assert torch.allclose(q.norm(dim=-1), torch.ones(2, 20, 21), atol=1e-5)
     other = sample_clip(m, st, c, s, steps=3, sampler=sampler, hop=hop, lookahead=la, generator=torch.Generator().manual_seed(6))
-    assert not torch.equal(a, other)
+    assert (a - other).abs().max() > 1e-3  # another seed, another sample
 
 
 def test_sample_bad_inputs():
@@ -47,13 +52,13 @@ def test_style_guidance():
     c[..., :84] = c[..., :84].reshape(2, 20, 21, 4).div(c[..., :84].reshape(2, 20, 21, 4).norm(dim=-1, keepdim=True)).reshape(2, 20, 84)
     g = lambda: torch.Generator().manual_seed(5)  # noqa: E731
     plain = sample_clip(m, st, c, s, steps=3, generator=g())
-    assert torch.equal(sample_clip(m, st, c, s, steps=3, generator=g(), guidance=0.0), plain)
+    assert_close_ulps(sample_clip(m, st, c, s, steps=3, generator=g(), guidance=0.0), plain, 64)  # as above
     guided = sample_clip(m, st, c, s, steps=3, generator=g(), guidance=1.5)
     assert guided.shape == plain.shape and (guided - plain).abs().max() > 1e-3
     rows, mask = guided_styles(c, s, None)
     assert rows.shape == (4, 20, 63) and mask.shape == (4, 20)
     assert mask[:2, :9].all() and not mask[:2, 9:].any() and mask[2:].all()
-    assert torch.equal(rows[:2, :9], s)
+    assert_same_bits(rows[:2, :9], s)  # copied bits: the style rows are s itself
     # with the content itself as the style example both conditionings agree: guidance changes nothing
     own = rows[2:]
     same = sample_clip(m, st, c, own, steps=3, generator=g())

@@ -4,6 +4,8 @@ import torch
 
 from umsd_live.model.net.ssm import DA_MAX, Mamba
 
+from floats import assert_close_ulps
+
 torch.set_num_threads(1)
 
 
@@ -51,7 +53,11 @@ def test_chunked_with_carried_state_equals_one_pass(cuts):
         pieces.append(y)
         a = b
     assert (torch.cat(pieces, 1) - y_one).abs().max() < 1e-10
-    assert (st.h - st_one.h).abs().max() < 1e-10 and torch.equal(st.conv, st_one.conv)
+    assert (st.h - st_one.h).abs().max() < 1e-10
+    # the conv state holds in_proj(u)'s last frames: one Linear of d = 8 inputs plus a bias,
+    # computed by a gemm of another shape in each piece (another kernel, on some CPUs another
+    # summation order): within 4 rounding errors per term of the 9, not bit for bit
+    assert_close_ulps(st.conv, st_one.conv, 4 * (8 + 1))
 
 
 def test_kept_states_resume_exactly():

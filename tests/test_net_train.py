@@ -10,6 +10,8 @@ from umsd_live.model.net.checkpoint import CheckpointError, load_checkpoint
 
 from conftest import link_walk_clips
 
+from floats import assert_close_ulps
+
 torch.set_num_threads(1)
 TINY = """
 d_model = 16
@@ -52,8 +54,12 @@ def test_train_resume_is_exact_and_exports(data, tmp_path, monkeypatch):
     a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
     assert a["step"] == b["step"] == 4
-    for k, v in a["model"].items():  # an interrupted + resumed run equals an uninterrupted one
-        assert torch.equal(v, b["model"][k]), k
+    # an interrupted + resumed run equals an uninterrupted one
+    # same batches and ops after the resume: identical on one CPU; 64 float32 ulps of each
+    # tensor's size leave room for MKL's alignment-dependent gemm in the last steps, while a wrong
+    # resume (another batch, a lost Adam moment) moves weights by about the learning rate
+    for k, v in a["model"].items():
+        assert_close_ulps(v, b["model"][k], 64, what=k)
     rows = [json.loads(x) for x in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
     tr = [r for r in rows if "val" not in r]
     assert [r["step"] for r in tr] == [0, 1, 2, 3]

@@ -16,6 +16,8 @@ from umsd_live.model.retarget import (VrmPose, canonical_to_vrm, make_plan, prof
                             vrm_positions, vrm_rest_offsets, vrm_to_canonical)
 from umsd_live.model.retarget.vrm import rh_to_unity_quat, unity_to_rh_pos
 
+from floats import assert_same_bits
+
 WALK = "dataset-2/dataset-2_walk_normal_001.bvh"
 
 
@@ -63,7 +65,7 @@ def test_vrm_pose_layout(walk):
     assert pose.rot.shape == (5, 21, 4) and pose.rot.dtype == np.float32
     assert pose.root_pos.shape == (5, 3) and pose.root_pos.dtype == np.float32
     assert pose.rest_offsets.shape == (21, 3) and pose.rest_offsets.dtype == np.float32
-    np.testing.assert_array_equal(pose.rest_offsets, vrm_rest_offsets())
+    assert_same_bits(pose.rest_offsets, vrm_rest_offsets())  # copied bits: a copy of the module's table
     pose.rest_offsets[0] = 0  # a copy: the module's own offsets are not touched
     assert vrm_rest_offsets()[0, 1] > 0.9
     np.testing.assert_allclose(np.linalg.norm(pose.rot, axis=-1), 1.0, atol=1e-6)

@@ -14,6 +14,8 @@ from umsd_live.runtime.engine import EngineState, WindowEngine, default_timestep
 from umsd_live.runtime.frames import PoseFrames
 from umsd_live.runtime.stream import StreamInputError, StreamSettings, Stylizer
 
+from floats import assert_same_bits
+
 
 @pytest.fixture(scope="module")
 def tiny():
@@ -92,8 +94,10 @@ def test_streaming_encoder_equals_whole_clip_encode(data_dir, sizes):
 def test_noise_is_a_function_of_frame_index():
     a = frame_noise(3, 0, 10, 88)
     b = torch.cat([frame_noise(3, 0, 4, 88), frame_noise(3, 4, 6, 88)])
-    assert torch.equal(a, b)
-    assert not torch.equal(frame_noise(3, 0, 4, 88), frame_noise(4, 0, 4, 88))
+    # same bits: each frame's row is one randn(88) from a generator seeded by (seed, frame), so
+    # any split of the frames redraws the very same numbers (no arithmetic on them)
+    assert_same_bits(a, b)
+    assert (frame_noise(3, 0, 4, 88) - frame_noise(4, 0, 4, 88)).abs().min() > 0  # another seed: other numbers
 
 
 def test_batched_streams_equal_separate_streams(tiny):

@@ -8,6 +8,8 @@ from umsd_live.runtime.frames import PoseFrames
 from umsd_live.runtime.procpool import ProcessPool
 from umsd_live.runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
 
+from floats import assert_close_ulps
+
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 
 
@@ -130,7 +132,11 @@ def test_a_stylizer_built_here_serves_as_the_local_share():
         st = p.init_state(seed=4)
         got = _feed(p.step_many, [st], fr)[0]
         ref = _feed(sty.step_many, [sty.init_state(seed=4)], fr)[0]
-        assert len(got) == len(ref) > 20 and np.array_equal(got.rot, ref.rot)
+        # one stylizer, one seed, the same frames: identical on one CPU; 16 float32 ulps of these
+        # unit quaternions leave room for MKL's alignment-dependent kernels (a wrong state or
+        # seed moves the pose by degrees, about 10^5 ulps)
+        assert len(got) == len(ref) > 20
+        assert_close_ulps(got.rot, ref.rot, 16, scale=1.0)
     finally:
         p.close()
     with pytest.raises(ValueError, match="settings"):

@@ -8,6 +8,8 @@ from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.skeleton import NUM_JOINTS
 from umsd_live.runtime.stream import StreamSettings, StreamState, Stylizer, student_checkpoint_path
 
+from floats import assert_same_bits
+
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(), reason="no committed student checkpoint")
 FPS = 30.0
 
@@ -109,7 +111,7 @@ def test_constant_offset_and_sign_flips_pass_unchanged(stylizer):
 def test_off_is_the_identity(stylizer):
     off = qn.normalize(np.random.default_rng(0).normal(size=(10, NUM_JOINTS, 4)))
     out = _filter(stylizer, StreamSettings(smooth_s=0.0), off)
-    assert np.array_equal(out, off)
+    assert_same_bits(out, off)  # copied bits: with smoothing off the filter hands its input on
 
 
 def test_bad_settings_are_refused():
