@@ -66,7 +66,7 @@ def test_diversity_all_pairs_and_sampled():
     want = np.mean([np.linalg.norm(f[i] - f[j]) for i in range(30) for j in range(i + 1, 30)])
     assert M.diversity(f) == pytest.approx(want, rel=1e-12)
     assert M.diversity(f, max_pairs=300, seed=0) == pytest.approx(want, rel=0.1)  # sampled estimate
-    assert M.diversity(np.repeat(f[:1], 5, 0)) == 0.0
+    assert M.diversity(np.repeat(f[:1], 5, 0)) == 0.0  # exact: x - x is 0 in IEEE arithmetic
     with pytest.raises(ValueError, match="N >= 2"):
         M.diversity(f[:1])
 
