@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from umsd_live.model.motion import ground as gnd
 from umsd_live.model.motion.features import D_STYLE, encode, style_positions
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.skeleton import NUM_JOINTS
@@ -102,6 +103,10 @@ class StreamSettings:
     # 1-3 Hz; linear phase, a delay of n / 2 grid frames at every frequency.
     smooth_fir: int = 0
     crossfade_s: float = 0.5
+    # grounding after the model (model/motion/ground.py): the performer's foot plants locked,
+    # legs by two-bone IK, toes above the floor, body limits when strength > 1. On by default;
+    # per stream it can be turned off (Stylizer.set_ground)
+    ground: gnd.GroundSettings = field(default_factory=gnd.GroundSettings)
 
     def __post_init__(self) -> None:
         # here, not in Stylizer: the CLIs and the pool's workers build settings too
@@ -128,6 +133,9 @@ class StreamState:
     fir_off: np.ndarray | None = None  # (n, J, 4) the FIR's last n input offsets, oldest first
     fir_dh: np.ndarray | None = None  # (n,) the same for the Hips height offset
     last_t: float | None = None  # last accepted input timestamp
+    ground: gnd.GroundState = field(default_factory=gnd.GroundState)
+    ground_on: bool = True
+    contacts: np.ndarray | None = None  # (N, 4) the last call's input contacts (Foot_L, Toes_L, Foot_R, Toes_R)
     frames_in: int = 0
     frames_out: int = 0
     rejected: int = 0
@@ -158,6 +166,7 @@ class Stylizer:
         self.style_bank = dict(style_bank or {})
         self._caches: dict[str, StyleCache] = {}
         self.default_style = next(iter(self.style_bank), None)
+        self.limits = gnd.load_limits()  # None without model/checkpoints/limits.json: no body limits
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -253,7 +262,16 @@ class Stylizer:
         if name is None:
             raise ValueError("no style given and the checkpoint carries no style bank")
         slot = self.engine.new_slot(name, self.style_cache(name))
-        return StreamState(EngineState(seed, [slot]), strength=self._check_strength(strength))
+        return StreamState(EngineState(seed, [slot]), strength=self._check_strength(strength),
+                           ground=gnd.init_state(self.settings.ground), ground_on=self.settings.ground.enabled)
+
+    def set_ground(self, st: StreamState, on: bool) -> StreamState:
+        """Grounding on or off for this stream (turned on again, it starts afresh)."""
+        if not isinstance(on, bool):
+            raise ValueError(f"ground must be true or false, got {on!r}")
+        st.ground_on = on
+        st.ground = gnd.init_state(self.settings.ground)
+        return st
 
     def set_style(self, st: StreamState, style: str, crossfade_s: float | None = None) -> StreamState:
         """Crossfade to `style` over crossfade_s seconds (0 = switch at the next window)."""
@@ -388,10 +406,29 @@ class Stylizer:
                 g_dh = s * (feat[:, -1] - np.array([d[2][1] for d in done]))
                 g_off, g_dh = self._smooth(st, g_off, g_dh)
             new_in = inputs[k] if inputs is not None else PoseFrames.empty()
+            queued = list(st.upsample.pending)  # the input frames the upsampler releases, in order
             frames, st.upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
+            frames = self._ground(st, frames, queued, new_in)
             st.frames_out += len(frames)
             out.append((frames, st))
         return out
+
+    def _ground(self, st: StreamState, frames: PoseFrames, queued: list, new_in: PoseFrames) -> PoseFrames:
+        """The grounding stage on this call's released frames, against the input frames they were
+        made from (the upsampler releases its queue, then this call's input, in order)."""
+        n = len(frames)
+        if not n or not st.ground_on or not self.settings.ground.enabled:
+            st.contacts = None
+            return frames
+        m = min(n, len(queued))
+        in_rot = np.concatenate([np.stack([q[1] for q in queued[:m]]).reshape(m, NUM_JOINTS, 4),
+                                 new_in.rot[: n - m]]) if m else new_in.rot[:n]
+        in_root = np.concatenate([np.stack([q[2] for q in queued[:m]]).reshape(m, 3),
+                                  new_in.root_pos[: n - m]]) if m else new_in.root_pos[:n]
+        lim = self.limits if st.strength > 1.0 else None
+        rot, root, st.contacts, st.ground = gnd.ground_frames(frames.t, in_rot, in_root, frames.rot, frames.root_pos,
+                                                              st.ground, self.settings.ground, lim)
+        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32))
 
     def _smooth_alpha(self) -> float:
         tau = self.settings.smooth_s

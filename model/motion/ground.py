@@ -1,0 +1,482 @@
+"""Grounding after the model: the performer's foot plants, the floor and body limits.
+
+The model owns the style; this stage owns physics (DESIGN.md section 4). Per output frame,
+given the performer's input pose at the same timestamp and the styled pose:
+
+1. Body limits (only when the style is extrapolated, strength > 1): every joint's local
+   rotation stays inside the box, in log-map space around the joint's mean rotation, that
+   real motion in the data reaches (`BodyLimits`, fitted by `fit_limits`), widened to hold
+   the performer's own pose (this stage never clips what the performer did); the torso's tilt
+   from vertical stays within the data's and the input's; the head stays above the neck.
+2. Contacts, causal, on the input: a foot joint (ankle or toe) is planted while it is near
+   its ground level and slow horizontally, with hysteresis (on under `contact_height` cm and
+   `contact_speed` cm/s, off over `release_height` or `release_speed`) so it does not flicker.
+   The floor is the input's own (the lowest its soles reach, tracked fast down and slowly up)
+   or `floor_y` when set. The model predicts no contacts (its foot loss shapes its output;
+   it emits no labels), so the input's are the only ones: they are the performer's real plants.
+3. Locks: when a joint's contact begins, its lock is where that joint of the *published*
+   output was on the previous frame (horizontally) at the input's height (so a planted foot
+   never hovers). The lock's weight rises over `blend_in_s` and falls over `blend_out_s` after
+   release, so nothing pops.
+4. Leg IK, analytic two-bone (hip-knee-ankle), knee in the plane the styled knee gives, then
+   the foot turned so the toe meets its lock (or keeps the styled foot's world orientation).
+   A target beyond reach lowers the hips (at once, so the knee never snaps straight; released
+   over `hips_release_s`). Every ankle and toe stays at or above its level over the floor.
+Upper body and the style's timing are left as the model made them; the root path is the input's.
+
+Cost: NumPy float64, batched over the frames of one call; the per-frame part (contacts and
+locks) is a short loop of scalar work.
+
+Glossary: N frames in a call, J = 21 canonical joints, K = 4 foot joints (FOOT_JOINTS order:
+Foot_L, Toes_L, Foot_R, Toes_R), legs L = 2.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import quat_np as qn
+from .skeleton import JOINTS, NUM_JOINTS, OFFSETS, PARENTS
+
+# legs: (hip, knee, ankle, toe) joint indices
+LEGS = ((13, 14, 15, 16), (17, 18, 19, 20))
+FOOT_K = (15, 16, 19, 20)  # the K foot joints in FOOT_JOINTS order
+NECK, HEAD = JOINTS.index("Neck"), JOINTS.index("Head")
+# height of each joint over the floor when its part of the sole is on it: measured on every
+# canonical clip of the data (the ankle's and the toe joint's 1st height percentiles are
+# 11.73-11.75 and 4.19-4.25 cm with the floor at y = 0); the canonical skeleton's bone lengths
+# are fixed, so they hold for any input once it is on that skeleton
+ANKLE_REST, TOE_REST = 11.74, 4.25
+REST = np.array([ANKLE_REST, TOE_REST, ANKLE_REST, TOE_REST])
+_L1 = np.array([np.linalg.norm(OFFSETS[k]) for _, k, _, _ in LEGS])  # (2,) thigh
+_L2 = np.array([np.linalg.norm(OFFSETS[a]) for _, _, a, _ in LEGS])  # (2,) shin
+_XZ = np.array([1.0, 0.0, 1.0])  # locks hold the ground-plane position; heights are the performer's
+LIMITS_PATH = Path(__file__).resolve().parents[1] / "checkpoints" / "limits.json"
+
+
+@dataclass(frozen=True)
+class GroundSettings:
+    enabled: bool = True
+    floor_y: float | None = None  # cm; None: found from the input
+    contact_height: float = 2.0  # cm over the joint's level: a contact can begin
+    release_height: float = 3.0  # cm: a contact ends
+    contact_speed: float = 15.0  # cm/s horizontal: a contact can begin
+    release_speed: float = 25.0  # cm/s: a contact ends
+    speed_smooth_s: float = 0.02  # one-pole time constant on the input's foot speed (mocap noise)
+    blend_in_s: float = 0.1
+    blend_out_s: float = 0.15
+    hips_release_s: float = 0.4
+    max_hips_drop: float = 20.0  # cm
+    floor_rise_s: float = 10.0  # the found floor follows a rise of the input's soles this slowly
+    lock_at: str = "input"  # where a plant is locked: the performer's foot ("input") or the output's
+    leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps (0: the performer's)
+    hips_attack_s: float = 0.15  # the hips come down toward what reach needs with this time constant
+
+    def __post_init__(self) -> None:
+        for k in ("contact_height", "release_height", "contact_speed", "release_speed", "speed_smooth_s",
+                  "blend_in_s", "blend_out_s", "hips_release_s", "max_hips_drop", "floor_rise_s"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 1e4):
+                raise ValueError(f"ground setting {k} must be a finite number >= 0, got {v!r}")
+        if self.floor_y is not None and not (isinstance(self.floor_y, (int, float)) and abs(self.floor_y) < 1e5):
+            raise ValueError(f"ground setting floor_y must be a number of cm, got {self.floor_y!r}")
+        if self.release_height < self.contact_height or self.release_speed < self.contact_speed:
+            raise ValueError("ground settings: release thresholds must not be below the contact ones")
+
+
+@dataclass(frozen=True)
+class GroundState:
+    """One stream's grounding state (replaced, never changed in place)."""
+
+    floor: float | None = None  # cm; the found (or set) floor
+    prev_t: float | None = None
+    prev_in: np.ndarray | None = None  # (K, 3) input foot joints on the previous frame
+    prev_out: np.ndarray | None = None  # (K, 3) published foot joints on the previous frame
+    speed: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) smoothed input speed, cm/s
+    contact: np.ndarray = field(default_factory=lambda: np.zeros(4, bool))  # (K,)
+    lock: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # (K, 3)
+    ramp: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) lock ramps in [0, 1] (weight = smoothstep)
+    drop: float = 0.0  # cm the hips are lowered by
+
+
+@dataclass(frozen=True)
+class BodyLimits:
+    """Per-joint ranges real motion reaches: local rotation q = mean * exp(r), r in [lo, hi]."""
+
+    mean: np.ndarray  # (J, 4)
+    lo: np.ndarray  # (J, 3) log-map box (radians); joint 0 (the Hips' world rotation) unused
+    hi: np.ndarray  # (J, 3)
+    tilt_max: float  # degrees: Hips -> Neck from vertical
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "lo": self.lo.tolist(), "hi": self.hi.tolist(), "tilt_max": self.tilt_max}
+
+    @staticmethod
+    def from_dict(d: dict) -> "BodyLimits":
+        lim = BodyLimits(np.asarray(d["mean"], np.float64), np.asarray(d["lo"], np.float64),
+                         np.asarray(d["hi"], np.float64), float(d["tilt_max"]))
+        if lim.mean.shape != (NUM_JOINTS, 4) or lim.lo.shape != lim.hi.shape != (NUM_JOINTS, 3):
+            raise ValueError("body limits: expected mean (21, 4), lo and hi (21, 3)")
+        return lim
+
+
+def load_limits(path: str | Path | None = None) -> BodyLimits | None:
+    """The committed limits (model/checkpoints/limits.json), or None when the file is absent."""
+    p = Path(path) if path else LIMITS_PATH
+    if not p.is_file():
+        return None
+    return BodyLimits.from_dict(json.loads(p.read_text()))
+
+
+# ---------------------------------------------------------------------------------------
+# small float64 helpers (batched over leading dims)
+
+def qlog(q: np.ndarray) -> np.ndarray:
+    """Unit quaternion (..., 4) -> rotation vector (..., 3) (axis * angle, angle in [0, pi])."""
+    q = np.where(q[..., :1] < 0, -q, q)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    ang = 2.0 * np.arctan2(s, q[..., :1])
+    return q[..., 1:] * np.where(s > 1e-12, ang / np.maximum(s, 1e-12), 2.0)
+
+
+def qexp(r: np.ndarray) -> np.ndarray:
+    """Rotation vector (..., 3) -> unit quaternion (..., 4)."""
+    a = np.linalg.norm(r, axis=-1, keepdims=True)
+    k = np.where(a > 1e-12, np.sin(0.5 * a) / np.maximum(a, 1e-12), 0.5)
+    return np.concatenate((np.cos(0.5 * a), r * k), -1)
+
+
+def rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The shortest rotation (..., 4) taking direction a to direction b (any lengths)."""
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+    w = 1.0 + (a * b).sum(-1, keepdims=True)
+    q = np.concatenate((w, np.cross(a, b)), -1)
+    # opposite directions: half a turn about any axis normal to a
+    flip = w[..., 0] < 1e-9
+    if flip.any():
+        ax = np.cross(a[flip], np.array([1.0, 0.0, 0.0]))
+        weak = np.linalg.norm(ax, axis=-1) < 1e-6
+        ax[weak] = np.cross(a[flip][weak], np.array([0.0, 1.0, 0.0]))
+        q[flip] = np.concatenate((np.zeros((ax.shape[0], 1)), ax), -1)
+    return qn.normalize(q)
+
+
+def leg_fk(rot: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, J, 4) local rotations, (N, 3) Hips -> world positions (N, L, 4, 3) and world
+    rotations (N, L, 4, 4) of each leg's hip, knee, ankle and toe (the toe's own rotation unused)."""
+    N = rot.shape[0]
+    pos = np.empty((N, 2, 4, 3))
+    wr = np.empty((N, 2, 4, 4))
+    hips = np.repeat(rot[:, None, 0], 2, 1)  # (N, L, 4)
+    chain = np.stack([rot[:, list(leg)] for leg in LEGS], 1)  # (N, L, 4, 4)
+    offs = np.stack([OFFSETS[list(leg)] for leg in LEGS], 0)  # (L, 4, 3)
+    p, g = np.repeat(root[:, None].astype(np.float64), 2, 1), hips
+    for i in range(4):
+        p = p + qn.rotate(g, np.broadcast_to(offs[:, i], (N, 2, 3)))
+        g = qn.mul(g, chain[:, :, i])
+        pos[:, :, i], wr[:, :, i] = p, g
+    return pos, wr
+
+
+def torso_tilt(rot: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """Degrees of the Hips -> Neck direction from vertical, (N,)."""
+    d = _spine_dir(rot)
+    return np.degrees(np.arccos(np.clip(d[:, 1], -1.0, 1.0)))
+
+
+def _spine_dir(rot: np.ndarray) -> np.ndarray:
+    """(N, 3) unit direction Hips -> Neck (the root position does not change it)."""
+    g, p = rot[:, 0], np.zeros((rot.shape[0], 3))
+    for j in (1, 2, 3):
+        p = p + qn.rotate(g, np.broadcast_to(OFFSETS[j], p.shape))
+        g = qn.mul(g, rot[:, j])
+    return p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# body limits
+
+def fit_limits(rots: list[np.ndarray], percentile: float = 0.5) -> BodyLimits:
+    """Local rotations of real clips [(T, J, 4)] -> the ranges they reach (the `percentile`
+    and 100 - `percentile` of each log-map component, so single-frame capture glitches do not
+    set a limit) and the largest torso tilt (its 99.9th percentile)."""
+    R = np.concatenate([np.asarray(r, np.float64) for r in rots])  # (T, J, 4)
+    ref = R[0]
+    R = np.where((R * ref).sum(-1, keepdims=True) < 0, -R, R)
+    mean = qn.normalize(R.mean(0))  # (J, 4)
+    r = qlog(qn.mul(qn.conj(mean)[None], R))  # (T, J, 3)
+    lo, hi = np.percentile(r, percentile, 0), np.percentile(r, 100 - percentile, 0)
+    tilt = float(np.percentile(torso_tilt(R, np.zeros((len(R), 3))), 99.9))
+    return BodyLimits(mean, lo, hi, tilt)
+
+
+def apply_limits(rot: np.ndarray, in_rot: np.ndarray, lim: BodyLimits) -> np.ndarray:
+    """Styled local rotations (N, J, 4) -> inside the limits widened to the input's own pose."""
+    out = rot.copy()
+    inv = qn.conj(lim.mean)[None, 1:]
+    r = qlog(qn.mul(inv, rot[:, 1:]))  # (N, J-1, 3)
+    r_in = qlog(qn.mul(inv, in_rot[:, 1:]))
+    lo, hi = np.minimum(lim.lo[None, 1:], r_in), np.maximum(lim.hi[None, 1:], r_in)
+    clipped = np.clip(r, lo, hi)
+    moved = (clipped != r).any(-1)  # (N, J-1): leave untouched joints bit for bit
+    if moved.any():
+        q = qn.mul(lim.mean[None, 1:], qexp(clipped))
+        out[:, 1:][moved] = q[moved]
+    # torso tilt: turn the Hips about the horizontal axis until Hips -> Neck is within range
+    allowed = np.radians(np.maximum(lim.tilt_max, torso_tilt(in_rot, None)))  # (N,)
+    d = _spine_dir(out)
+    tilt = np.arccos(np.clip(d[:, 1], -1.0, 1.0))
+    over = tilt > allowed + 1e-9
+    if over.any():
+        h = d[over].copy()
+        h[:, 1] = 0.0
+        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        want = h * np.sin(allowed[over])[:, None]
+        want[:, 1] = np.cos(allowed[over])
+        out[over, 0] = qn.mul(rot_between(d[over], want), out[over, 0])
+    # head above neck: the Neck -> Head bone may not point below the horizontal
+    g = out[:, 0]
+    for j in (1, 2, 3):
+        g = qn.mul(g, out[:, j])
+    hd = qn.rotate(g, np.broadcast_to(OFFSETS[HEAD], (len(out), 3)))  # (N, 3) Neck -> Head, world
+    low = hd[:, 1] < 0.2 * np.linalg.norm(hd, axis=-1)
+    if low.any():
+        v = hd[low]
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        h = v.copy()
+        h[:, 1] = 0.0
+        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        want = h * math.sqrt(1 - 0.2 ** 2)
+        want[:, 1] = 0.2
+        fix = rot_between(v / n, want)  # world rotation; applied in the Neck's parent frame
+        gp = qn.mul(g[low], qn.conj(out[low, NECK]))  # the Neck's parent world rotation
+        out[low, NECK] = qn.mul(qn.mul(qn.conj(gp), qn.mul(fix, gp)), out[low, NECK])
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# leg IK
+
+def knee_pole(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, toe: np.ndarray) -> np.ndarray:
+    """The side a knee bends to (..., 3): where the knee stands off the hip-ankle line, plus a
+    little of where the foot points, which decides when the leg is (nearly) straight, so the
+    pole never swings round the leg from one frame to the next."""
+    return (knee - 0.5 * (hip + ankle)) + 0.2 * (toe - ankle)
+
+
+SOFT = 0.97  # soft IK starts at this fraction of the leg's length
+
+
+def soft_reach(d: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Soft IK: the distance the leg is solved for. Above SOFT * L it approaches L smoothly and
+    never gets there, so the knee slows down as the leg straightens instead of snapping straight
+    (the knee's offset from the hip-ankle line changes infinitely fast at full extension); the
+    ankle falls short by at most (1 - SOFT) L / e, 0.9 cm on this rig at a straight input leg."""
+    a = SOFT * L
+    w = L - a
+    return np.where(d > a, a + w * (1.0 - np.exp(-(d - a) / w)), d)
+
+
+def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np.ndarray,
+                l1: np.ndarray, l2: np.ndarray, pole: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic two-bone IK, batched over (...): world hip, knee, ankle of the current pose and
+    the ankle's target (..., 3), the side the knee bends to (`knee_pole`) -> world rotations (..., 4) to apply to the thigh and, after it,
+    to the shin. The knee stays in the plane of hip, target and the current knee; an unreachable
+    target is met as nearly as the leg allows (straight, 1 mm short, never stretched)."""
+    D = target - hip
+    d = np.linalg.norm(D, axis=-1, keepdims=True)
+    u = D / np.maximum(d, 1e-9)
+    d = soft_reach(np.maximum(d, np.abs(l1 - l2)[..., None] + 1e-3), (l1 + l2)[..., None])
+    n = pole - (pole * u).sum(-1, keepdims=True) * u
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    a = (l1[..., None] ** 2 - l2[..., None] ** 2 + d ** 2) / (2 * d)
+    h = np.sqrt(np.maximum(l1[..., None] ** 2 - a ** 2, 0.0))
+    k_new = hip + a * u + h * n
+    r1 = rot_between(knee - hip, k_new - hip)
+    shin = qn.rotate(r1, ankle - knee)
+    r2 = rot_between(shin, hip + d * u - k_new)
+    return r1, r2
+
+
+# ---------------------------------------------------------------------------------------
+# the stage
+
+def init_state(settings: GroundSettings | None = None) -> GroundState:
+    s = settings or GroundSettings()
+    return GroundState(floor=None if s.floor_y is None else float(s.floor_y))
+
+
+def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
+                  st: GroundState, settings: GroundSettings | None = None, limits: BodyLimits | None = None,
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, GroundState]:
+    """One call's frames, in time order: t (N,), the input pose (N, J, 4) + (N, 3) and the styled
+    pose at the same timestamps -> grounded (rot (N, J, 4), root (N, 3)), the input's contacts
+    (N, K) bool and the new state. `limits` given = the style is extrapolated (strength > 1)."""
+    s = settings or GroundSettings()
+    N = len(t)
+    if N == 0 or not s.enabled:
+        return rot, root, np.zeros((N, 4), bool), st
+    in_rot = np.asarray(in_rot, np.float64)
+    rot = np.asarray(rot, np.float64)
+    root = np.array(root, np.float64)  # a copy: the Hips drop changes it
+    if limits is not None:
+        rot = apply_limits(rot, in_rot, limits)
+    in_pos, in_wr = leg_fk(in_rot, np.asarray(in_root, np.float64))  # (N, L, 4, 3), (N, L, 4, 4)
+    pos, wr = leg_fk(rot, root)
+    in_feet = in_pos[:, :, 2:].reshape(N, 4, 3)  # (N, K, 3) FOOT_K order
+    # the free foot follows the performer's path, plus leg_style of the model's difference from
+    # it: the model's legs are not in step with the performer's (its offsets lag, and its gait is
+    # its own), and a foot that arrives anywhere but where the performer's lands must be dragged
+    # there when the plant begins
+    b = s.leg_style
+    feet = in_feet + b * (pos[:, :, 2:].reshape(N, 4, 3) - in_feet)
+    foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], b) if b > 0 else in_wr[:, :, 2]  # (N, L, 4) world
+
+    floor, prev_t, prev_in, prev_out = st.floor, st.prev_t, st.prev_in, st.prev_out
+    speed, contact, lock, ramp, drop = st.speed.copy(), st.contact.copy(), st.lock.copy(), st.ramp.copy(), st.drop
+    weight = ramp * ramp * (3.0 - 2.0 * ramp)
+    fixed_floor = s.floor_y is not None
+    W = np.empty((N, 4))
+    LOCK = np.empty((N, 4, 3))
+    C = np.empty((N, 4), bool)
+    DROP = np.empty(N)
+    FLOOR = np.empty(N)
+    hip = pos[:, :, 0]  # (N, L, 3)
+    for i in range(N):
+        f = in_feet[i]
+        sole = float((f[:, 1] - REST).min())  # the lowest the input's soles are this frame
+        dt = 1.0 / 60.0 if prev_t is None else max(float(t[i]) - prev_t, 1e-4)
+        if not fixed_floor:
+            if floor is None or sole < floor:
+                floor = sole if floor is None else floor + 0.5 * (sole - floor)
+            else:
+                floor += (sole - floor) * min(1.0, dt / s.floor_rise_s)
+        if prev_in is not None:
+            v = np.hypot(f[:, 0] - prev_in[:, 0], f[:, 2] - prev_in[:, 2]) / dt
+            a = 1.0 if s.speed_smooth_s <= 0 else 1.0 - math.exp(-dt / s.speed_smooth_s)
+            speed += a * (v - speed)
+        height = f[:, 1] - (floor + REST)
+        on = (height < s.contact_height) & (speed < s.contact_speed) & (prev_in is not None)
+        off = (height > s.release_height) | (speed > s.release_speed)
+        start = on & ~contact
+        contact = (contact | on) & ~off
+        if start.any():
+            src = (prev_out if prev_out is not None else feet[i]) if s.lock_at == "output" else f
+            lock[start, 0], lock[start, 2] = src[start, 0], src[start, 2]
+            lock[start, 1] = floor + REST[start]  # on the floor: a planted foot never hovers
+        rate_in = 1.0 if s.blend_in_s <= 0 else dt / s.blend_in_s
+        rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
+        ramp = np.where(contact, np.minimum(ramp + rate_in, 1.0), np.maximum(ramp - rate_out, 0.0))
+        weight = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: the lock eases in and out (no kink)
+        # the ankle targets this frame, before the hips move: do both reach?
+        tgt = _ankle_targets(feet[i][None], f[None], lock[None], weight[None], floor)[0]  # (L, 3)
+        need = _hips_drop(hip[i], tgt, weight.reshape(2, 2).max(1))
+        tau = s.hips_attack_s if need > drop else s.hips_release_s
+        drop = min(drop + (need - drop) * (1.0 if tau <= 0 else 1.0 - math.exp(-dt / tau)), s.max_hips_drop)
+        W[i], LOCK[i], C[i], DROP[i], FLOOR[i] = weight, lock, contact, drop, floor
+        prev_t, prev_in = float(t[i]), f.copy()
+        prev_out = _predict_out(feet[i], tgt, weight)
+    # apply: hips down, then the legs
+    root[:, 1] -= DROP
+    pos = pos - np.concatenate((np.zeros((N, 1)), DROP[:, None], np.zeros((N, 1))), 1)[:, None, None, :]
+    floors = FLOOR
+    tgt = _ankle_targets(feet, in_feet, LOCK, W, floors)  # (N, L, 3) world, independent of the hips
+    out = rot.copy()
+    hipw, kw, aw = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
+    # the knee bends to the performer's side (the model's knee is not in step with its foot)
+    pole = knee_pole(*(in_pos[:, :, i] for i in range(4)))
+    r1, r2 = two_bone_ik(hipw, kw, aw, tgt, np.broadcast_to(_L1, (N, 2)), np.broadcast_to(_L2, (N, 2)), pole)
+    thigh = qn.mul(r1, wr[:, :, 0])  # (N, L, 4) world
+    shin = qn.mul(r2, qn.mul(r1, wr[:, :, 1]))
+    foot = foot_w  # keep the free foot's world orientation ...
+    knee_p = hipw + qn.rotate(thigh, np.broadcast_to(OFFSETS[[14, 18]], (N, 2, 3)))
+    ankle_p = knee_p + qn.rotate(shin, np.broadcast_to(OFFSETS[[15, 19]], (N, 2, 3)))
+    toe_off = np.broadcast_to(OFFSETS[[16, 20]], (N, 2, 3))
+    toe_now = ankle_p + qn.rotate(foot, toe_off)
+    wt = W[:, [1, 3]]  # (N, L) toe lock weights
+    toe_want = toe_now + wt[..., None] * (LOCK[:, [1, 3]] - toe_now) * _XZ  # ... unless the toe is locked
+    d = toe_want - ankle_p
+    d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)  # (N, L, 3) the toe's direction
+    # the floor: a toe under its level pitches up (the horizontal part keeps its heading)
+    lf = np.linalg.norm(toe_off, axis=-1)  # (N, L) foot length
+    y_min = np.clip((floors[:, None] + TOE_REST - ankle_p[..., 1]) / lf, -1.0, 1.0)
+    under = d[..., 1] < y_min
+    if under.any():
+        h = d[under].copy()
+        h[:, 1] = 0.0
+        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        y = y_min[under]
+        h *= np.sqrt(1.0 - y * y)[:, None]
+        h[:, 1] = y
+        d[under] = h
+    foot = qn.mul(rot_between(toe_now - ankle_p, d), foot)
+    hips_w = rot[:, 0]
+    for L, (hj, kj, aj, _) in enumerate(LEGS):
+        out[:, hj] = qn.mul(qn.conj(hips_w), thigh[:, L])
+        out[:, kj] = qn.mul(qn.conj(thigh[:, L]), shin[:, L])
+        out[:, aj] = qn.mul(qn.conj(shin[:, L]), foot[:, L])
+    new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, prev_out=prev_out, speed=speed,
+                  contact=contact, lock=lock, ramp=ramp, drop=drop)
+    return out, root, C, new
+
+
+def _ankle_targets(feet: np.ndarray, in_feet: np.ndarray, lock: np.ndarray, w: np.ndarray, floor) -> np.ndarray:
+    """Styled and input foot joints (N, K, 3), locks (N, K, 3), weights (N, K), floor (N,) or
+    scalar -> ankle targets (N, L, 3): pinned at a locked toe with the performer's foot roll
+    (the input's ankle over its toe: the heel rises as the performer's does), then at a locked
+    ankle, never under the ankle's level."""
+    A = feet[:, [0, 2]]  # (N, L, 3)
+    wa, wt = w[:, [0, 2], None], w[:, [1, 3], None]
+    pivot = lock[:, [1, 3]] * _XZ + (in_feet[:, [0, 2]] - in_feet[:, [1, 3]] * _XZ)
+    tgt = A + wt * (pivot - A)
+    tgt = tgt + wa * (lock[:, [0, 2]] - tgt) * _XZ
+    fl = np.broadcast_to(np.asarray(floor, np.float64), (feet.shape[0],))
+    tgt[..., 1] = np.maximum(tgt[..., 1], fl[:, None] + ANKLE_REST)
+    return tgt
+
+
+def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> float:
+    """How far (cm) the hips must come down for each locked ankle target to be in reach."""
+    need = 0.0
+    for L in range(2):
+        if w[L] <= 0:
+            continue
+        v = tgt[L] - hip[L]
+        reach = _L1[L] + _L2[L] - 0.5  # a leg 5 mm short of straight: the knee never locks
+        if v @ v <= reach * reach:
+            continue
+        h2 = v[0] ** 2 + v[2] ** 2
+        dy = -math.sqrt(max(reach * reach - h2, 0.0)) - v[1]  # > 0: lower the hip by dy
+        need = max(need, w[L] * dy)
+    return need
+
+
+def _predict_out(feet: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Where this frame's published foot joints land (K, 3), for the next contact's lock: the
+    ankle at its target, the toe moved with it (the toe aim is a small correction). A
+    prediction, so that a clip gives the same output however it is cut into calls."""
+    out = feet.copy()
+    for L in range(2):
+        d = tgt[L] - feet[2 * L]
+        out[2 * L] = tgt[L]
+        out[2 * L + 1] = feet[2 * L + 1] + d
+    return out
+
+
+def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray, fps: float,
+                  settings: GroundSettings | None = None, limits: BodyLimits | None = None):
+    """A whole clip at once (offline paths): the same causal stage over every frame.
+    Returns (rot (T, J, 4), root (T, 3), contacts (T, K))."""
+    s = settings or GroundSettings()
+    t = np.arange(len(rot)) / float(fps)
+    r, p, c, _ = ground_frames(t, in_rot, in_root, rot, root, init_state(s), s, limits)
+    return r, p, c
+
+
+__all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_motion",
+           "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "leg_fk", "torso_tilt", "LIMITS_PATH"]
