@@ -5,7 +5,9 @@ path (Stylizer: resampler, encoder, windows with carried state, K-step student, 
 
 Each validation content clip is decoded to poses, streamed through `Stylizer.step` one frame
 at a time at 30 fps with the pair's style example as the style, flushed, and the output
-poses are encoded back to features for the same classifiers and metrics.
+poses are encoded back to features for the same classifiers and metrics, the grounding
+columns and the paired error of model/eval/paired.py included (`--paired N` cases). The
+stylizer grounds its own output (runtime/stream.py), so nothing is wrapped here.
 """
 from __future__ import annotations
 
@@ -67,6 +69,8 @@ def add_arguments(p) -> None:
                    help="binomial order of the style-offset FIR, before the one-pole stages (0 = none; "
                         "default: StreamSettings')")
     p.add_argument("--pairs", type=int, default=64)
+    p.add_argument("--paired", type=int, default=24,
+                   help="paired-error cases (dataset-2 normal takes into the dataset-2 styles; 0 = none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=240)
     p.add_argument("--json")
@@ -106,7 +110,7 @@ def run(args) -> int:
         + (f" FIR {s.smooth_fir}" if s.smooth_fir != d.smooth_fir else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
-                      not args.no_progress)
+                      not args.no_progress, max(args.paired, 0))
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
                    "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength,
                    "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages,

@@ -130,7 +130,7 @@ def _noisy(content, style_pos, ci, si):
 def test_evaluate_rows_and_baselines(tiny_models, motion_dataset):
     ds = motion_dataset
     res = E.evaluate(ds, tiny_models, [("noisy", _noisy)], n_pairs=24, seed=0, max_frames=120,
-                     boundaries=list(range(16, 120, 16)), progress=False)
+                     boundaries=list(range(16, 120, 16)), progress=False, n_paired=12)
     rows = {r["name"]: r for r in res["rows"]}
     assert list(rows) == ["noisy", "identity (content)", "copy style clip", "real val clips"]
     ident, copy, noisy, real = rows["identity (content)"], rows["copy style clip"], rows["noisy"], rows["real val clips"]
@@ -155,6 +155,22 @@ def test_evaluate_rows_and_baselines(tiny_models, motion_dataset):
     table = E.format_table(res["rows"])
     assert "identity (content)" in table and "FMD" in table and "seam" in table
     assert len(res["pairs"]) == 24 and res["pairs"][0]["target_style"] != res["pairs"][0]["source_style"]
+    # grounding columns: the identity is its own input; shaky joints do not plant
+    for k in ("planted_ratio", "planted_ratio_loco", "jerk_ratio", "live_toe", "live_hand"):
+        assert ident[k] == 1.0, k
+    assert ident["slide"] == ident["slide_in"] == noisy["slide_in"] and 0.5 < ident["slide_in"] < 10.0
+    assert ident["toe_min"] <= ident["toe_median"] <= 0.0
+    assert noisy["jerk_ratio"] > 5.0 and noisy["planted_ratio"] < 0.9 and noisy["slide"] > ident["slide"]
+    assert real["planted_ratio"] == 1.0
+    # paired: identity exactly 1; a second real take of the target style well below; the copy above
+    assert res["n_paired"] == 12 and len(res["paired_cases"]) == 12
+    assert ident["paired"] == 1.0 and set(ident["paired_by_style"].values()) == {1.0}
+    assert real["paired"] < 0.9 < 1.0 < copy["paired"]
+    assert len(real["paired_by_style"]) == 6  # the six dataset-2 styles besides normal
+    ground = E.format_table(res["rows"], E.GROUND_COLUMNS)
+    assert "plant loco" in ground and "slide cm/s" in ground
+    by_style = E.paired_style_table(res["rows"])
+    assert "feminine" in by_style and "live hand" in by_style
 
 
 def test_bad_transfer_output_is_named(tiny_models, motion_dataset):
@@ -215,3 +231,53 @@ def test_eval_cli_eval_data_folder_and_score(tiny_models, motion_dataset, data_d
     empty.mkdir()
     assert main(["eval", "--no-model", "--eval-data", str(empty), "--data", str(data_dir), "--no-progress"]) == 2
     assert "no labelled clips" in capsys.readouterr().err
+
+
+def _fake_ground(monkeypatch, fn):
+    import sys
+    import types
+
+    mod = types.ModuleType("umsd_live.model.motion.ground")
+    mod.ground_clip = fn
+    monkeypatch.setitem(sys.modules, "umsd_live.model.motion.ground", mod)
+
+
+def test_grounded_transfer_decodes_grounds_and_encodes(motion_dataset, monkeypatch):
+    """GroundedTransfer hands ground_clip the content and the output as Motions from one start
+    pose and scores what it returns: a pass-through ground changes nothing but float round-off,
+    a ground that lowers the body shows in the positions."""
+    from umsd_live.model.eval import metrics as M
+    from umsd_live.model.motion.skeleton import Motion
+
+    ds = motion_dataset
+    i = next(k for k in ds.indices("val") if ds.clips[k].content == "walk")
+    content = E.centre_crop(ds.features[i].vector(), 120)
+    seen = []
+
+    def passthrough(c, styled, settings=None):
+        assert isinstance(c, Motion) and isinstance(styled, Motion) and c.num_frames == styled.num_frames
+        seen.append(np.abs(c.positions()[0, 0, [0, 2]] - styled.positions()[0, 0, [0, 2]]).max())
+        return styled
+
+    _fake_ground(monkeypatch, passthrough)
+    assert E.grounding_available() is None
+    fn = E.GroundedTransfer(_noisy)
+    out = fn(content, None, ds.clips[i], None)
+    raw = _noisy(content, None, None, None)
+    assert out.shape == raw.shape and seen and seen[0] < 1e-6  # the same start pose for both
+    # re-encoding takes the heading from the (noisy) Hips, so the clip may turn as a whole about
+    # the start: heights and the body-frame pose are what must survive
+    a, b = M.world_positions(out), M.world_positions(raw)
+    np.testing.assert_allclose(a[..., 1], b[..., 1], atol=1e-3)
+    np.testing.assert_allclose(M.body_frame(a), M.body_frame(b), atol=1e-3)
+    clean = M.world_positions(E.GroundedTransfer(E.identity_transfer)(content, None, ds.clips[i], None))
+    np.testing.assert_allclose(clean, M.world_positions(content), atol=1e-3)  # real motion: exact
+
+    def sink(c, styled, settings=None):
+        return Motion(styled.rot, styled.root_pos - np.array([0.0, 3.0, 0.0]), styled.fps)
+
+    _fake_ground(monkeypatch, sink)
+    low = M.world_positions(E.GroundedTransfer(E.identity_transfer)(content, None, ds.clips[i], None))
+    np.testing.assert_allclose(low, M.world_positions(content) - np.array([0.0, 3.0, 0.0]), atol=1e-3)
+    monkeypatch.setitem(__import__("sys").modules, "umsd_live.model.motion.ground", None)
+    assert "ground" in E.grounding_available()

@@ -131,3 +131,84 @@ def test_foot_skate_on_real_and_sliding_motion(walk):
     glide = x.copy()
     glide[:, D_ROT + 1] += 50.0 / 30.0
     assert M.foot_skate(M.world_positions(glide), 30.0) > real + 25.0
+
+
+# --------------------------------------------------------------------------------------- grounding
+
+def _glide(x):
+    """The first pose held, carried along the walk's own root track: feet translated with the root."""
+    g = np.repeat(x[:1], len(x), 0)
+    g[:, D_ROT:] = x[:, D_ROT:]
+    return g
+
+
+def test_body_frame_is_the_style_input(walk):
+    from umsd_live.model.motion.features import style_positions
+
+    m, f = walk
+    want = style_positions(f)
+    np.testing.assert_allclose(M.body_frame(m.positions()), want, atol=1e-4)
+    np.testing.assert_allclose(M.body_frame(M.world_positions(f.vector())), want, atol=1e-4)
+
+
+def test_planted_fraction_of_real_walks(bandai_d1, bandai_d2):
+    """Real walks plant about half of their toe-frames on their own floor (the toe level is
+    4.25 cm above y = 0 on this rig); a run fewer."""
+    for path in (bandai_d2 / "dataset-2_walk_normal_008.bvh", bandai_d2 / "dataset-2_walk_elderly_008.bvh",
+                 bandai_d1 / "dataset-1_walk_normal_001.bvh"):
+        pos = canonical_from_bvh(read_bvh(path)).positions()
+        assert 4.0 < M.toe_floor(pos) < 4.5
+        assert 0.4 < M.planted_fraction(pos, 30.0) < 0.6, path.name
+    run = canonical_from_bvh(read_bvh(bandai_d2 / "dataset-2_run_normal_008.bvh")).positions()
+    assert 0.1 < M.planted_fraction(run, 30.0) < 0.3
+
+
+def test_foot_stats_identity_glide_sink_and_slide(walk):
+    m, f = walk
+    x = f.vector()
+    inp = M.world_positions(x)
+    ident = M.pool_foot_stats([M.foot_stats(inp, inp, 30.0)], [True])
+    assert ident["planted_ratio"] == ident["planted_ratio_loco"] == 1.0
+    assert ident["jerk_ratio"] == 1.0 and ident["live_toe"] == 1.0 and ident["live_hand"] == 1.0
+    assert ident["slide"] == ident["slide_in"]
+    assert 1.0 < ident["slide_in"] < 6.0  # a real planted toe rolls a little
+    assert -0.5 < ident["toe_min"] <= 0.0  # the 5th percentile floor: real toes dip a hair below it
+    # the glide: feet translated with the root, pose frozen: nothing is planted, the feet slide
+    # at walking speed where the performer's are planted, no toe or hand swing
+    glide = M.pool_foot_stats([M.foot_stats(M.world_positions(_glide(x)), inp, 30.0)], [True])
+    assert glide["planted_ratio"] < 0.05
+    assert glide["slide"] > 80.0
+    assert glide["live_toe"] < 0.5 and glide["live_hand"] < 0.15
+    # a sunk output: every joint 5 cm lower
+    sunk = inp - np.array([0.0, 5.0, 0.0])
+    s = M.foot_stats(sunk, inp, 30.0)
+    assert s.lowest_toe == pytest.approx(ident["toe_min"] - 5.0, abs=1e-9)
+    assert s.planted_out == s.planted_in  # below the floor still counts as down
+    # a floating one (8 cm up) is held to the input's floor: not planted
+    assert M.foot_stats(inp + np.array([0.0, 8.0, 0.0]), inp, 30.0).planted_out == 0
+    # a foot that slides 30 cm/s forward over the whole clip: the slide where the input is planted grows by ~30
+    drift = inp.copy()
+    drift[:, M.TOE_JOINTS, 2] += np.arange(len(inp))[:, None] * 30.0 / 30.0
+    d = M.pool_foot_stats([M.foot_stats(drift, inp, 30.0)])
+    assert d["slide"] > d["slide_in"] + 20.0
+    assert d["planted_ratio"] < 0.5
+    # off the input's timeline (another length): no slide numbers, the rest still pools
+    short = M.pool_foot_stats([M.foot_stats(inp[:100], inp, 30.0)])
+    assert short["slide"] is None and short["planted_ratio"] > 0
+
+
+def test_posture_head_and_tilt(walk):
+    m, _ = walk
+    pos = m.positions()
+    p = M.posture(pos)
+    assert p["head_above_neck"] == 1.0 and p["tilt_p99"] < 15.0 and p["tilt_max"] >= p["tilt_p99"]
+    # the whole body pitched 60 degrees forward about the Hips: the tilt grows by about 60
+    a = np.radians(60.0)
+    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    hips = pos[:, :1]
+    pitched = (pos - hips) @ rx.T + hips
+    t = M.torso_tilt(pitched)
+    assert 45.0 < np.median(t) < 75.0
+    upside = (pos - hips) * np.array([1.0, -1.0, 1.0]) + hips
+    assert M.head_above_neck_fraction(upside) == 0.0
+    assert M.torso_tilt(upside).min() > 160.0

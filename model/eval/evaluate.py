@@ -19,11 +19,29 @@ Scoring per pair k, with the style clip's style s_k and the content clip's conte
     sits near the floor, while the identity baseline pays for its wrong style. (A
     content-matched reference was tried first: the features carry more content than style,
     so the identity baseline then beat real clips of the target style.)
-  - Diversity over the outputs; foot skate (cm/s) and jerk (m/s^3) on world positions.
+  - Diversity over the outputs; foot skate (cm/s) and jerk (m/s^3) on world positions;
+  - grounding, each output against its content clip (metrics.foot_stats, pooled over pairs by
+    frames): planted ratio (all pairs and the locomotion contents alone), foot slide (cm/s)
+    over the toe-frames where the input's toe is planted, for the output and the input, the
+    lowest toe relative to the input's toe level (min and median over outputs), the jerk
+    ratio output / input, and liveliness (toe height and hand swing spread, output / input,
+    on locomotion pairs);
+  - paired error (model/eval/paired.py) on its own cases: dataset-2 normal takes restyled
+    into each dataset-2 style and compared with a real take of that content in that style,
+    balanced over the styles (`--paired N`, default 24). The transfers run on those cases
+    too, uncropped (dataset-2 takes are at most 414 frames), since the alignment anchors the
+    takes' ends.
 The "real" row scores real validation clips: CRA / SRA there are the classifiers' own
 accuracy on all validation clips; its FMD / KMD compare a second draw of real clips of the
 target styles with R (the sampling floor: where a style has one validation clip both draws
-hold it, so the floor is a lower bound).
+hold it, so the floor is a lower bound). Its grounding columns score each clip against itself
+(ratios 1.0; the slide and lowest toe of real motion), and its paired columns a second real
+take of each case's target, aligned the same way (the "about 0.6" of DESIGN.md 7).
+
+Grounding of the model rows: `umsd eval` wraps the model's transfer in GroundedTransfer,
+which decodes the output, runs model.motion.ground.ground_clip against the content clip (the
+stage after the model in the runtime, DESIGN.md 4) and encodes the result back, so the rows
+score what a user gets; `--no-ground` scores the network's raw output.
 
 All clips are centre-cropped to max_frames (default 240, 8 s) so that one long dance does
 not dominate run time; the classifiers pool over time, so scores do not depend on length.
@@ -39,6 +57,7 @@ import numpy as np
 from tqdm import tqdm
 
 from . import metrics as M
+from . import paired as PR
 from .classifiers import EvalModels
 
 TransferFn = Callable[[np.ndarray, np.ndarray, object, object], np.ndarray]
@@ -46,6 +65,14 @@ FPS = 30.0  # the dataset's (and the model's) rate
 COLUMNS = [("fmd", "FMD", "{:.2f}"), ("fmd_std", "FMD+-", "{:.2f}"), ("kmd", "KMD", "{:.3f}"), ("diversity", "Div", "{:.2f}"),
            ("cra", "CRA%", "{:.1f}"), ("sra", "SRA%", "{:.1f}"), ("foot_skate", "skate cm/s", "{:.2f}"),
            ("jerk", "jerk m/s3", "{:.1f}"), ("seam_jerk", "seam", "{:.2f}"), ("sec_per_pair", "s/pair", "{:.2f}")]
+# the grounding table (metrics.pool_foot_stats) and the paired one's liveliness (paired.PairedSet.score)
+GROUND_COLUMNS = [("planted_ratio", "plant", "{:.2f}"), ("planted_ratio_loco", "plant loco", "{:.2f}"),
+                  ("slide", "slide cm/s", "{:.2f}"), ("slide_in", "input's", "{:.2f}"),
+                  ("toe_min", "toe min cm", "{:.2f}"), ("toe_median", "toe med cm", "{:.2f}"),
+                  ("jerk_ratio", "jerk x", "{:.2f}"), ("live_toe", "live toe", "{:.2f}"),
+                  ("live_hand", "live hand", "{:.2f}"), ("tilt_p99", "tilt99 deg", "{:.1f}")]
+PAIRED_LIVE_COLUMNS = [("paired_live_planted", "live plant", "{:.2f}"), ("paired_live_toe", "live toe", "{:.2f}"),
+                       ("paired_live_hand", "live hand", "{:.2f}")]
 
 
 @dataclass
@@ -119,10 +146,57 @@ def copy_style_transfer(ds, max_frames: int = 240) -> TransferFn:
     return fn
 
 
-def _physical(motions: list[np.ndarray], fps: float, boundaries: list[int] | None):
-    skate, jerk, seam = [], [], []
-    for x in motions:
+def motion_of(x: np.ndarray, fps: float = FPS):
+    """Raw motion vector (T, 88) -> a Motion from the origin facing +Z (as world_positions)."""
+    from umsd_live.model.motion.features import D_ROT, MotionFeatures, decode
+
+    x = np.asarray(x, dtype=np.float64)
+    rot = x[:, :D_ROT].reshape(len(x), -1, 4)
+    rot = rot / np.maximum(np.linalg.norm(rot, axis=-1, keepdims=True), 1e-8)
+    return decode(MotionFeatures(rot, x[:, D_ROT:].copy(), 0.0, np.zeros(2), fps))
+
+
+class GroundedTransfer:
+    """A TransferFn whose output is grounded against the content clip before scoring.
+
+    Both clips are decoded from the same start pose (the origin facing +Z), so the content's
+    plants and the output's feet share one world frame (with the content root they travel the
+    same path); model.motion.ground is imported at the first call, so this module loads
+    without it.
+    """
+
+    def __init__(self, fn: TransferFn, settings=None, fps: float = FPS):
+        self.fn, self.settings, self.fps = fn, settings, fps
+
+    def __call__(self, content, style_pos, content_info, style_info) -> np.ndarray:
+        from umsd_live.model.motion.features import D_ROT, encode
+        from umsd_live.model.motion.ground import ground_clip
+
+        out = np.asarray(self.fn(content, style_pos, content_info, style_info), dtype=np.float32)
+        g = ground_clip(motion_of(content, self.fps), motion_of(out, self.fps), self.settings)
+        v = encode(g).vector()
+        v[0, D_ROT:D_ROT + 3] = out[0, D_ROT:D_ROT + 3]  # frame 0's root velocity is padding in encode
+        return v
+
+
+def grounding_available() -> str | None:
+    """None when model.motion.ground imports, else the reason it does not."""
+    try:
+        from umsd_live.model.motion.ground import ground_clip  # noqa: F401
+    except ImportError as e:
+        return str(e)
+    return None
+
+
+def _physical(motions: list[np.ndarray], fps: float, boundaries: list[int] | None,
+              inputs: list[np.ndarray] | None = None, locomotion: list[bool] | None = None):
+    """Skate, jerk and seams of the outputs; with inputs (the content clips, raw (T, 88)) also
+    the grounding columns of each output against its input (metrics.pool_foot_stats)."""
+    skate, jerk, seam, stats = [], [], [], []
+    for k, x in enumerate(motions):
         pos = M.world_positions(x)  # (T, J, 3)
+        if inputs is not None:
+            stats.append(M.foot_stats(pos, M.world_positions(inputs[k]), fps))
         skate.append(M.foot_skate(pos, fps))
         jerk.append(M.mean_jerk(pos, fps))
         if boundaries is not None:
@@ -132,6 +206,7 @@ def _physical(motions: list[np.ndarray], fps: float, boundaries: list[int] | Non
                 seam.append(r)
     out = {"foot_skate": float(np.mean(skate)), "jerk": float(np.mean(jerk))}
     out["seam_jerk"] = float(np.mean(seam)) if seam else None
+    out.update(M.pool_foot_stats(stats, locomotion))
     return out
 
 
@@ -144,8 +219,9 @@ def fmd_spread(feats: np.ndarray, ref: np.ndarray, n_boot: int = 50, seed: int =
 
 
 def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, models: EvalModels,
-                  ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None) -> dict:
-    """One table row for outputs[k] produced from pairs[k]."""
+                  ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None,
+                  inputs: list[np.ndarray] | None = None) -> dict:
+    """One table row for outputs[k] produced from pairs[k] (inputs[k]: its content clip, raw)."""
     feats = models.features(outputs)
     pc = np.array(models.predict_content(outputs))
     ps = np.array(models.predict_style(outputs))
@@ -156,32 +232,50 @@ def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, m
            "cra": 100.0 * M.accuracy(pc, np.array([ds.clips[p.content].content for p in pairs])),
            "sra": 100.0 * M.accuracy(ps, target),
            "sra_by_style": {s: 100.0 * float((ps[target == s] == s).mean()) for s in sorted(set(target))}}
-    row.update(_physical(outputs, fps, boundaries))
+    loco = [PR.is_locomotion(ds.clips[p.content].content) for p in pairs]
+    row.update(_physical(outputs, fps, boundaries, inputs, loco))
     return row
 
 
+def _run_transfer(name: str, fn: TransferFn, content: np.ndarray, style: np.ndarray, ci, si) -> np.ndarray:
+    out = np.asarray(fn(content, style, ci, si), dtype=np.float32)
+    if out.ndim != 2 or out.shape[1] != content.shape[1] or out.shape[0] < 1:
+        raise ValueError(f"transfer '{name}' returned shape {out.shape}, expected (T, {content.shape[1]})")
+    if not np.isfinite(out).all():
+        raise ValueError(f"transfer '{name}' returned NaN/inf for content {ci.path}")
+    return out
+
+
+def _style_input(ds, i: int, max_frames: int) -> np.ndarray:
+    return centre_crop(np.asarray(ds.clip_tensors(i)[1], dtype=np.float32), max_frames)
+
+
 def evaluate_transfer(name: str, fn: TransferFn, pairs: list[Pair], ds, models: EvalModels,
-                      max_frames: int = 240, boundaries: list[int] | None = None, progress: bool = True) -> dict:
-    """Run fn on every pair and score it (one row)."""
-    outputs, t0 = [], time.perf_counter()
+                      max_frames: int = 240, boundaries: list[int] | None = None, progress: bool = True,
+                      paired: PR.PairedSet | None = None) -> dict:
+    """Run fn on every pair (and every paired case) and score it (one row)."""
+    outputs, inputs, t0 = [], [], time.perf_counter()
     for p in tqdm(pairs, desc=name, disable=not progress, leave=False):
         content = centre_crop(ds.features[p.content].vector(), max_frames)
-        style = centre_crop(np.asarray(ds.clip_tensors(p.style)[1], dtype=np.float32), max_frames)
-        out = np.asarray(fn(content, style, ds.clips[p.content], ds.clips[p.style]), dtype=np.float32)
-        if out.ndim != 2 or out.shape[1] != content.shape[1] or out.shape[0] < 1:
-            raise ValueError(f"transfer '{name}' returned shape {out.shape}, expected (T, {content.shape[1]})")
-        if not np.isfinite(out).all():
-            raise ValueError(f"transfer '{name}' returned NaN/inf for content {ds.clips[p.content].path}")
-        outputs.append(out)
+        outputs.append(_run_transfer(name, fn, content, _style_input(ds, p.style, max_frames),
+                                     ds.clips[p.content], ds.clips[p.style]))
+        inputs.append(content)
     sec = (time.perf_counter() - t0) / max(len(pairs), 1)
     refs = [centre_crop(ds.features[p.reference].vector(), max_frames) for p in pairs]
-    row = score_outputs(name, outputs, pairs, ds, models, models.features(refs), boundaries=boundaries)
+    row = score_outputs(name, outputs, pairs, ds, models, models.features(refs), boundaries=boundaries,
+                        inputs=inputs)
     row["sec_per_pair"] = sec
+    if paired is not None and paired.cases:
+        outs = [M.world_positions(_run_transfer(name, fn, x, _style_input(ds, c.style, max_frames),
+                                                ds.clips[c.content], ds.clips[c.style]))
+                for c, x in tqdm(list(zip(paired.cases, paired.inputs)), desc=f"{name} (paired)",
+                                 disable=not progress, leave=False)]
+        row.update(paired.score(outs))
     return row
 
 
 def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 240,
-                  boundaries: list[int] | None = None) -> dict:
+                  boundaries: list[int] | None = None, paired: PR.PairedSet | None = None) -> dict:
     """The "real" row: classifier accuracy on all validation clips, the FMD sampling floor."""
     refs = [centre_crop(ds.features[p.reference].vector(), max_frames) for p in pairs]
     floor = [centre_crop(ds.features[p.floor].vector(), max_frames) for p in pairs]
@@ -196,13 +290,15 @@ def evaluate_real(pairs: list[Pair], ds, models: EvalModels, max_frames: int = 2
            "cra": 100.0 * M.accuracy(np.array(pc), np.array([ds.clips[i].content for i in val])),
            "sra": 100.0 * M.accuracy(np.array(ps), np.array([ds.clips[i].style for i in val])),
            "sec_per_pair": None}
-    row.update(_physical(clips, FPS, boundaries))
+    row.update(_physical(clips, FPS, boundaries, clips, [PR.is_locomotion(ds.clips[i].content) for i in val]))
+    if paired is not None and paired.cases:
+        row.update(paired.score_real())
     return row
 
 
-def format_table(rows: list[dict]) -> str:
+def format_table(rows: list[dict], columns: list[tuple[str, str, str]] | None = None) -> str:
     """One fixed-width table, a row per method; None shows as '-'."""
-    cols = [c for c in COLUMNS if any(r.get(c[0]) is not None for r in rows)]
+    cols = [c for c in (COLUMNS if columns is None else columns) if any(r.get(c[0]) is not None for r in rows)]
     w0 = max(len("method"), *(len(r["name"]) for r in rows))
     head = "method".ljust(w0) + "".join(f"  {h:>10}" for _, h, _ in cols)
     lines = [head, "-" * len(head)]
@@ -213,6 +309,17 @@ def format_table(rows: list[dict]) -> str:
             cells.append(f"  {'-' if v is None else fmt.format(v):>10}")
         lines.append(r["name"].ljust(w0) + "".join(cells))
     return "\n".join(lines)
+
+
+def paired_style_table(rows: list[dict]) -> str:
+    """Paired error per target style and overall, then the paired cases' liveliness, a row per
+    method ('' when no row has paired cases)."""
+    styles = sorted({s for r in rows for s in (r.get("paired_by_style") or {})})
+    if not styles:
+        return ""
+    cols = [(f"s:{s}", s, "{:.3f}") for s in styles] + [("paired", "all", "{:.3f}")] + PAIRED_LIVE_COLUMNS
+    flat = [{**r, **{f"s:{s}": v for s, v in (r.get("paired_by_style") or {}).items()}} for r in rows]
+    return format_table(flat, cols)
 
 
 def classifier_summary(models: EvalModels) -> str:
@@ -237,29 +344,50 @@ def classifier_summary(models: EvalModels) -> str:
 
 def evaluate(ds, models: EvalModels, transfers: list[tuple[str, TransferFn]], n_pairs: int = 64,
              seed: int = 0, max_frames: int = 240, boundaries: list[int] | None = None,
-             progress: bool = True) -> dict:
-    """Score the given transfers plus both baselines and the real clips on the same pairs."""
+             progress: bool = True, n_paired: int = 24) -> dict:
+    """Score the given transfers plus both baselines and the real clips on the same pairs
+    (and n_paired paired cases, model/eval/paired.py; 0 = none)."""
     pairs = make_pairs(ds, n_pairs, seed)
-    rows = [evaluate_transfer(name, fn, pairs, ds, models, max_frames, boundaries, progress)
+    cases = PR.make_paired_cases(ds, n_paired, seed)
+    ps = PR.PairedSet(cases, ds, FPS) if cases else None
+    rows = [evaluate_transfer(name, fn, pairs, ds, models, max_frames, boundaries, progress, ps)
             for name, fn in transfers]
     rows.append(evaluate_transfer("identity (content)", identity_transfer, pairs, ds, models, max_frames,
-                                  boundaries, progress))
+                                  boundaries, progress, ps))
     rows.append(evaluate_transfer("copy style clip", copy_style_transfer(ds, max_frames), pairs, ds, models,
-                                  max_frames, boundaries, progress))
+                                  max_frames, boundaries, progress, ps))
     for r in rows[-2:]:
         r["sec_per_pair"] = None  # baselines cost nothing worth a column
-    rows.append(evaluate_real(pairs, ds, models, max_frames, boundaries))
+    rows.append(evaluate_real(pairs, ds, models, max_frames, boundaries, ps))
     return {"rows": rows, "classifiers": models.report, "classifier_cache": models.path,
             "pairs": [p.describe(ds) for p in pairs], "n_pairs": n_pairs, "seed": seed,
+            "paired_cases": [c.describe(ds) for c in cases], "n_paired": len(cases),
             "max_frames": max_frames, "fps": FPS,
             "units": {"fmd": "squared feature distance", "fmd_std": "bootstrap std of fmd over the pairs",
                       "kmd": "unbiased MMD^2, cubic kernel", "diversity": "feature distance", "cra": "%", "sra": "%", "foot_skate": "cm/s",
-                      "jerk": "m/s^3", "seam_jerk": "jerk at window boundaries / elsewhere"}}
+                      "jerk": "m/s^3", "seam_jerk": "jerk at window boundaries / elsewhere",
+                      "planted_ratio": "output's planted toe-frame fraction / input's (floor: the input's toe level)",
+                      "slide": "cm/s, toe speed over the input's planted toe-frames",
+                      "slide_in": "cm/s, the same for the input",
+                      "toe_min": "cm, lowest toe of an output minus the input's toe level (min over outputs)",
+                      "toe_median": "cm, the same, median over outputs", "jerk_ratio": "mean jerk output / input",
+                      "live_toe": "toe height std output / input, locomotion pairs",
+                      "live_hand": "hand swing spread output / input, locomotion pairs",
+                      "tilt_p99": "degrees, Hips->Neck from vertical, 99th pct of the clips' 99th pcts",
+                      "paired": "mean joint error vs the aligned real take / the input's (1 = copying the input)",
+                      "paired_err": "body heights"}}
 
 
 def report(result: dict, models: EvalModels, json_path: str | None) -> None:
     """Print the table and the classifiers' own accuracy; write the JSON when asked."""
     print(format_table(result["rows"]))
+    print("grounding, each output against its content clip (ratios output / input; live: locomotion pairs):")
+    print(format_table(result["rows"], GROUND_COLUMNS))
+    by_style = paired_style_table(result["rows"])
+    if by_style:
+        print(f"paired error by target style ({result.get('n_paired', 0)} dataset-2 cases; 1 = copying the input; "
+              "live: locomotion cases):")
+        print(by_style)
     print(classifier_summary(models))
     if json_path:
         write_json(result, json_path)
@@ -337,6 +465,12 @@ def add_arguments(p) -> None:
     p.add_argument("--score", nargs="+", metavar="BVH",
                    help="only classify these BVH files (top contents and styles) and measure foot skate and jerk")
     p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
+    p.add_argument("--no-ground", action="store_true",
+                   help="score the model's raw output (default: grounded against the content clip by "
+                        "model.motion.ground, as the runtime does)")
+    p.add_argument("--paired", type=int, default=24,
+                   help="paired-error cases: dataset-2 normal takes restyled into the dataset-2 styles "
+                        "(default 24; 0 = none)")
     p.add_argument("--retrain-classifiers", action="store_true", help="ignore the classifier cache")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
@@ -384,8 +518,16 @@ def run(args) -> int:
         if args.guidance:
             label += f", guidance {args.guidance:g}"
         fn = ModelTransfer(model, stats, args.steps, args.seed, roots[0], hop, la, guidance=args.guidance)
+        if not args.no_ground:
+            why = grounding_available()
+            if why is not None:
+                print(f"umsd eval: grounding needs umsd_live.model.motion.ground ({why}); --no-ground scores "
+                      "the raw output", file=sys.stderr)
+                return 2
         for r in roots:
-            transfers.append((f"{label}, {r} root", fn if r == roots[0] else fn.with_root(r)))
+            f = fn if r == roots[0] else fn.with_root(r)
+            transfers.append((f"{label}, {r} root" + ("" if args.no_ground else ", grounded"),
+                              f if args.no_ground else GroundedTransfer(f)))
     try:
         ds = load_dataset(args.data, progress=progress)
     except (FileNotFoundError, ValueError) as e:
@@ -400,7 +542,8 @@ def run(args) -> int:
         except (FileNotFoundError, ValueError) as e:
             print(f"umsd eval: {e}", file=sys.stderr)
             return 2
-    result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress)
+    result = evaluate(ds, models, transfers, args.pairs, args.seed, args.max_frames, boundaries, progress,
+                      max(args.paired, 0))
     if len(transfers) == 2:  # the second root mode reused the first row's samples: same cost
         result["rows"][1]["sec_per_pair"] = result["rows"][0]["sec_per_pair"]
     if ckpt is not None:
@@ -408,7 +551,8 @@ def run(args) -> int:
         from pathlib import Path
 
         result["checkpoint_sha1"] = hashlib.sha1(Path(ckpt).read_bytes()).hexdigest()
-    result.update({"checkpoint": ckpt, "mode": args.mode, "steps": args.steps, "guidance": args.guidance, "root": args.root,
+    result.update({"grounded": bool(transfers) and not args.no_ground, "checkpoint": ckpt, "mode": args.mode,
+                   "steps": args.steps, "guidance": args.guidance, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})
     report(result, models, args.json)
@@ -416,5 +560,7 @@ def run(args) -> int:
 
 
 __all__ = ["TransferFn", "Pair", "make_pairs", "centre_crop", "identity_transfer", "copy_style_transfer",
+           "GROUND_COLUMNS", "PAIRED_LIVE_COLUMNS", "motion_of", "GroundedTransfer", "grounding_available",
+           "paired_style_table",
            "score_outputs", "evaluate_transfer", "evaluate_real", "format_table", "classifier_summary",
            "evaluate", "report", "write_json", "FPS", "as_validation", "score_files", "add_arguments", "run"]

@@ -25,20 +25,52 @@ Physical metrics work on world joint positions (T, J, 3) in centimetres:
   - seam jerk ratio: mean jerk of the samples whose stencil straddles a window boundary /
     mean jerk of all other samples (1.0 = seams invisible).
 
+Grounding metrics compare an output with its input (the content clip the performer gave),
+frame by frame where both have the input's timeline, on the toe joints (Toes_L, Toes_R):
+
+  - planted: a toe is planted on a frame when it moves under PLANT_SPEED (20 cm/s)
+    horizontally (central differences) while within PLANT_HEIGHT (3 cm) of the floor. The
+    floor is the input clip's toe level: the TOE_FLOOR_PERCENTILE (5th) percentile of its
+    per-frame lowest toe. On the Bandai data the floor plane is y = 0 and a resting toe joint
+    sits 4.25 cm above it (4.8-5.0 in the youthful and feminine takes, which walk on the ball
+    of the foot), so the level is measured, not assumed, and the output is held to the
+    input's floor: a floating foot is not planted. The planted fraction is over toe-frames
+    (the mean of the two toes' fractions): a real walk plants 0.43-0.56 of them (a frame with
+    either toe planted is 0.83-1.0 of a walk, which saturates and hides one sliding foot; it
+    is kept beside as `either`). A real run plants 0.25-0.9 (an elderly "run" walks);
+  - foot slide while planted: mean horizontal toe speed (cm/s) over the toe-frames where the
+    INPUT's toe is planted: does the styled foot slide where the performer's is planted.
+    Real takes slide 2-10 cm/s there (the toe rolls over at lift-off);
+  - lowest toe: the output's lowest toe height over all frames minus the input's toe level
+    (cm; below 0 sinks deeper than the performer's resting toe, -4.25 is the toe joint at
+    y = 0 on Bandai clips);
+  - liveliness spreads: the toes' height std over time and the hands' RMS spread about their
+    mean in the body frame (root-relative, heading-free); a still pose has 0;
+  - posture (for extrapolated strength): the fraction of frames with the Head above the
+    Neck, and the tilt of Hips -> Neck from vertical (degrees).
+
 Glossary: T frames, J joints, D feature width, N samples.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from umsd_live.model.motion.features import D_MOTION, decode_tensor, from_vector
 from umsd_live.model.motion.fk import forward_kinematics
-from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS
+from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, LEFT_HIP, OFFSETS, PARENTS, RIGHT_HIP
 
 FOOT_CONTACT_MARGIN = 2.5  # cm above the joint's ground level still counts as planted
 GROUND_PERCENTILE = 5.0  # the joint's ground level in a clip (ignores single-frame dips)
 SWING_SPEED = 100.0  # cm/s: faster than this near the floor is a swing passing low, not a plant
+PLANT_SPEED = 20.0  # cm/s horizontal: under this near the floor a toe is planted
+PLANT_HEIGHT = 3.0  # cm above the input's toe level
+TOE_FLOOR_PERCENTILE = 5.0
+TOE_JOINTS = [JOINTS.index("Toes_L"), JOINTS.index("Toes_R")]
+HAND_JOINTS = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+HIPS, NECK, HEAD = JOINTS.index("Hips"), JOINTS.index("Neck"), JOINTS.index("Head")
 
 
 # ---------------------------------------------------------------------------------------
@@ -196,8 +228,202 @@ def seam_jerk_ratio(positions: np.ndarray, boundaries: list[int], fps: float) ->
     return float(j[seam].mean() / max(inside, 1e-12))
 
 
+# ---------------------------------------------------------------------------------------
+# grounding metrics on positions (T, J, 3), cm: output against its input
+
+def _check_pos(pos: np.ndarray, name: str) -> np.ndarray:
+    pos = np.asarray(pos, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[1:] != (len(JOINTS), 3) or pos.shape[0] < 1:
+        raise ValueError(f"{name}: expected positions (T >= 1, {len(JOINTS)}, 3), got {pos.shape}")
+    return pos
+
+
+def toe_floor(pos: np.ndarray) -> float:
+    """The clip's toe level (cm): the 5th percentile of the per-frame lowest toe height."""
+    pos = _check_pos(pos, "toe_floor")
+    return float(np.percentile(pos[:, TOE_JOINTS, 1].min(1), TOE_FLOOR_PERCENTILE))
+
+
+def toe_speed(pos: np.ndarray, fps: float) -> np.ndarray:
+    """(T, J, 3) -> (T, 2) horizontal toe speed (cm/s), central differences (one-sided at the ends)."""
+    pos = _check_pos(pos, "toe_speed")
+    if pos.shape[0] < 2:
+        return np.zeros((pos.shape[0], 2))
+    v = np.gradient(pos[:, TOE_JOINTS][..., [0, 2]], axis=0) * fps  # (T, 2, 2) cm/s
+    return np.linalg.norm(v, axis=-1)
+
+
+def planted_toes(pos: np.ndarray, fps: float, floor: float | None = None) -> np.ndarray:
+    """(T, J, 3) -> (T, 2) bool: toe slower than PLANT_SPEED and within PLANT_HEIGHT of floor
+    (default: the clip's own toe level; pass the input's to hold an output to it)."""
+    pos = _check_pos(pos, "planted_toes")
+    floor = toe_floor(pos) if floor is None else float(floor)
+    return (toe_speed(pos, fps) < PLANT_SPEED) & (pos[:, TOE_JOINTS, 1] < floor + PLANT_HEIGHT)
+
+
+def planted_fraction(pos: np.ndarray, fps: float, floor: float | None = None) -> float:
+    """Fraction of toe-frames planted (mean over both toes)."""
+    return float(planted_toes(pos, fps, floor).mean())
+
+
+def foot_slide(pos: np.ndarray, fps: float, mask: np.ndarray) -> float:
+    """Mean horizontal toe speed (cm/s) over the toe-frames of mask (T, 2); nan when none."""
+    sp = toe_speed(pos, fps)
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != sp.shape:
+        raise ValueError(f"foot_slide: mask {mask.shape} must match the toes' frames {sp.shape}")
+    return float(sp[mask].mean()) if mask.any() else float("nan")
+
+
+def body_frame(pos: np.ndarray) -> np.ndarray:
+    """World (T, J, 3) -> root-relative, heading-free positions (T, J, 3): the Hips' ground
+    projection at the origin, facing +Z, heights kept.
+
+    The heading is the ground projection of left hip -> right hip turned by 90 degrees, as in
+    skeleton.heading_angle (the two hip joints' world difference is the Hips rotation applied to
+    their rest offsets), so this equals features.style_positions of the same clip.
+    """
+    pos = _check_pos(pos, "body_frame")
+    a = pos[:, LEFT_HIP] - pos[:, RIGHT_HIP]  # (T, 3) left-pointing
+    yaw = np.arctan2(-a[:, 2], a[:, 0])  # (T,) heading, 0 = facing +Z
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    d = pos - pos[:, :1] * np.array([1.0, 0.0, 1.0])  # (T, J, 3)
+    out = d.copy()
+    out[..., 0] = c * d[..., 0] - s * d[..., 2]  # rotate by -yaw about +Y
+    out[..., 2] = s * d[..., 0] + c * d[..., 2]
+    return out
+
+
+def toe_height_spread(pos: np.ndarray) -> float:
+    """Std over time of the toe heights (cm), mean of the two toes."""
+    pos = _check_pos(pos, "toe_height_spread")
+    return float(pos[:, TOE_JOINTS, 1].std(0).mean())
+
+
+def hand_swing_spread(pos: np.ndarray) -> float:
+    """RMS distance (cm) of the hands from their mean position in the body frame, mean of both."""
+    hands = body_frame(pos)[:, HAND_JOINTS]  # (T, 2, 3)
+    return float(np.sqrt(((hands - hands.mean(0)) ** 2).sum(-1).mean(0)).mean())
+
+
+def head_above_neck_fraction(pos: np.ndarray) -> float:
+    """Fraction of frames with the Head joint higher than the Neck joint."""
+    pos = _check_pos(pos, "head_above_neck_fraction")
+    return float((pos[:, HEAD, 1] > pos[:, NECK, 1]).mean())
+
+
+def torso_tilt(pos: np.ndarray) -> np.ndarray:
+    """(T, J, 3) -> (T,) angle (degrees) of Hips -> Neck from the vertical."""
+    pos = _check_pos(pos, "torso_tilt")
+    v = pos[:, NECK] - pos[:, HIPS]  # (T, 3)
+    cos = v[:, 1] / np.maximum(np.linalg.norm(v, axis=-1), 1e-9)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def posture(pos: np.ndarray) -> dict:
+    """Head-above-neck fraction and torso tilt max / 99th percentile (degrees) of one clip."""
+    tilt = torso_tilt(pos)
+    return {"head_above_neck": head_above_neck_fraction(pos), "tilt_max": float(tilt.max()),
+            "tilt_p99": float(np.percentile(tilt, 99))}
+
+
+@dataclass
+class FootStats:
+    """One output against its input: counts and sums, so that clips pool by frames."""
+
+    frames_out: int
+    frames_in: int
+    planted_out: int  # toe-frames planted, the output held to the input's floor
+    planted_in: int
+    either_out: int  # frames with either toe planted
+    either_in: int
+    slide_out: float  # summed toe speed over the input's planted toe-frames (cm/s)
+    slide_in: float
+    slide_n: int  # those toe-frames; 0 when the output is not on the input's timeline
+    lowest_toe: float  # output's lowest toe minus the input's toe level (cm)
+    jerk_out: float
+    jerk_in: float
+    toe_spread_out: float
+    toe_spread_in: float
+    hand_swing_out: float
+    hand_swing_in: float
+    head_above_neck: float
+    tilt_max: float
+    tilt_p99: float
+
+
+def foot_stats(out: np.ndarray, inp: np.ndarray, fps: float) -> FootStats:
+    """Grounding statistics of output positions out (T', J, 3) against input positions inp (T, J, 3).
+
+    The slide sums need the output on the input's timeline (T' == T); otherwise slide_n is 0.
+    """
+    out, inp = _check_pos(out, "foot_stats out"), _check_pos(inp, "foot_stats in")
+    floor = toe_floor(inp)
+    p_out, p_in = planted_toes(out, fps, floor), planted_toes(inp, fps, floor)
+    slide_out = slide_in = 0.0
+    n = 0
+    if out.shape[0] == inp.shape[0]:
+        slide_out = float(toe_speed(out, fps)[p_in].sum())
+        slide_in = float(toe_speed(inp, fps)[p_in].sum())
+        n = int(p_in.sum())
+    pose = posture(out)
+    return FootStats(out.shape[0], inp.shape[0], int(p_out.sum()), int(p_in.sum()), int(p_out.any(1).sum()),
+                     int(p_in.any(1).sum()), slide_out, slide_in, n,
+                     float(out[:, TOE_JOINTS, 1].min()) - floor, mean_jerk(out, fps), mean_jerk(inp, fps),
+                     toe_height_spread(out), toe_height_spread(inp), hand_swing_spread(out), hand_swing_spread(inp),
+                     pose["head_above_neck"], pose["tilt_max"], pose["tilt_p99"])
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return float(a / b) if b > 0 else None
+
+
+def pool_foot_stats(stats: list[FootStats], locomotion: list[bool] | None = None) -> dict:
+    """Pool per-clip FootStats into one row's numbers (frame-weighted ratios).
+
+    planted_ratio: the outputs' planted toe-fraction / the inputs' (1.0 = as planted as the
+    input); `_loco` versions over the clips flagged in locomotion; liveliness ratios (toe
+    height and hand swing spread, output / input) over locomotion clips only; slide in cm/s;
+    lowest toe min and median over clips; jerk_ratio = mean output jerk / mean input jerk.
+    """
+    if not stats:
+        return {}
+    loco = [False] * len(stats) if locomotion is None else list(locomotion)
+
+    def planted(ss):
+        if not ss:
+            return None, None, None
+        f_out = sum(s.planted_out for s in ss) / (2.0 * sum(s.frames_out for s in ss))
+        f_in = sum(s.planted_in for s in ss) / (2.0 * sum(s.frames_in for s in ss))
+        e_out = sum(s.either_out for s in ss) / sum(s.frames_out for s in ss)
+        e_in = sum(s.either_in for s in ss) / sum(s.frames_in for s in ss)
+        return _ratio(f_out, f_in), f_out, _ratio(e_out, e_in)
+
+    ls = [s for s, f in zip(stats, loco) if f]
+    r_all, f_all, e_all = planted(stats)
+    r_loco, f_loco, e_loco = planted(ls)
+    n = sum(s.slide_n for s in stats)
+    lowest = np.array([s.lowest_toe for s in stats])
+    row = {"planted_ratio": r_all, "planted_ratio_loco": r_loco, "planted_frac": f_all, "planted_frac_loco": f_loco,
+           "planted_either_ratio": e_all, "planted_either_ratio_loco": e_loco,
+           "slide": sum(s.slide_out for s in stats) / n if n else None,
+           "slide_in": sum(s.slide_in for s in stats) / n if n else None,
+           "toe_min": float(lowest.min()), "toe_median": float(np.median(lowest)),
+           "jerk_ratio": _ratio(np.mean([s.jerk_out for s in stats]), np.mean([s.jerk_in for s in stats])),
+           "head_above_neck": float(np.mean([s.head_above_neck for s in stats])),
+           "tilt_max": float(max(s.tilt_max for s in stats)),
+           "tilt_p99": float(np.percentile([s.tilt_p99 for s in stats], 99)),
+           "n_loco": len(ls)}
+    row["live_toe"] = _ratio(sum(s.toe_spread_out for s in ls), sum(s.toe_spread_in for s in ls)) if ls else None
+    row["live_hand"] = _ratio(sum(s.hand_swing_out for s in ls), sum(s.hand_swing_in for s in ls)) if ls else None
+    return row
+
+
 __all__ = [
     "FOOT_CONTACT_MARGIN", "GROUND_PERCENTILE", "SWING_SPEED", "frechet_distance", "kernel_distance", "diversity",
     "accuracy", "balanced_accuracy", "world_positions", "foot_skate", "jerk_per_frame",
-    "mean_jerk", "seam_jerk_ratio",
+    "mean_jerk", "seam_jerk_ratio", "PLANT_SPEED", "PLANT_HEIGHT", "TOE_FLOOR_PERCENTILE", "TOE_JOINTS",
+    "HAND_JOINTS", "toe_floor", "toe_speed", "planted_toes", "planted_fraction", "foot_slide", "body_frame",
+    "toe_height_spread", "hand_swing_spread", "head_above_neck_fraction", "torso_tilt", "posture", "FootStats",
+    "foot_stats", "pool_foot_stats",
 ]
