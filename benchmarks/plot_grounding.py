@@ -84,7 +84,6 @@ def main(argv=None) -> int:
             ax[1 + s].plot(t, toe[:, s, 1], color=c, lw=1, label=lab)
             ax[1 + s].scatter(t[pl[:, s]], toe[pl[:, s], s, 1], color=c, s=4)
     ax[0].set_title(f"toes from above (x, z cm; left solid, right dashed): {Path(a.input).name} as {a.style!r}")
-    ax[0].set_aspect("equal", "datalim")
     ax[0].legend(fontsize=8)
     for s, side in ((1, "left"), (2, "right")):
         ax[s].set_title(f"{side} toe height (cm) over time (s); dots: planted (< 20 cm/s near the floor)")

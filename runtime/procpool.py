@@ -117,15 +117,15 @@ def _pack(frames: list[PoseFrames]) -> tuple:
     concatenated: three arrays per message, not three per stream (pickling small arrays one by
     one cost ~0.4 ms per exchange of 8 streams). Both directions of a step use it."""
     fr = PoseFrames.concat(frames)
-    return [len(f) for f in frames], fr.t, fr.rot, fr.root_pos
+    return [len(f) for f in frames], fr.t, fr.rot, fr.root_pos, fr.contacts
 
 
-def _unpack(counts: list[int], t, rot, root) -> list[PoseFrames]:
-    """`_pack`'s inverse: views into the three arrays."""
+def _unpack(counts: list[int], t, rot, root, contacts=None) -> list[PoseFrames]:
+    """`_pack`'s inverse: views into the arrays (contacts: the grounding stage's, or None)."""
     out, a = [], 0
     for n in counts:
         b, a = a, a + n
-        out.append(PoseFrames(t[b:a], rot[b:a], root[b:a]))
+        out.append(PoseFrames(t[b:a], rot[b:a], root[b:a], None if contacts is None else contacts[b:a]))
     return out
 
 
@@ -136,7 +136,7 @@ def _worker_main(conn, checkpoint, settings: dict, style) -> None:
 
     torch.set_num_threads(1)
     try:
-        sty = Stylizer.from_checkpoint(checkpoint, style=style, settings=StreamSettings(**settings))
+        sty = Stylizer.from_checkpoint(checkpoint, style=style, settings=StreamSettings.from_dict(settings))
     except Exception as e:  # noqa: BLE001 - reported to the parent, which raises it
         conn.send(("error", f"{type(e).__name__}: {e}"))
         return
@@ -327,12 +327,12 @@ class ProcessPool:
                     results[k] = e
         for w, ks in sent:
             try:
-                _, errs, counts, t, rot, root, ctr = self._reply(w)
+                _, errs, counts, t, rot, root, contacts, ctr = self._reply(w)
             except (RuntimeError, ValueError) as e:
                 for k in ks:
                     results[k] = RuntimeError(str(e))
                 continue
-            for k, err, fr, c in zip(ks, errs, _unpack(counts, t, rot, root), ctr):
+            for k, err, fr, c in zip(ks, errs, _unpack(counts, t, rot, root, contacts), ctr):
                 st = items[k][1]
                 self._mirror(st, c)
                 results[k] = StreamInputError(f"stream {k}: {err}") if err is not None else (fr, st)

@@ -108,6 +108,14 @@ class StreamSettings:
     # per stream it can be turned off (Stylizer.set_ground)
     ground: gnd.GroundSettings = field(default_factory=gnd.GroundSettings)
 
+    @staticmethod
+    def from_dict(d: dict) -> "StreamSettings":
+        """`dataclasses.asdict`'s inverse (the process pool sends settings as a dict)."""
+        d = dict(d)
+        if isinstance(d.get("ground"), dict):
+            d["ground"] = gnd.GroundSettings(**d["ground"])
+        return StreamSettings(**d)
+
     def __post_init__(self) -> None:
         # here, not in Stylizer: the CLIs and the pool's workers build settings too
         if not (isinstance(self.smooth_fir, int) and not isinstance(self.smooth_fir, bool) and 0 <= self.smooth_fir <= MAX_FIR):
@@ -428,7 +436,14 @@ class Stylizer:
         lim = self.limits if st.strength > 1.0 else None
         rot, root, st.contacts, st.ground = gnd.ground_frames(frames.t, in_rot, in_root, frames.rot, frames.root_pos,
                                                               st.ground, self.settings.ground, lim)
-        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32))
+        if st.strength < 1.0:
+            # below full style the legs' correction scales with it: the input is grounded already
+            # (real motion), so at strength 0 the input comes back exactly, as without grounding
+            s = st.strength
+            legs = slice(gnd.LEGS[0][0], NUM_JOINTS)
+            rot[:, legs] = qn.slerp(in_rot[:, legs].astype(np.float64), rot[:, legs], s)
+            root[:, 1] = frames.root_pos[:, 1] + s * (root[:, 1] - frames.root_pos[:, 1])
+        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32), st.contacts)
 
     def _smooth_alpha(self) -> float:
         tau = self.settings.smooth_s
