@@ -63,7 +63,7 @@ class GroundSettings:
     enabled: bool = True
     floor_y: float | None = None  # cm; None: found from the input
     contact_height: float = 2.0  # cm over the joint's level: a contact can begin
-    release_height: float = 3.0  # cm: a contact ends
+    release_height: float = 2.5  # cm: a contact ends
     contact_speed: float = 15.0  # cm/s horizontal: a contact can begin
     release_speed: float = 25.0  # cm/s: a contact ends
     speed_smooth_s: float = 0.02  # one-pole time constant on the input's foot speed (mocap noise)
@@ -399,7 +399,9 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     toe_off = np.broadcast_to(OFFSETS[[16, 20]], (N, 2, 3))
     toe_now = ankle_p + qn.rotate(foot, toe_off)
     wt = W[:, [1, 3]]  # (N, L) toe lock weights
-    toe_want = toe_now + wt[..., None] * (LOCK[:, [1, 3]] - toe_now) * _XZ  # ... unless the toe is locked
+    # ... unless the toe is locked: then it aims at its lock, at the performer's toe height
+    lock_t = LOCK[:, [1, 3]] * _XZ + in_feet[:, [1, 3]] * (1.0 - _XZ)
+    toe_want = toe_now + wt[..., None] * (lock_t - toe_now)
     d = toe_want - ankle_p
     d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)  # (N, L, 3) the toe's direction
     # the floor: a toe under its level pitches up (the horizontal part keeps its heading)
@@ -427,14 +429,14 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
 
 def _ankle_targets(feet: np.ndarray, in_feet: np.ndarray, lock: np.ndarray, w: np.ndarray, floor) -> np.ndarray:
     """Styled and input foot joints (N, K, 3), locks (N, K, 3), weights (N, K), floor (N,) or
-    scalar -> ankle targets (N, L, 3): pinned at a locked toe with the performer's foot roll
-    (the input's ankle over its toe: the heel rises as the performer's does), then at a locked
-    ankle, never under the ankle's level."""
+    scalar -> ankle targets (N, L, 3): held at a locked ankle (heel strike), then pinned at a
+    locked toe with the performer's foot roll (the input's ankle over its toe: the heel rises
+    as the performer's does), never under the ankle's level."""
     A = feet[:, [0, 2]]  # (N, L, 3)
     wa, wt = w[:, [0, 2], None], w[:, [1, 3], None]
     pivot = lock[:, [1, 3]] * _XZ + (in_feet[:, [0, 2]] - in_feet[:, [1, 3]] * _XZ)
-    tgt = A + wt * (pivot - A)
-    tgt = tgt + wa * (lock[:, [0, 2]] - tgt) * _XZ
+    tgt = A + wa * (lock[:, [0, 2]] - A) * _XZ
+    tgt = tgt + wt * (pivot - tgt)  # a locked toe wins: the foot rolls about it as the heel lifts
     fl = np.broadcast_to(np.asarray(floor, np.float64), (feet.shape[0],))
     tgt[..., 1] = np.maximum(tgt[..., 1], fl[:, None] + ANKLE_REST)
     return tgt
@@ -447,7 +449,9 @@ def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> float:
         if w[L] <= 0:
             continue
         v = tgt[L] - hip[L]
-        reach = _L1[L] + _L2[L] - 0.5  # a leg 5 mm short of straight: the knee never locks
+        # inside the soft IK's exact zone (it falls short by < 0.1 mm 2 mm into its soft zone), so a
+        # planted foot does not slide as the performer's leg straightens at push-off
+        reach = SOFT * (_L1[L] + _L2[L]) + 0.2
         if v @ v <= reach * reach:
             continue
         h2 = v[0] ** 2 + v[2] ** 2
@@ -480,3 +484,29 @@ def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root
 
 __all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_motion",
            "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "leg_fk", "torso_tilt", "LIMITS_PATH"]
+
+
+def main(argv=None) -> int:
+    """`python -m umsd_live.model.motion.ground --out model/checkpoints/limits.json`: fit the body
+    limits on the training split of the data ($UMSD_DATA, default ../shared/data)."""
+    import argparse
+
+    from .dataset import load_dataset
+    from .features import decode
+
+    p = argparse.ArgumentParser(description="fit the grounding stage's body limits on the training clips")
+    p.add_argument("--data", help="data folder (default $UMSD_DATA or ../shared/data)")
+    p.add_argument("--out", default=str(LIMITS_PATH))
+    p.add_argument("--percentile", type=float, default=0.5)
+    a = p.parse_args(argv)
+    ds = load_dataset(a.data)
+    idx = ds.indices("train")
+    lim = fit_limits([decode(ds.features[i]).rot for i in idx], a.percentile)
+    Path(a.out).write_text(json.dumps({**lim.to_dict(), "clips": len(idx), "percentile": a.percentile,
+                                       "command": "python -m umsd_live.model.motion.ground --out " + a.out}) + "\n")
+    print(f"body limits from {len(idx)} training clips: torso tilt up to {lim.tilt_max:.1f} deg -> {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
