@@ -108,9 +108,15 @@ def command_from_dict(d) -> ControlCommand:
     return ControlCommand(op, _avatar(d.get("avatar"), allow_all=False))
 
 
+def message_bytes(text: str | bytes) -> int:
+    """Size on the wire (UTF-8): 4096 characters of CJK text are 12 KiB."""
+    return len(text.encode("utf-8", "surrogatepass")) if isinstance(text, str) else len(text)
+
+
 def parse_json_command(text: str | bytes) -> ControlCommand:
-    if len(text) > MAX_JSON_BYTES:
-        raise ControlError(f"control message of {len(text)} bytes, at most {MAX_JSON_BYTES}")
+    n = message_bytes(text)
+    if n > MAX_JSON_BYTES:
+        raise ControlError(f"control message of {n} bytes, at most {MAX_JSON_BYTES}")
 
     def no_constants(c):  # json.loads accepts NaN/Infinity by default
         raise ControlError(f"{c} is not allowed")

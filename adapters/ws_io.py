@@ -40,7 +40,7 @@ from websockets.http11 import Request, Response
 from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS
 
 from .base import Counters, OutFrame, Sink
-from .control import MAX_JSON_BYTES, ControlCommand, ControlError, parse_json_command
+from .control import MAX_JSON_BYTES, ControlCommand, ControlError, message_bytes, parse_json_command
 from .vmc_io import check_bind_host
 
 logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
@@ -208,12 +208,12 @@ class WebSocketServer(Sink):
         req_id = None
         try:
             try:
-                req_id = json.loads(message).get("id") if len(message) <= MAX_JSON_BYTES else None
+                req_id = json.loads(message).get("id") if message_bytes(message) <= MAX_JSON_BYTES else None
             except Exception:
                 req_id = None
             cmd = parse_json_command(message)
         except ControlError as e:
-            self.control.drop("oversize" if len(message) > MAX_JSON_BYTES else "invalid")
+            self.control.drop("oversize" if message_bytes(message) > MAX_JSON_BYTES else "invalid")
             c.reply(json.dumps({"type": "error", "id": req_id if isinstance(req_id, (int, str)) else None,
                                 "error": str(e)}))
             return

@@ -119,6 +119,7 @@ class LiveServer:
         self._setup: dict[str, dict] = {}  # avatar -> the style/strength calls to rebuild its state
         self.resets: dict[str, int] = {}  # avatar -> states replaced after a non-finite output
         self._drops_seen: dict[str, dict] = {}  # counter name -> reasons at the last drop report
+        self._last_log: dict[str, float] = {}  # rate-limited log lines: key -> when last written
         self.ticks = 0
         self.step_ms: list[float] = []
         self.started = False
@@ -220,8 +221,17 @@ class LiveServer:
                 close_state(old)
             except Exception:  # noqa: BLE001 - the fresh state is what matters
                 pass
-        self.log(f"  [{a.name}] stylizer output not finite: {lost} frame(s) dropped, stream state reset "
-                 f"(reset {n})")
+        if self._log_allowed(f"reset {a.name}"):
+            self.log(f"  [{a.name}] stylizer output not finite: {lost} frame(s) dropped, stream state reset "
+                     f"(reset {n})")
+
+    def _log_allowed(self, key: str) -> bool:
+        """At most one line per key per DROP_LOG_EVERY_S (the counters keep the full count)."""
+        t, last = now(), self._last_log.get(key)
+        if last is not None and t - last < DROP_LOG_EVERY_S:
+            return False
+        self._last_log[key] = t
+        return True
 
     def _checked(self, a: AvatarStream, fr: PoseFrames) -> PoseFrames | None:
         """The frames a source handed over that are finite and physical; the rest counted."""
@@ -421,7 +431,8 @@ class LiveServer:
                     s.send(out)
                 except Exception as e:  # one sink's failure must not stop the others
                     s.counters.drop("error")
-                    self.log(f"  sink {s.kind} error: {type(e).__name__}: {e}")
+                    if self._log_allowed(f"sink {s.kind}"):
+                        self.log(f"  sink {s.kind} error: {type(e).__name__}: {e}")
 
     def _step(self, pairs):
         many = getattr(self.stylizer, "step_many", None)

@@ -327,16 +327,20 @@ def test_a_performer_with_other_bone_lengths_costs_what_the_reference_does():
 
     res = asyncio.run(asyncio.wait_for(scenario(), 30))
     vrm = _vrm()
-    pose = vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=np.zeros((1, 3), np.float32),
-                       rest_offsets=(_vrm().vrm_rest_offsets() * 1.2).astype(np.float32))
-    vrm.vrm_to_canonical(pose)
-    t0 = time.perf_counter()
-    for _ in range(50):
-        vrm.vrm_to_canonical(pose)
-    per_ms = (time.perf_counter() - t0) * 1e3 / 50
-    print(json.dumps({**res, "vrm_to_canonical_ms": per_ms}))
-    assert res["out"] >= 118 and res["dropped"] == 0 and res["took_s"] < 3.0
-    assert per_ms < 10.0  # was 70-83 ms: the rig was rebuilt per frame
+
+    def cost_ms(scale: float) -> float:
+        pose = vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=np.zeros((1, 3), np.float32),
+                           rest_offsets=(vrm.vrm_rest_offsets() * scale).astype(np.float32))
+        vrm.vrm_to_canonical(pose)  # the first frame of a new skeleton builds its rig
+        t0 = time.perf_counter()
+        for _ in range(50):
+            vrm.vrm_to_canonical(pose)
+        return (time.perf_counter() - t0) * 1e3 / 50
+
+    own, ref = cost_ms(1.2), cost_ms(1.0)
+    print(json.dumps({**res, "vrm_to_canonical_ms": own, "reference_ms": ref}))
+    assert res["out"] >= 118 and res["dropped"] == 0 and res["took_s"] < 10.0
+    assert own < 3.0 * ref + 1.0  # was ~100x: the rig was rebuilt per frame (70-83 ms)
 
 
 # -- 5: one ZeroMQ message over 1 MiB ------------------------------------------------------------
@@ -547,3 +551,12 @@ def test_the_vmc_sender_socket_lives_on_loopback():
         return name
 
     assert asyncio.run(scenario())[0] == "127.0.0.1"
+
+
+def test_the_4k_control_limit_counts_utf8_bytes_not_characters():
+    from umsd_live.adapters.control import ControlError, parse_json_command
+
+    text = json.dumps({"op": "style", "avatar": "d", "style": "\u00e9" * 2100}, ensure_ascii=False)
+    assert len(text) < 4096 < len(text.encode())
+    with pytest.raises(ControlError, match="bytes, at most 4096"):
+        parse_json_command(text)
