@@ -419,6 +419,9 @@ def bad_bvh_texts() -> dict[str, bytes]:
         "too_many_joints": bvh(hier="ROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n"
                                + deep + "}\n" * 601),
         "offset_nan": bvh(hier="ROOT Hips\n{\n  OFFSET 0 nan 0\n  CHANNELS 0\n}\n", rows="\n\n\n"),
+        "far_position": bvh(rows="0 90 0 0 0 0\n0 9e9 0 0 0 0\n0 90 0 0 0 0"),
+        "far_offset": bvh(hier="ROOT Hips\n{\n  OFFSET 0 1e300 0\n  CHANNELS 3 Zrotation Xrotation Yrotation\n}\n",
+                          rows="0 0 0\n0 0 0\n0 0 0"),
     }
 
 

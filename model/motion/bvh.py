@@ -11,7 +11,7 @@ check can list the file as skipped instead of dying.
 Numbers from the file are checked against physical ranges before anything is sized by them
 (a `Frame Time: 1e6` clip asked a 30 fps resampler for 11 GiB; `1e-300` made a replay source
 with no bound on its rate): a frame time of MIN/MAX_FRAME_TIME, at most MAX_FRAMES frames,
-MAX_DURATION_S seconds, MAX_JOINTS joints and MAX_BVH_BYTES bytes.
+MAX_DURATION_S seconds, MAX_JOINTS joints, MAX_BVH_BYTES bytes, positions within MAX_POSITION.
 """
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ MAX_FRAMES = 1_000_000  # 4.6 h at 60 fps
 MAX_DURATION_S = 4 * 3600.0
 MAX_JOINTS = 512
 MAX_BVH_BYTES = 256 * 1024 * 1024
+MAX_POSITION = 1e6  # |OFFSET| and position channels, in the file's unit: 1 km in mm (10 km in cm NaN'd the model)
 
 _POS = ("Xposition", "Yposition", "Zposition")
 _ROT = ("Xrotation", "Yrotation", "Zrotation")
@@ -152,6 +153,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
             if len(toks) != 4:
                 raise BvhError(path, ln, f"OFFSET expects 3 numbers, got {len(toks) - 1}")
             vals = [_num(t, path, ln, "OFFSET") for t in toks[1:]]
+            if max(abs(v) for v in vals) > MAX_POSITION:
+                raise BvhError(path, ln, f"OFFSET {max(abs(v) for v in vals):g} beyond {MAX_POSITION:g}")
             if not stack:
                 raise BvhError(path, ln, "OFFSET outside a joint")
             if stack[-1] == -2:
@@ -254,6 +257,12 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhMotion:
         r, c = np.argwhere(bad)[0]
         raise BvhError(path, _line_of(lines, first, int(r)),
                        f"frame {r} value {c} is {data[r, c]} (NaN/inf not allowed)")
+    pos_cols = [k for k, c in enumerate(c for chans in channels for c in chans) if c in _POS]
+    if pos_cols:
+        far = np.abs(data[:, pos_cols]) > MAX_POSITION
+        if far.any():
+            r = int(np.argwhere(far)[0][0])
+            raise BvhError(path, _line_of(lines, first, r), f"frame {r}: a position beyond {MAX_POSITION:g}")
     rot, pos = channels_to_local(skel, data)
     return BvhMotion(skel, rot, pos, frame_time, path)
 
