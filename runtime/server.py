@@ -13,11 +13,11 @@ states. Adding or removing avatars works the same way.
 
 Guards (docs/LIVE.md, reliability): a source's rate must lie in [MIN_SOURCE_FPS,
 MAX_SOURCE_FPS]; every frame a source hands over is checked (finite, quaternion norms ~1,
-and for live inputs |root| <= MAX_ROOT_CM) before it reaches a stream; the reader yields to the loop after each
-batch, so a source that never suspends cannot starve it; a stylizer output that is not finite
-never reaches a sink: the stream's state is replaced by a fresh one with the same style and
-strength, and the server says so. Drops are reported at most once per DROP_LOG_EVERY_S per
-input, as counts by reason.
+and for live inputs |root| <= MAX_ROOT_CM) before it reaches a stream; the reader yields to
+the loop after each batch, so a source that never suspends cannot starve it; a stylizer
+output that is not finite never reaches a sink: the stream's state is replaced by a fresh
+one with the same style and strength, and the server says so. Drops are reported at most
+once per DROP_LOG_EVERY_S per input or control port, as counts by reason.
 """
 from __future__ import annotations
 
@@ -495,7 +495,7 @@ class LiveServer:
             sets.append(("OSC control", self.osc_control.counters))
         if self.ws is not None:
             sets.append(("WebSocket control", self.ws.control))
-        return sets + [(f"output {s.kind}", s.counters) for s in self.all_sinks]
+        return sets  # the sinks' drops are on the stats line ("sink drops")
 
     def _report_drops(self, period: float) -> None:
         """One line per counter set whose drops grew since the last report (never per message)."""
