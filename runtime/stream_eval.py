@@ -7,7 +7,8 @@ Each validation content clip is decoded to poses, streamed through `Stylizer.ste
 at a time at 30 fps with the pair's style example as the style, flushed, and the output
 poses are encoded back to features for the same classifiers and metrics, the grounding
 columns and the paired error of model/eval/paired.py included (`--paired N` cases). The
-stylizer grounds its own output (runtime/stream.py), so nothing is wrapped here.
+stylizer grounds its own output (runtime/stream.py), so nothing is wrapped here; `--no-ground`
+turns that stage off (StreamSettings.ground.enabled) to score the student's raw output.
 """
 from __future__ import annotations
 
@@ -68,6 +69,7 @@ def add_arguments(p) -> None:
     p.add_argument("--smooth-fir", type=int, default=None,
                    help="binomial order of the style-offset FIR, before the one-pole stages (0 = none; "
                         "default: StreamSettings')")
+    p.add_argument("--no-ground", action="store_true", help="turn the stylizer's grounding stage off")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--paired", type=int, default=24,
                    help="paired-error cases (dataset-2 normal takes into the dataset-2 styles; 0 = none)")
@@ -99,6 +101,10 @@ def run(args) -> int:
     except ValueError as e:
         print(f"umsd eval-stream: {e}", file=sys.stderr)
         return 2
+    if args.no_ground:
+        from dataclasses import replace
+
+        s = replace(s, ground=replace(s.ground, enabled=False))
     sty = Stylizer.from_checkpoint(args.checkpoint, settings=s)
     ds = load_dataset(args.data, progress=not args.no_progress)
     models = load_or_train(ds, progress=not args.no_progress)
@@ -107,13 +113,13 @@ def run(args) -> int:
         + (f" strength {args.strength:g}" if args.strength != 1.0 else "") \
         + (f" smooth {s.smooth_stages} x {s.smooth_s:g} s"
            if (s.smooth_s, s.smooth_stages) != (d.smooth_s, d.smooth_stages) else "") \
-        + (f" FIR {s.smooth_fir}" if s.smooth_fir != d.smooth_fir else "")
+        + (f" FIR {s.smooth_fir}" if s.smooth_fir != d.smooth_fir else "") + (" no ground" if args.no_ground else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
                       not args.no_progress, max(args.paired, 0))
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
                    "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength,
                    "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages,
-                   "smooth_fir": s.smooth_fir})
+                   "smooth_fir": s.smooth_fir, "grounded": not args.no_ground})
     report(result, models, args.json)
     return 0

@@ -190,13 +190,15 @@ def test_eval_cli_with_cached_classifiers(tiny_models, motion_dataset, data_dir,
     key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())
     tiny_models.save(C.cache_dir() / f"classifiers-{key}.pt", key)  # a cache hit: no training here
     out = tmp_path / "eval.json"
-    rc = main(["eval", "--no-model", "--pairs", "12", "--max-frames", "90", "--json", str(out),
+    rc = main(["eval", "--no-model", "--pairs", "12", "--max-frames", "90", "--paired", "6", "--json", str(out),
                "--data", str(data_dir), "--no-progress"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "identity (content)" in text and "style, held-out contents" in text
+    assert "plant loco" in text and "paired error by target style (6 dataset-2 cases" in text
     res = json.loads(out.read_text())
     assert [r["name"] for r in res["rows"]] == ["identity (content)", "copy style clip", "real val clips"]
+    assert res["n_paired"] == 6 and res["rows"][0]["paired"] == 1.0 and res["rows"][0]["planted_ratio"] == 1.0
     assert res["classifiers"]["content_val"] == tiny_models.report["content_val"]
     assert os.path.basename(res["classifier_cache"]).startswith("classifiers-")
     assert main(["eval", "--pairs", "1", "--no-model"]) == 2
