@@ -240,31 +240,29 @@ def _fake_ground(monkeypatch, fn):
     import types
 
     mod = types.ModuleType("umsd_live.model.motion.ground")
-    mod.ground_clip = fn
+    mod.ground_motion = fn
     monkeypatch.setitem(sys.modules, "umsd_live.model.motion.ground", mod)
 
 
 def test_grounded_transfer_decodes_grounds_and_encodes(motion_dataset, monkeypatch):
-    """GroundedTransfer hands ground_clip the content and the output as Motions from one start
+    """GroundedTransfer hands the ground stage the content and the output decoded from one start
     pose and scores what it returns: a pass-through ground changes nothing but float round-off,
-    a ground that lowers the body shows in the positions."""
+    a ground that lowers the body shows in the positions; the real stage plants the feet."""
     from umsd_live.model.eval import metrics as M
-    from umsd_live.model.motion.skeleton import Motion
 
     ds = motion_dataset
     i = next(k for k in ds.indices("val") if ds.clips[k].content == "walk")
     content = E.centre_crop(ds.features[i].vector(), 120)
     seen = []
 
-    def passthrough(c, styled, settings=None):
-        assert isinstance(c, Motion) and isinstance(styled, Motion) and c.num_frames == styled.num_frames
-        seen.append(np.abs(c.positions()[0, 0, [0, 2]] - styled.positions()[0, 0, [0, 2]]).max())
-        return styled
+    def passthrough(in_rot, in_root, rot, root, fps, settings=None):
+        assert in_rot.shape == rot.shape == (len(content), 21, 4) and fps == 30.0
+        seen.append(np.abs(in_root[0, [0, 2]] - root[0, [0, 2]]).max())
+        return rot, root, None
 
     _fake_ground(monkeypatch, passthrough)
     assert E.grounding_available() is None
-    fn = E.GroundedTransfer(_noisy)
-    out = fn(content, None, ds.clips[i], None)
+    out = E.GroundedTransfer(_noisy)(content, None, ds.clips[i], None)
     raw = _noisy(content, None, None, None)
     assert out.shape == raw.shape and seen and seen[0] < 1e-6  # the same start pose for both
     # re-encoding takes the heading from the (noisy) Hips, so the clip may turn as a whole about
@@ -275,11 +273,22 @@ def test_grounded_transfer_decodes_grounds_and_encodes(motion_dataset, monkeypat
     clean = M.world_positions(E.GroundedTransfer(E.identity_transfer)(content, None, ds.clips[i], None))
     np.testing.assert_allclose(clean, M.world_positions(content), atol=1e-3)  # real motion: exact
 
-    def sink(c, styled, settings=None):
-        return Motion(styled.rot, styled.root_pos - np.array([0.0, 3.0, 0.0]), styled.fps)
-
-    _fake_ground(monkeypatch, sink)
+    _fake_ground(monkeypatch, lambda ir, iro, rot, root, fps, s=None: (rot, root - [0.0, 3.0, 0.0], None))
     low = M.world_positions(E.GroundedTransfer(E.identity_transfer)(content, None, ds.clips[i], None))
     np.testing.assert_allclose(low, M.world_positions(content) - np.array([0.0, 3.0, 0.0]), atol=1e-3)
     monkeypatch.setitem(__import__("sys").modules, "umsd_live.model.motion.ground", None)
     assert "ground" in E.grounding_available()
+    monkeypatch.undo()
+
+    # the real stage on a glide (the walk's first pose carried along its root track): the
+    # performer's plants come back
+    def glide(c, s, ci, si):
+        g = np.repeat(c[:1], len(c), 0)
+        g[:, D_ROT:] = c[:, D_ROT:]
+        return g
+
+    inp = M.world_positions(content)
+    raw = M.foot_stats(M.world_positions(glide(content, None, None, None)), inp, 30.0)
+    got = M.foot_stats(M.world_positions(E.GroundedTransfer(glide)(content, None, ds.clips[i], None)), inp, 30.0)
+    assert raw.planted_out == 0 and got.planted_out > 0.5 * got.planted_in
+    assert got.slide_out / got.slide_n < raw.slide_out / raw.slide_n / 4

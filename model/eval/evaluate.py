@@ -39,7 +39,7 @@ hold it, so the floor is a lower bound). Its grounding columns score each clip a
 take of each case's target, aligned the same way (the "about 0.6" of DESIGN.md 7).
 
 Grounding of the model rows: `umsd eval` wraps the model's transfer in GroundedTransfer,
-which decodes the output, runs model.motion.ground.ground_clip against the content clip (the
+which decodes the output, runs model.motion.ground.ground_motion against the content clip (the
 stage after the model in the runtime, DESIGN.md 4) and encodes the result back, so the rows
 score what a user gets; `--no-ground` scores the network's raw output.
 
@@ -161,8 +161,10 @@ class GroundedTransfer:
 
     Both clips are decoded from the same start pose (the origin facing +Z), so the content's
     plants and the output's feet share one world frame (with the content root they travel the
-    same path); model.motion.ground is imported at the first call, so this module loads
-    without it.
+    same path), and model.motion.ground.ground_motion (the runtime's causal stage, run over the
+    whole clip) grounds the output against the content. Body limits are left off: they act only
+    on extrapolated strength (> 1), and these rows run at full strength 1. The module is
+    imported at the first call.
     """
 
     def __init__(self, fn: TransferFn, settings=None, fps: float = FPS):
@@ -170,11 +172,13 @@ class GroundedTransfer:
 
     def __call__(self, content, style_pos, content_info, style_info) -> np.ndarray:
         from umsd_live.model.motion.features import D_ROT, encode
-        from umsd_live.model.motion.ground import ground_clip
+        from umsd_live.model.motion.ground import ground_motion
+        from umsd_live.model.motion.skeleton import Motion
 
         out = np.asarray(self.fn(content, style_pos, content_info, style_info), dtype=np.float32)
-        g = ground_clip(motion_of(content, self.fps), motion_of(out, self.fps), self.settings)
-        v = encode(g).vector()
+        c, o = motion_of(content, self.fps), motion_of(out, self.fps)
+        rot, root, _ = ground_motion(c.rot, c.root_pos, o.rot, o.root_pos, self.fps, self.settings)
+        v = encode(Motion(np.asarray(rot, np.float64), np.asarray(root, np.float64), self.fps)).vector()
         v[0, D_ROT:D_ROT + 3] = out[0, D_ROT:D_ROT + 3]  # frame 0's root velocity is padding in encode
         return v
 
@@ -182,7 +186,7 @@ class GroundedTransfer:
 def grounding_available() -> str | None:
     """None when model.motion.ground imports, else the reason it does not."""
     try:
-        from umsd_live.model.motion.ground import ground_clip  # noqa: F401
+        from umsd_live.model.motion.ground import ground_motion  # noqa: F401
     except ImportError as e:
         return str(e)
     return None
