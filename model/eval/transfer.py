@@ -174,8 +174,11 @@ class ModelTransfer:
 
 
 def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = DEFAULT_STEPS, seed: int = 0,
-                    root: str = "content", out_fps: float | None = None, guidance: float = DEFAULT_GUIDANCE) -> Motion:
-    """Canonical content + style clips (any rate) -> the stylised clip at out_fps (default: content's rate)."""
+                    root: str = "content", out_fps: float | None = None, guidance: float = DEFAULT_GUIDANCE,
+                    ground=None) -> Motion:
+    """Canonical content + style clips (any rate) -> the stylised clip at out_fps (default: content's rate).
+    ground: GroundSettings (model/motion/ground.py) to ground the result against the content at
+    the model's rate (the performer's plants, leg IK, the floor), or None."""
     c30, s30 = to_model_rate(content), to_model_rate(style)
     cf, sf = encode(c30), encode(s30)
     sp = style_positions(sf).reshape(s30.num_frames, D_STYLE)
@@ -187,6 +190,12 @@ def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = D
     rot = torch.from_numpy(feats.rot)
     feats.rot = (rot / rot.norm(dim=-1, keepdim=True).clamp_min(1e-8)).numpy()
     out = decode(feats, name=f"{Path(content.name).stem}+{Path(style.name).stem}")
+    if ground is not None and ground.enabled:
+        from umsd_live.model.motion.ground import ground_motion
+
+        n = min(out.num_frames, c30.num_frames)
+        r, p, _ = ground_motion(c30.rot[:n], c30.root_pos[:n], out.rot[:n], out.root_pos[:n], MODEL_FPS, ground)
+        out = Motion(r, p, out.fps, out.name)
     fps = nominal_fps(content.fps) if out_fps is None else float(out_fps)
     return out if abs(fps - MODEL_FPS) < 1e-9 else resample_motion(out, fps)
 
@@ -207,6 +216,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guidance", type=float, default=DEFAULT_GUIDANCE,
                    help=f"style guidance weight w (model/net/sample.py; default {DEFAULT_GUIDANCE}, 0 = off)")
     p.add_argument("--fps", type=float, help="output frame rate (default: the content file's)")
+    p.add_argument("--no-ground", action="store_true",
+                   help="skip the grounding stage (the content's foot plants, leg IK, the floor; on by default "
+                        "with --root content)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
                         "and loses much when the cores are shared; 0 = torch default)")
@@ -220,8 +232,12 @@ def run(args: argparse.Namespace) -> int:
         style = read_canonical(args.style)
         model, cfg, stats = load_model(args.checkpoint)
         t0 = time.perf_counter()
+        from umsd_live.model.motion.ground import GroundSettings
+
+        # grounding locks the content's plants in world space: it needs the content's root path
+        ground = None if args.no_ground or args.root != "content" else GroundSettings()
         out = transfer_motion(model, stats, content, style, args.steps, args.seed, args.root, args.fps,
-                              args.guidance)
+                              args.guidance, ground)
         dt = time.perf_counter() - t0
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_bvh(args.out, canonical_to_bvh(out))
@@ -229,7 +245,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"umsd transfer: {e}", file=sys.stderr)
         return 2
     print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps "
-          f"({content.num_frames / content.fps:.1f} s content, {args.steps} DDIM steps, {dt:.1f} s)")
+          f"({content.num_frames / content.fps:.1f} s content, {args.steps} DDIM steps, {dt:.1f} s, "
+          f"grounding {'on' if ground is not None else 'off'})")
     if args.png:
         from .viz import plot_transfer
 

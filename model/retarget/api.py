@@ -122,8 +122,10 @@ class RetargetResult:
 
 
 def retarget_bvh(m: BvhMotion, to: str | os.PathLike, source_profile=None, map_file=None,
-                 rest_frame: int | None = None) -> RetargetResult:
-    """Retarget a parsed BVH onto a profile ('canonical', 'cmu31', 'mt19', 'vrm') or a BVH's rig."""
+                 rest_frame: int | None = None, floor_y: float | None = 0.0) -> RetargetResult:
+    """Retarget a parsed BVH onto a profile ('canonical', 'cmu31', 'mt19', 'vrm') or a BVH's rig.
+    floor_y: ground the result's feet on this floor (`ground_feet`); None leaves the height as
+    the root scale made it."""
     src, rm, notes = source_rig(m, source_profile, map_file, rest_frame)
     tgt, desc = target_rig(to)
     plan = make_plan(src, tgt)
@@ -132,7 +134,43 @@ def retarget_bvh(m: BvhMotion, to: str | os.PathLike, source_profile=None, map_f
     pos = np.broadcast_to(tgt.offsets, (m.num_frames, tgt.num_joints, 3)).copy()
     pos[:, 0] = root
     out = BvhMotion(skel, rot, pos, m.frame_time, m.path)
+    # the plan's ground term already keeps the source's lowest foot joint per frame; a foot
+    # joint the source lacks (toes, kept at the rest pose) is not in it, and goes through the
+    # floor whenever the foot pitches: then the whole clip is grounded on the floor instead
+    undriven = [r for r in FOOT_ROLES if r in tgt.roles and plan.src_joint[tgt.roles[r]] < 0]
+    if floor_y is not None and undriven:
+        out, shift = ground_feet(out, tgt, floor_y)
+        if abs(shift) >= 0.05:
+            notes = notes + [f"feet grounded on the floor at y = {floor_y:g}: root moved {shift:+.1f} cm"]
     return RetargetResult(out, plan, rm, desc, notes)
+
+
+FOOT_ROLES = ("Foot_L", "Toes_L", "Foot_R", "Toes_R")
+
+
+def ground_feet(motion: BvhMotion, rig: Rig, floor_y: float = 0.0) -> tuple[BvhMotion, float]:
+    """Ground a retargeted clip: the other rig's proportions and rest pose leave its feet under
+    (or over) the floor, so the whole clip moves up or down (one constant: every plant and the
+    timing stay as they were) until its soles stand on the floor. A sole is where a foot joint
+    rests over the floor in the rig's reference T-pose (feet flat), and the clip's floor contact is the 5th percentile of its lowest sole
+    per frame (single-frame dips ignored, as model/motion/contacts.py does). Returns the clip and
+    the shift (cm)."""
+    from umsd_live.model.motion.fk import bvh_positions
+
+    feet = [rig.roles[r] for r in FOOT_ROLES if r in rig.roles]
+    if not feet or motion.num_frames == 0:
+        return motion, 0.0
+    # (F,) over the floor in the T-pose: its root offset is the Hips' height over the ground (the
+    # BVH rest convention of the data and the profiles); a rig whose rest pose reaches below
+    # y = 0 does not follow it, and its lowest foot joint is taken to be on the floor
+    ref = rig.ref_pos[:, 1]
+    above = ref[feet] if ref.min() > -1.0 else ref[feet] - ref[feet].min()
+    P = bvh_positions(motion).numpy()[:, feet]  # (T, F, 3)
+    sole = (P[..., 1] - above).min(1)  # (T,)
+    shift = float(floor_y - np.percentile(sole, 5))
+    pos = motion.positions.copy()
+    pos[:, 0, 1] += shift
+    return BvhMotion(motion.skeleton, motion.rotations, pos, motion.frame_time, motion.path), shift
 
 
 def plan_to_canonical(skel: BvhSkeleton, source_profile=None, map_file=None,

@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame", type=int, default=None, help="frame for --png (default: the middle one)")
     p.add_argument("--print-map", action="store_true", help="print the source joint map as TOML and stop")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--floor-y", type=float, default=0.0, help="the floor the feet are grounded on (cm, default 0)")
+    p.add_argument("--no-ground", action="store_true", help="leave the height as the root scale made it")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -48,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.to or not args.out:
             print("umsd retarget: --to and --out are required (or --print-map)", file=sys.stderr)
             return 2
-        res = retarget_bvh(m, args.to, args.source, args.map, args.rest_frame)
+        res = retarget_bvh(m, args.to, args.source, args.map, args.rest_frame,
+                           None if args.no_ground else args.floor_y)
         write_bvh(args.out, res.motion)
         if args.png:
             _draw(args.png, m, res, args.frame)
