@@ -159,6 +159,9 @@ class OutFrame:
     root_pos: np.ndarray  # (3,) float32 styled Hips position, cm, right-handed Y-up
     in_rot: np.ndarray  # (J, 4) float32 input pose
     in_root_pos: np.ndarray  # (3,) float32
+    # the performer's foot contacts (Foot_L, Toes_L, Foot_R, Toes_R) from the grounding stage,
+    # or None when it did not run (grounding off, pass-through, held frames)
+    contacts: tuple[bool, bool, bool, bool] | None = None
 
     @property
     def latency_ms(self) -> float:

@@ -11,10 +11,11 @@ JSON (WebSocket text message, at most MAX_JSON_BYTES):
     {"op": "blend", "avatar": "a0" | "*", "a": "old", "b": "proud", "w": 0.3}
     {"op": "add_avatar", "spec": "demo" | "bvh:PATH" | "vmc:HOST:PORT" | "zmq:ENDPOINT", "name": "a2"}
     {"op": "remove_avatar", "avatar": "a2"}
+    {"op": "ground", "avatar": "a0" | "*", "on": false}   (grounding: foot plants, leg IK, floor)
 OSC (address, then args; numbers may be int or float):
     /umsd/style s avatar, s style[, f crossfade]     /umsd/strength s avatar, f value
     /umsd/blend s avatar, s a, s b, f w               /umsd/avatar/add s spec[, s name]
-    /umsd/avatar/remove s avatar
+    /umsd/avatar/remove s avatar                     /umsd/ground s avatar, i on (0 or 1; T/F too)
 """
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ MAX_STR = 256
 MAX_SPEC = 512
 STRENGTH_RANGE = (0.0, 2.0)  # 0 = input, 1 = full style, above 1 exaggerates
 CROSSFADE_RANGE = (0.0, 10.0)  # seconds
-OPS = ("style", "strength", "blend", "add_avatar", "remove_avatar")
+OPS = ("style", "strength", "blend", "add_avatar", "remove_avatar", "ground")
 
 
 class ControlError(ValueError):
@@ -48,6 +49,7 @@ class ControlCommand:
     w: float = 0.0
     spec: str = ""
     name: str = ""
+    on: bool = True  # ground
 
 
 def _str(v, key: str, limit: int = MAX_STR, allow_empty: bool = False) -> str:
@@ -89,7 +91,7 @@ def command_from_dict(d) -> ControlCommand:
     op = d.get("op")
     if op not in OPS:
         raise ControlError(f"unknown op {str(op)[:40]!r}; expected one of {', '.join(OPS)}")
-    allowed = {"op", "type", "id", "avatar", "style", "crossfade", "value", "a", "b", "w", "spec", "name"}
+    allowed = {"op", "type", "id", "avatar", "style", "crossfade", "value", "a", "b", "w", "spec", "name", "on"}
     extra = set(d) - allowed
     if extra:
         raise ControlError(f"unknown field(s) {', '.join(sorted(map(str, extra)))[:80]}")
@@ -101,6 +103,13 @@ def command_from_dict(d) -> ControlCommand:
     if op == "blend":
         return ControlCommand(op, _avatar(d.get("avatar", "*")), a=_str(d.get("a"), "a"),
                               b=_str(d.get("b"), "b"), w=_num(d.get("w"), "w", 0.0, 1.0))
+    if op == "ground":
+        on = d.get("on")
+        if isinstance(on, int) and not isinstance(on, bool) and on in (0, 1):  # OSC sends an int
+            on = bool(on)
+        if not isinstance(on, bool):
+            raise ControlError(f"'on' must be true or false, got {str(on)[:40]!r}")
+        return ControlCommand(op, _avatar(d.get("avatar", "*")), on=on)
     if op == "add_avatar":
         name = d.get("name", "")
         return ControlCommand(op, spec=_str(d.get("spec"), "spec", MAX_SPEC),
@@ -130,7 +139,8 @@ def parse_json_command(text: str | bytes) -> ControlCommand:
     return command_from_dict(d)
 
 
-OSC_ADDRESSES = ("/umsd/style", "/umsd/strength", "/umsd/blend", "/umsd/avatar/add", "/umsd/avatar/remove")
+OSC_ADDRESSES = ("/umsd/style", "/umsd/strength", "/umsd/blend", "/umsd/avatar/add", "/umsd/avatar/remove",
+                 "/umsd/ground")
 
 
 def command_from_osc(address: str, args: list) -> ControlCommand:
@@ -160,6 +170,9 @@ def command_from_osc(address: str, args: list) -> ControlCommand:
     elif address == "/umsd/avatar/remove":
         need(1, 1)
         d = {"op": "remove_avatar", "avatar": args[0]}
+    elif address == "/umsd/ground":
+        need(2, 2)
+        d = {"op": "ground", "avatar": args[0], "on": args[1]}
     else:
         raise ControlError(f"unknown OSC control address {address[:60]!r}")
     return command_from_dict(d)

@@ -66,8 +66,10 @@ def skeleton_topic(avatar: str) -> bytes:
 
 
 def encode_pose(avatar: str, seq: int, t_src: float, t_pub: float, fps: float, style: str,
-                strength: float, stale: bool, rot: np.ndarray, root_pos: np.ndarray) -> list[bytes]:
-    """-> [topic, payload]. rot (J, 4), root_pos (3,)."""
+                strength: float, stale: bool, rot: np.ndarray, root_pos: np.ndarray,
+                contacts=None) -> list[bytes]:
+    """-> [topic, payload]. rot (J, 4), root_pos (3,); contacts: 4 bools (Foot_L, Toes_L, Foot_R,
+    Toes_R: the performer's planted foot joints) or None, sent only when known."""
     payload = {
         "v": VERSION, "seq": int(seq), "t_src": float(t_src), "t_pub": float(t_pub),
         "fps": float(fps), "avatar": avatar, "style": style, "strength": float(strength),
@@ -75,6 +77,8 @@ def encode_pose(avatar: str, seq: int, t_src: float, t_pub: float, fps: float, s
         "root_pos": np.ascontiguousarray(root_pos, _F32).tobytes(),
         "rot": np.ascontiguousarray(rot, _F32).tobytes(),
     }
+    if contacts is not None:
+        payload["contacts"] = [bool(c) for c in contacts]
     return [pose_topic(avatar), msgpack.packb(payload, use_bin_type=True)]
 
 

@@ -73,6 +73,7 @@ def encode_frame_json(f: OutFrame) -> str:
         "strength": f.strength, "stale": f.stale,
         "rot": np.round(f.rot, 5).reshape(-1).tolist(), "root": np.round(f.root_pos, 3).tolist(),
         "in_rot": np.round(f.in_rot, 5).reshape(-1).tolist(), "in_root": np.round(f.in_root_pos, 3).tolist(),
+        "contacts": None if f.contacts is None else [bool(c) for c in f.contacts],
     }, separators=(",", ":"))
 
 

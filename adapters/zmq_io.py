@@ -125,7 +125,7 @@ class ZmqPubSink(_OwnedSocket, Sink):
                 self._send(encode_skeleton(f.avatar))
         for f in frames:
             self._send(encode_pose(f.avatar, f.seq, f.t_src, f.t_pub, f.fps, f.style, f.strength, f.stale,
-                                   f.rot, f.root_pos))
+                                   f.rot, f.root_pos, f.contacts))
             self.counters.frames += 1
 
     def avatar_removed(self, avatar: str) -> None:

@@ -307,6 +307,35 @@ def paced(sty, seconds: float) -> dict:
             "late_frames": int((c > 1000 / FPS_IN).sum())}
 
 
+def grounding_cost(frames, seconds: float = 10.0) -> dict:
+    """The grounding stage alone (model/motion/ground.py), one stream at the input's 60 fps, one
+    frame per call as `umsd live` calls it, on this thread (1 torch thread: the stage is NumPy).
+    The styled pose is the input's with its legs half a step out of phase (the case the stage
+    corrects); the body limits are on (strength > 1), its costliest setting."""
+    from umsd_live.model.motion import ground as gnd
+    from umsd_live.model.motion import quat_np as qn
+
+    n = min(len(frames), int(seconds * FPS_IN))
+    rot = frames.rot[:n].astype(np.float64)
+    styled = rot.copy()
+    styled[:, 13:] = qn.slerp(rot[:, 13:], np.roll(rot[:, 13:], 20, axis=0), 0.5)
+    lim = gnd.load_limits()
+    out = {}
+    for name, limits in (("strength_1", None), ("strength_above_1", lim)):
+        st = gnd.init_state()
+        costs = []
+        for i in range(n):
+            t0 = time.perf_counter()
+            _, _, _, st = gnd.ground_frames(frames.t[i:i + 1], rot[i:i + 1], frames.root_pos[i:i + 1],
+                                            styled[i:i + 1], frames.root_pos[i:i + 1], st, None, limits)
+            costs.append(time.perf_counter() - t0)
+        c = np.array(costs[int(FPS_IN):]) * 1e3  # the first second not scored, as elsewhere
+        out[name] = {"ms_per_frame_median": round(float(np.median(c)), 4),
+                     "ms_per_frame_p99": round(float(np.percentile(c, 99)), 4), "frames": int(c.size)}
+    out["target_ms"] = 0.1
+    return out
+
+
 def machine_noise(seconds: float = 5.0) -> dict:
     """The machine's own stalls, measured in the same run as a baseline: a pure-Python busy loop
     that should never pause; every gap over 2 ms is time the VM took away (it hits any code)."""
@@ -383,6 +412,8 @@ def run(args) -> int:
            "machine_noise_before": machine_noise(1.0 if args.quick else 5.0), "runs": []}
     print(json.dumps({"machine_noise_before": out["machine_noise_before"]}), flush=True)
     torch.set_num_threads(1)
+    out["grounding"] = grounding_cost(frames, 2.0 if args.quick else args.seconds)
+    print(json.dumps({"grounding": out["grounding"]}), flush=True)
     for th in threads:
         for name, s in settings.items():
             sty = _runner(args.checkpoint, s, th)

@@ -29,7 +29,7 @@ from .server import LiveConfig, LiveServer
 
 TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all", "allowed_hosts",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
-             "replay_speed", "loop_replay", "checkpoint", "passthrough"}
+             "replay_speed", "loop_replay", "checkpoint", "passthrough", "ground"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,6 +65,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-compile", action="store_false", dest="compile", default=None,
                    help="trace the window graphs instead of compiling them: starts in ~1 s instead of ~30 s "
                         "(seconds once cached), at 1.3-1.7x the compute per window (umsd bench's traced twin)")
+    p.add_argument("--no-ground", action="store_false", dest="ground", default=None,
+                   help="publish the model's motion without the grounding stage (the performer's foot plants "
+                        "locked, leg IK, the floor, body limits); per avatar: the 'ground' control message")
     p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
                    help="print per-stream stats this often (default 2; 0 = never)")
 
@@ -129,7 +132,7 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
                              f"known: {', '.join(sorted(TOML_KEYS))}")
     for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
                 "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers",
-                "compile", "allowed_hosts"):
+                "compile", "allowed_hosts", "ground"):
         v = getattr(args, key, None)
         if v is not None:
             d[key] = v
@@ -150,7 +153,8 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
     return LiveConfig(**d), extra
 
 
-def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False):
+def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False,
+                    ground: bool = True):
     """The real streaming Stylizer when it is importable and a checkpoint exists, else the
     pass-through. -> (stylizer, one-line reason)."""
     if passthrough:
@@ -166,7 +170,10 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     try:
         from umsd_live.runtime.stream import StreamSettings
 
-        st = Stylizer.from_checkpoint(path=checkpoint, style=style, settings=StreamSettings(compile=compile))
+        from umsd_live.model.motion.ground import GroundSettings
+
+        st = Stylizer.from_checkpoint(path=checkpoint, style=style,
+                                      settings=StreamSettings(compile=compile, ground=GroundSettings(enabled=ground)))
     except (FileNotFoundError, CheckpointError) as e:
         # only a missing *default* checkpoint falls back; a named or corrupt one is an error
         if checkpoint or "not found" not in str(e):
@@ -232,7 +239,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     if cfg.record_dir:  # an unwritable --record fails now, not after the warm-up or at exit
         record_folder(cfg.record_dir)
-    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile)
+    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile, cfg.ground)
     if cfg.workers > 1 and hasattr(stylizer, "checkpoint_path"):  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 
@@ -243,6 +250,9 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
+    if hasattr(stylizer, "set_ground") and not isinstance(stylizer, PassThroughStylizer):
+        print("  grounding " + ("on: the performer's foot plants locked, leg IK, toes above the floor, body limits "
+                                "(--no-ground turns it off)" if cfg.ground else "off (--no-ground)"))
     if hasattr(stylizer, "warmup"):  # trace / compile the window graphs now, not on the first live frames
         if getattr(getattr(stylizer, "settings", None), "compile", False):
             print("  compiling the window graphs (--no-compile skips this)", flush=True)

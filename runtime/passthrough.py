@@ -61,3 +61,7 @@ class PassThroughStylizer:
 
     def blend(self, state: PassThroughState, a: str, b: str, w: float) -> PassThroughState:
         return replace(state, blend=(self._resolve(a), self._resolve(b), float(w)))
+
+    def set_ground(self, state: PassThroughState, on: bool) -> PassThroughState:
+        """Accepted and ignored: the input is published unchanged, so it is grounded already."""
+        return state

@@ -14,7 +14,7 @@ streams on this 2-core machine, 18 s each: mean wall per tick 6.14 / 6.50 ms wit
 share against 7.37 / 7.23 ms with both shares spawned.
 
 The API is the Stylizer's (init_state, step_many, step, flush, set_style, set_strength,
-blend, styles, warmup), so the live server and the bench drive either. Bad input stays per
+blend, set_ground, styles, warmup), so the live server and the bench drive either. Bad input stays per
 stream (a `StreamInputError` in that stream's slot, as in Stylizer.step_many); a worker that
 dies puts a `RuntimeError` in its streams' slots (and raises from the calls that need only
 it) and leaves the other workers' streams running.
@@ -83,7 +83,7 @@ class _Worker:
         if op == "close":
             states.pop(msg[1], None)
             return ("ok",)
-        if op in ("set_style", "set_strength", "blend"):
+        if op in ("set_style", "set_strength", "blend", "set_ground"):
             states[msg[1]] = getattr(sty, op)(states[msg[1]], *msg[2:])
             return ("ok",)
         if op == "warmup":
@@ -290,6 +290,10 @@ class ProcessPool:
 
     def blend(self, st: RemoteState, a: str, b: str, w: float) -> RemoteState:
         self._call(st.worker, "blend", st.sid, a, b, w)
+        return st
+
+    def set_ground(self, st: RemoteState, on: bool) -> RemoteState:
+        self._call(st.worker, "set_ground", st.sid, on)
         return st
 
     @staticmethod

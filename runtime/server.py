@@ -70,12 +70,15 @@ class LiveConfig:
     web_dir: str = WEB_VIEWER_DIR
     workers: int = 1  # stylizer worker processes (runtime/procpool.py)
     compile: bool = True  # compile the warm-up's window graphs (StreamSettings.compile)
+    ground: bool = True  # the grounding stage (model/motion/ground.py); per avatar: the "ground" control
 
     def __post_init__(self) -> None:
         if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:
             raise ValueError(f"workers must be an integer in [1, 8], got {self.workers!r}")
         if not isinstance(self.compile, bool):  # a TOML string such as "no" would read as true
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
+        if not isinstance(self.ground, bool):
+            raise ValueError(f"ground must be true or false, got {self.ground!r}")
         if not (isinstance(self.allowed_hosts, (list, tuple)) and all(isinstance(h, str) for h in self.allowed_hosts)):
             raise ValueError(f"allowed_hosts must be a list of host names, got {self.allowed_hosts!r}")
         if not (isinstance(self.replay_speed, (int, float)) and math.isfinite(self.replay_speed)
@@ -201,9 +204,9 @@ class LiveServer:
         return name
 
     def _fresh_state(self, setup: dict):
-        """A new stylizer state with the avatar's style (no crossfade) and strength applied."""
+        """A new stylizer state with the avatar's style (no crossfade), strength and grounding applied."""
         state = self.stylizer.init_state()
-        for key in ("style", "strength"):
+        for key in ("style", "strength", "ground"):
             if setup.get(key) is not None:
                 fn, args = setup[key]
                 state = _apply(getattr(self.stylizer, fn), state, *args)
@@ -346,6 +349,12 @@ class LiveServer:
                 a.strength = cmd.value
                 self._setup.setdefault(a.name, {})["strength"] = ("set_strength", (cmd.value,))
             return {"value": cmd.value}
+        if cmd.op == "ground":
+            for a in self._targets(cmd.avatar):
+                a.state = _apply(st.set_ground, a.state, cmd.on)
+                a.ground = cmd.on
+                self._setup.setdefault(a.name, {})["ground"] = ("set_ground", (cmd.on,))
+            return {"on": cmd.on}
         if cmd.op == "blend":
             self._check_style(cmd.a)
             self._check_style(cmd.b)

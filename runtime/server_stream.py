@@ -152,8 +152,9 @@ class AvatarStream:
                 in_rot, in_root = _blend(hir, hip, in_rot, in_root, w)
                 self._resume_left -= 1
             self.seq += 1
+            c = None if out.contacts is None else tuple(bool(x) for x in out.contacts[k])
             f = OutFrame(self.name, self.seq, t_in, wall(t_in), wall(t_pub), self.fps, self.style, self.strength,
-                         False, rot, root, np.asarray(in_rot, np.float32), np.asarray(in_root, np.float32))
+                         False, rot, root, np.asarray(in_rot, np.float32), np.asarray(in_root, np.float32), c)
             lat = (t_pub - t_in) * 1e3
             self.stats.latencies_ms.append(lat)
             self.stats.period_ms.append(lat)

@@ -12,6 +12,7 @@ const SIDE_CM = 70; // each skeleton this far left/right of the centre
 const ui = {
   skeleton: null, avatar: null, avatars: [], styles: [], stylizer: '', latest: {}, drawnSeq: -1,
   arrivals: [], received: 0, lastLatency: null, errors: [], bvh: null, connected: false, connects: 0,
+  contactFrames: 0,
 };
 window.addEventListener('error', (e) => ui.errors.push(String(e.message || e)));
 window.addEventListener('unhandledrejection', (e) => ui.errors.push(String(e.reason)));
@@ -53,6 +54,24 @@ class SkeletonView {
       new THREE.MeshBasicMaterial({ color: this.color }), J);
     this.group.clear();
     this.group.add(this.lines, this.joints);
+    // a flat dot on the floor under each planted foot joint (the grounding stage's contacts)
+    this.dots = CONTACT_JOINTS.map(() => {
+      const d = new THREE.Mesh(new THREE.CircleGeometry(3.2, 20),
+        new THREE.MeshBasicMaterial({ color: 0x3ddc84, transparent: true, opacity: 0.85 }));
+      d.rotation.x = -Math.PI / 2;
+      d.visible = false;
+      this.group.add(d);
+      return d;
+    });
+  }
+  // contacts: 4 booleans (Foot_L, Toes_L, Foot_R, Toes_R) or null
+  showContacts(contacts) {
+    if (!this.dots || !this.positions) return;
+    CONTACT_JOINTS.forEach((j, k) => {
+      const on = !!(contacts && contacts[k]);
+      this.dots[k].visible = on;
+      if (on) this.dots[k].position.set(this.positions[j][0], 0.3, this.positions[j][2]);
+    });
   }
   // rot: flat J*4 (w, x, y, z) local, joint 0 world; root: Hips position (cm)
   update(skel, rot, root, inPlace) {
@@ -91,6 +110,7 @@ class SkeletonView {
     this.lineGeo.computeBoundingSphere();
   }
 }
+const CONTACT_JOINTS = [15, 16, 19, 20]; // Foot_L, Toes_L, Foot_R, Toes_R on the canonical skeleton
 const inputView = new SkeletonView(0x6fa8dc, -SIDE_CM);
 const styledView = new SkeletonView(0xf6a04d, SIDE_CM);
 
@@ -221,6 +241,7 @@ function syncAvatarUi() {
   }
 }
 $('avatar').addEventListener('change', (e) => { ui.avatar = e.target.value; ui.arrivals = []; syncAvatarUi(); });
+$('ground').addEventListener('change', (e) => send({ op: 'ground', avatar: ui.avatar || '*', on: e.target.checked }));
 $('style').addEventListener('change', (e) => send({ op: 'style', avatar: ui.avatar || '*', style: e.target.value, crossfade: 0.5 }));
 let strengthTimer = null;
 $('strength').addEventListener('input', (e) => {
@@ -252,6 +273,9 @@ function frame() {
     const inPlace = $('in-place').checked;
     inputView.update(ui.skeleton, msg.in_rot, msg.in_root, inPlace);
     styledView.update(ui.skeleton, msg.rot, msg.root, inPlace);
+    const contacts = $('contacts').checked ? msg.contacts : null;
+    styledView.showContacts(contacts);
+    if (contacts && contacts.some(Boolean)) ui.contactFrames += 1;
     ui.drawnSeq = msg.seq;
     $('stale').hidden = !msg.stale;
     $('style-name').textContent = `(${msg.style}, strength ${Number(msg.strength).toFixed(2)})`;
@@ -269,6 +293,7 @@ connect();
 window.__umsd = {
   ui,
   jointPositions: () => ({ input: inputView.positions, styled: styledView.positions }),
+  contactDots: () => (styledView.dots || []).filter((d) => d.visible).map((d) => d.position.toArray()),
   loadBvhText,
   bvhJointWorld: () => { // world positions of the loaded BVH's bones (cm), for tests
     if (!bvhRoot) return null;

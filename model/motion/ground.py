@@ -52,6 +52,8 @@ NECK, HEAD = JOINTS.index("Neck"), JOINTS.index("Head")
 # are fixed, so they hold for any input once it is on that skeleton
 ANKLE_REST, TOE_REST = 11.74, 4.25
 REST = np.array([ANKLE_REST, TOE_REST, ANKLE_REST, TOE_REST])
+_LEG_IDX = np.array(LEGS)  # (L, 4)
+_LEG_OFFS = OFFSETS[_LEG_IDX]  # (L, 4, 3)
 _L1 = np.array([np.linalg.norm(OFFSETS[k]) for _, k, _, _ in LEGS])  # (2,) thigh
 _L2 = np.array([np.linalg.norm(OFFSETS[a]) for _, _, a, _ in LEGS])  # (2,) shin
 _XZ = np.array([1.0, 0.0, 1.0])  # locks hold the ground-plane position; heights are the performer's
@@ -150,12 +152,20 @@ def qexp(r: np.ndarray) -> np.ndarray:
     return np.concatenate((np.cos(0.5 * a), r * k), -1)
 
 
+_C1, _C2 = [1, 2, 0], [2, 0, 1]
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over (..., 3): np.cross costs ~5x more on a few vectors (axis juggling)."""
+    return a[..., _C1] * b[..., _C2] - a[..., _C2] * b[..., _C1]
+
+
 def rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The shortest rotation (..., 4) taking direction a to direction b (any lengths)."""
     a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
     b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
     w = 1.0 + (a * b).sum(-1, keepdims=True)
-    q = np.concatenate((w, np.cross(a, b)), -1)
+    q = np.concatenate((w, _cross(a, b)), -1)
     # opposite directions: half a turn about any axis normal to a
     flip = w[..., 0] < 1e-9
     if flip.any():
@@ -172,12 +182,10 @@ def leg_fk(rot: np.ndarray, root: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     N = rot.shape[0]
     pos = np.empty((N, 2, 4, 3))
     wr = np.empty((N, 2, 4, 4))
-    hips = np.repeat(rot[:, None, 0], 2, 1)  # (N, L, 4)
-    chain = np.stack([rot[:, list(leg)] for leg in LEGS], 1)  # (N, L, 4, 4)
-    offs = np.stack([OFFSETS[list(leg)] for leg in LEGS], 0)  # (L, 4, 3)
-    p, g = np.repeat(root[:, None].astype(np.float64), 2, 1), hips
+    chain = rot[:, _LEG_IDX]  # (N, L, 4, 4)
+    p, g = np.asarray(root, np.float64)[:, None], rot[:, None, 0]  # broadcast over the legs
     for i in range(4):
-        p = p + qn.rotate(g, np.broadcast_to(offs[:, i], (N, 2, 3)))
+        p = p + qn.rotate(g, _LEG_OFFS[:, i])
         g = qn.mul(g, chain[:, :, i])
         pos[:, :, i], wr[:, :, i] = p, g
     return pos, wr
@@ -193,7 +201,7 @@ def _spine_dir(rot: np.ndarray) -> np.ndarray:
     """(N, 3) unit direction Hips -> Neck (the root position does not change it)."""
     g, p = rot[:, 0], np.zeros((rot.shape[0], 3))
     for j in (1, 2, 3):
-        p = p + qn.rotate(g, np.broadcast_to(OFFSETS[j], p.shape))
+        p = p + qn.rotate(g, OFFSETS[j])
         g = qn.mul(g, rot[:, j])
     return p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
 
@@ -243,7 +251,7 @@ def apply_limits(rot: np.ndarray, in_rot: np.ndarray, lim: BodyLimits) -> np.nda
     g = out[:, 0]
     for j in (1, 2, 3):
         g = qn.mul(g, out[:, j])
-    hd = qn.rotate(g, np.broadcast_to(OFFSETS[HEAD], (len(out), 3)))  # (N, 3) Neck -> Head, world
+    hd = qn.rotate(g, OFFSETS[HEAD]) + np.zeros((len(out), 1))  # (N, 3) Neck -> Head, world
     low = hd[:, 1] < 0.2 * np.linalg.norm(hd, axis=-1)
     if low.any():
         v = hd[low]
@@ -326,8 +334,8 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     root = np.array(root, np.float64)  # a copy: the Hips drop changes it
     if limits is not None:
         rot = apply_limits(rot, in_rot, limits)
-    in_pos, in_wr = leg_fk(in_rot, np.asarray(in_root, np.float64))  # (N, L, 4, 3), (N, L, 4, 4)
-    pos, wr = leg_fk(rot, root)
+    both_p, both_r = leg_fk(np.concatenate((in_rot, rot)), np.concatenate((np.asarray(in_root, np.float64), root)))
+    in_pos, in_wr, pos, wr = both_p[:N], both_r[:N], both_p[N:], both_r[N:]  # (N, L, 4, 3), (N, L, 4, 4)
     in_feet = in_pos[:, :, 2:].reshape(N, 4, 3)  # (N, K, 3) FOOT_K order
     # the free foot follows the performer's path, plus leg_style of the model's difference from
     # it: the model's legs are not in step with the performer's (its offsets lag, and its gait is
@@ -390,13 +398,13 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     hipw, kw, aw = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
     # the knee bends to the performer's side (the model's knee is not in step with its foot)
     pole = knee_pole(*(in_pos[:, :, i] for i in range(4)))
-    r1, r2 = two_bone_ik(hipw, kw, aw, tgt, np.broadcast_to(_L1, (N, 2)), np.broadcast_to(_L2, (N, 2)), pole)
+    r1, r2 = two_bone_ik(hipw, kw, aw, tgt, _L1, _L2, pole)
     thigh = qn.mul(r1, wr[:, :, 0])  # (N, L, 4) world
     shin = qn.mul(r2, qn.mul(r1, wr[:, :, 1]))
     foot = foot_w  # keep the free foot's world orientation ...
-    knee_p = hipw + qn.rotate(thigh, np.broadcast_to(OFFSETS[[14, 18]], (N, 2, 3)))
-    ankle_p = knee_p + qn.rotate(shin, np.broadcast_to(OFFSETS[[15, 19]], (N, 2, 3)))
-    toe_off = np.broadcast_to(OFFSETS[[16, 20]], (N, 2, 3))
+    knee_p = hipw + qn.rotate(thigh, _LEG_OFFS[:, 1])
+    ankle_p = knee_p + qn.rotate(shin, _LEG_OFFS[:, 2])
+    toe_off = _LEG_OFFS[:, 3]  # (L, 3)
     toe_now = ankle_p + qn.rotate(foot, toe_off)
     wt = W[:, [1, 3]]  # (N, L) toe lock weights
     # ... unless the toe is locked: then it aims at its lock, at the performer's toe height
