@@ -30,6 +30,8 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--no-ground", action="store_true",
+                   help="skip the grounding stage (the performer's foot plants, leg IK, the floor, body limits)")
 
 
 def run(args) -> int:
@@ -44,9 +46,11 @@ def run(args) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     d = StreamSettings()
+    from umsd_live.model.motion.ground import GroundSettings
+
     settings = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
                               lookahead=args.lookahead if args.lookahead is not None else d.lookahead,
-                              steps=args.steps)
+                              steps=args.steps, ground=GroundSettings(enabled=not args.no_ground))
     try:
         mo = read_canonical(args.input)
         sty = Stylizer.from_checkpoint(args.checkpoint, settings=settings)
@@ -73,7 +77,7 @@ def run(args) -> int:
                                                  mo.fps, args.out)))
     summary = {"input": args.input, "style": style, "out": args.out, "frames_in": T, "frames_out": len(out),
                "fps": mo.fps, "steps": settings.steps, "hop": settings.hop, "lookahead": settings.lookahead,
-               "checkpoint": sty.checkpoint_path, "distilled": sty.distilled,
+               "checkpoint": sty.checkpoint_path, "distilled": sty.distilled, "ground": not args.no_ground,
                "seconds": round(dt, 3), "ms_per_frame": round(1000 * dt / max(T, 1), 3),
                "realtime_factor": round((T / mo.fps) / max(dt, 1e-9), 2)}
     print(json.dumps(summary) if args.json else
