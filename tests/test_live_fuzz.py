@@ -36,7 +36,7 @@ from test_adapters_osc import TAG, bundle, osc, pad
 
 N_BAD = 2000
 PER_TICK = 10  # malformed inputs per 60 fps tick of the valid stream: 2000 take ~3.4 s
-DURATION = 12.0  # the server's --duration: room for the fuzz on a loaded 2-core machine
+DURATION = 15.0  # the server's --duration: room for the fuzz on a loaded 2-core machine (7.6 s at load 7.8)
 REST = _vrm().vrm_rest_offsets()
 IDENT = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
 OK7 = [0.0, 0.9, 0.0, 0.0, 0.0, 0.0, 1.0]
@@ -211,8 +211,10 @@ async def with_outputs(server, outputs: Outputs):
     reader = loop.create_task(read_all())
 
     async def finish():
-        await asyncio.wait_for(task, server.cfg.duration + 5)  # ends by itself: --duration
-        stopped_after = done_at[0] - t_start - server.cfg.duration  # how late after --duration
+        if server.cfg.duration is None:
+            server.request_stop()
+        await asyncio.wait_for(task, (server.cfg.duration or 0) + 5)  # ends by itself on --duration
+        stopped_after = None if server.cfg.duration is None else done_at[0] - t_start - server.cfg.duration
         await reader
         await server.shutdown()
         await ws.close()
@@ -237,7 +239,8 @@ def assert_clean(res: dict) -> None:
     assert res["bad_out"] == {"vmc": 0, "zmq": 0, "ws": 0}, res["bad_out"]
     assert all(v > 0 for v in res["outputs"].values()), res["outputs"]
     assert res["keep_nonfinite"] == 0
-    assert -0.05 < res["stopped_after_s"] < 1.0  # it stopped on --duration by itself, on time
+    if res["stopped_after_s"] is not None:
+        assert -0.05 < res["stopped_after_s"] < 1.0  # it stopped on --duration by itself, on time
 
 
 # -- VMC input and OSC control ---------------------------------------------------------------------------
@@ -268,8 +271,8 @@ def test_fuzz_vmc_input_and_osc_control():
                 tx.sendto(osc("/umsd/strength", ("m", "s"), (0.25, "f")), ("127.0.0.1", ctl.port))
             await asyncio.sleep(max(0.0, t0 + (k + 1) / 60 - time.monotonic()))
             # a sender in the server's own process: when this loop falls behind on a loaded machine
-            # the kernel would drop datagrams it never saw; keep at most ~10 ticks in flight
-            while m.source.counters.received < sent - 10 * (PER_TICK + 2):
+            # the kernel would drop datagrams it never saw; keep at most 3 ticks in flight per port
+            while min(m.source.counters.received - 2 * (k + 1), ctl.counters.received) < (k + 1 - 3) * PER_TICK:
                 await asyncio.sleep(0.002)
         sent_s = time.monotonic() - t0
         await asyncio.sleep(0.3)
@@ -507,7 +510,9 @@ def test_fuzz_websocket_frames_control_messages_and_bad_bvh_files(tmp_path):
     n_ctl, n_frames = 500, 60
 
     async def scenario():
-        server, keep = make([{"spec": "demo", "name": "d"}], duration=DURATION, osc_control=False)
+        # no --duration here (the other two fuzz tests check it): on a loaded machine the round trips
+        # below take a varying time, and the server must outlive them
+        server, keep = make([{"spec": "demo", "name": "d"}], duration=None, osc_control=False)
         outputs = Outputs()
         finish = await with_outputs(server, outputs)
         d = server.avatars["d"]
@@ -534,7 +539,7 @@ def test_fuzz_websocket_frames_control_messages_and_bad_bvh_files(tmp_path):
                 frame = bad_ws_bytes(g)
                 w.write(frame)
                 try:
-                    await asyncio.wait_for(r.read(), 5)  # the server closes it
+                    await asyncio.wait_for(r.read(), 10)  # the server closes it
                     closed += 1
                 except asyncio.TimeoutError:
                     raise AssertionError(f"still open after a bad frame {frame[:12]!r} ({len(frame)} bytes), "
@@ -543,7 +548,6 @@ def test_fuzz_websocket_frames_control_messages_and_bad_bvh_files(tmp_path):
                     w.close()
             ok = await call(json.dumps({"op": "strength", "avatar": "d", "value": 0.5}))
         elapsed = time.monotonic() - t0
-        assert elapsed < DURATION - 0.5, f"the fuzz outlasted --duration ({elapsed:.1f} s)"
         res = {"replies": replies, "bvh_errors": bvh_errors, "closed": closed, "ok": ok["type"],
                "avatars": sorted(server.avatars), "strength": d.strength, "style": d.style,
                "d_rate": (d.stats.frames_out - out0) / elapsed, "elapsed": elapsed,
