@@ -52,6 +52,7 @@ NECK, HEAD = JOINTS.index("Neck"), JOINTS.index("Head")
 # are fixed, so they hold for any input once it is on that skeleton
 ANKLE_REST, TOE_REST = 11.74, 4.25
 REST = np.array([ANKLE_REST, TOE_REST, ANKLE_REST, TOE_REST])
+REST_L = REST.tolist()
 _LEG_IDX = np.array(LEGS)  # (L, 4)
 _LEG_OFFS = OFFSETS[_LEG_IDX]  # (L, 4, 3)
 _L1 = np.array([np.linalg.norm(OFFSETS[k]) for _, k, _, _ in LEGS])  # (2,) thigh
@@ -74,7 +75,6 @@ class GroundSettings:
     hips_release_s: float = 0.4
     max_hips_drop: float = 20.0  # cm
     floor_rise_s: float = 10.0  # the found floor follows a rise of the input's soles this slowly
-    lock_at: str = "input"  # where a plant is locked: the performer's foot ("input") or the output's
     leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps (0: the performer's)
     hips_attack_s: float = 0.15  # the hips come down toward what reach needs with this time constant
 
@@ -96,8 +96,7 @@ class GroundState:
 
     floor: float | None = None  # cm; the found (or set) floor
     prev_t: float | None = None
-    prev_in: np.ndarray | None = None  # (K, 3) input foot joints on the previous frame
-    prev_out: np.ndarray | None = None  # (K, 3) published foot joints on the previous frame
+    prev_in: list | None = None  # (K, 3) input foot joints on the previous frame (nested floats)
     speed: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) smoothed input speed, cm/s
     contact: np.ndarray = field(default_factory=lambda: np.zeros(4, bool))  # (K,)
     lock: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # (K, 3)
@@ -137,17 +136,22 @@ def load_limits(path: str | Path | None = None) -> BodyLimits | None:
 # ---------------------------------------------------------------------------------------
 # small float64 helpers (batched over leading dims)
 
+def _norm(v: np.ndarray, axis: int = -1, keepdims: bool = False) -> np.ndarray:
+    """Euclidean length: np.linalg.norm costs ~4x more on a few vectors."""
+    return np.sqrt((v * v).sum(axis, keepdims=keepdims))
+
+
 def qlog(q: np.ndarray) -> np.ndarray:
     """Unit quaternion (..., 4) -> rotation vector (..., 3) (axis * angle, angle in [0, pi])."""
     q = np.where(q[..., :1] < 0, -q, q)
-    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    s = _norm(q[..., 1:], axis=-1, keepdims=True)
     ang = 2.0 * np.arctan2(s, q[..., :1])
     return q[..., 1:] * np.where(s > 1e-12, ang / np.maximum(s, 1e-12), 2.0)
 
 
 def qexp(r: np.ndarray) -> np.ndarray:
     """Rotation vector (..., 3) -> unit quaternion (..., 4)."""
-    a = np.linalg.norm(r, axis=-1, keepdims=True)
+    a = _norm(r, axis=-1, keepdims=True)
     k = np.where(a > 1e-12, np.sin(0.5 * a) / np.maximum(a, 1e-12), 0.5)
     return np.concatenate((np.cos(0.5 * a), r * k), -1)
 
@@ -162,15 +166,15 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def rot_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The shortest rotation (..., 4) taking direction a to direction b (any lengths)."""
-    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
-    b = b / np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+    a = a / np.maximum(_norm(a, axis=-1, keepdims=True), 1e-12)
+    b = b / np.maximum(_norm(b, axis=-1, keepdims=True), 1e-12)
     w = 1.0 + (a * b).sum(-1, keepdims=True)
     q = np.concatenate((w, _cross(a, b)), -1)
     # opposite directions: half a turn about any axis normal to a
     flip = w[..., 0] < 1e-9
     if flip.any():
         ax = np.cross(a[flip], np.array([1.0, 0.0, 0.0]))
-        weak = np.linalg.norm(ax, axis=-1) < 1e-6
+        weak = _norm(ax, axis=-1) < 1e-6
         ax[weak] = np.cross(a[flip][weak], np.array([0.0, 1.0, 0.0]))
         q[flip] = np.concatenate((np.zeros((ax.shape[0], 1)), ax), -1)
     return qn.normalize(q)
@@ -203,7 +207,7 @@ def _spine_dir(rot: np.ndarray) -> np.ndarray:
     for j in (1, 2, 3):
         p = p + qn.rotate(g, OFFSETS[j])
         g = qn.mul(g, rot[:, j])
-    return p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
+    return p / np.maximum(_norm(p, axis=-1, keepdims=True), 1e-9)
 
 
 # ---------------------------------------------------------------------------------------
@@ -243,7 +247,7 @@ def apply_limits(rot: np.ndarray, in_rot: np.ndarray, lim: BodyLimits) -> np.nda
     if over.any():
         h = d[over].copy()
         h[:, 1] = 0.0
-        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        h /= np.maximum(_norm(h, axis=-1, keepdims=True), 1e-9)
         want = h * np.sin(allowed[over])[:, None]
         want[:, 1] = np.cos(allowed[over])
         out[over, 0] = qn.mul(rot_between(d[over], want), out[over, 0])
@@ -252,13 +256,13 @@ def apply_limits(rot: np.ndarray, in_rot: np.ndarray, lim: BodyLimits) -> np.nda
     for j in (1, 2, 3):
         g = qn.mul(g, out[:, j])
     hd = qn.rotate(g, OFFSETS[HEAD]) + np.zeros((len(out), 1))  # (N, 3) Neck -> Head, world
-    low = hd[:, 1] < 0.2 * np.linalg.norm(hd, axis=-1)
+    low = hd[:, 1] < 0.2 * _norm(hd, axis=-1)
     if low.any():
         v = hd[low]
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        n = _norm(v, axis=-1, keepdims=True)
         h = v.copy()
         h[:, 1] = 0.0
-        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        h /= np.maximum(_norm(h, axis=-1, keepdims=True), 1e-9)
         want = h * math.sqrt(1 - 0.2 ** 2)
         want[:, 1] = 0.2
         fix = rot_between(v / n, want)  # world rotation; applied in the Neck's parent frame
@@ -297,11 +301,11 @@ def two_bone_ik(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, target: np
     to the shin. The knee stays in the plane of hip, target and the current knee; an unreachable
     target is met as nearly as the leg allows (straight, 1 mm short, never stretched)."""
     D = target - hip
-    d = np.linalg.norm(D, axis=-1, keepdims=True)
+    d = _norm(D, axis=-1, keepdims=True)
     u = D / np.maximum(d, 1e-9)
     d = soft_reach(np.maximum(d, np.abs(l1 - l2)[..., None] + 1e-3), (l1 + l2)[..., None])
     n = pole - (pole * u).sum(-1, keepdims=True) * u
-    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-9)
+    n = n / np.maximum(_norm(n, axis=-1, keepdims=True), 1e-9)
     a = (l1[..., None] ** 2 - l2[..., None] ** 2 + d ** 2) / (2 * d)
     h = np.sqrt(np.maximum(l1[..., None] ** 2 - a ** 2, 0.0))
     k_new = hip + a * u + h * n
@@ -345,55 +349,57 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     feet = in_feet + b * (pos[:, :, 2:].reshape(N, 4, 3) - in_feet)
     foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], b) if b > 0 else in_wr[:, :, 2]  # (N, L, 4) world
 
-    floor, prev_t, prev_in, prev_out = st.floor, st.prev_t, st.prev_in, st.prev_out
-    speed, contact, lock, ramp, drop = st.speed.copy(), st.contact.copy(), st.lock.copy(), st.ramp.copy(), st.drop
-    weight = ramp * ramp * (3.0 - 2.0 * ramp)
+    # 1. per frame, in order (scalar work: each frame's contacts depend on the last's)
+    floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
+    speed, contact, lock, ramp = list(st.speed), list(st.contact), st.lock.copy(), list(st.ramp)
     fixed_floor = s.floor_y is not None
+    a_speed = None if s.speed_smooth_s <= 0 else s.speed_smooth_s
     W = np.empty((N, 4))
     LOCK = np.empty((N, 4, 3))
     C = np.empty((N, 4), bool)
-    DROP = np.empty(N)
     FLOOR = np.empty(N)
-    hip = pos[:, :, 0]  # (N, L, 3)
+    DT = np.empty(N)
+    F = in_feet.tolist()  # Python floats: cheaper than NumPy on 4 joints at a time
+    T = np.asarray(t, np.float64).tolist()
     for i in range(N):
-        f = in_feet[i]
-        sole = float((f[:, 1] - REST).min())  # the lowest the input's soles are this frame
-        dt = 1.0 / 60.0 if prev_t is None else max(float(t[i]) - prev_t, 1e-4)
+        f = F[i]
+        dt = 1.0 / 60.0 if prev_t is None else max(T[i] - prev_t, 1e-4)
         if not fixed_floor:
+            sole = min(f[k][1] - REST_L[k] for k in range(4))  # the lowest the input's soles are
             if floor is None or sole < floor:
                 floor = sole if floor is None else floor + 0.5 * (sole - floor)
             else:
                 floor += (sole - floor) * min(1.0, dt / s.floor_rise_s)
-        if prev_in is not None:
-            v = np.hypot(f[:, 0] - prev_in[:, 0], f[:, 2] - prev_in[:, 2]) / dt
-            a = 1.0 if s.speed_smooth_s <= 0 else 1.0 - math.exp(-dt / s.speed_smooth_s)
-            speed += a * (v - speed)
-        height = f[:, 1] - (floor + REST)
-        on = (height < s.contact_height) & (speed < s.contact_speed) & (prev_in is not None)
-        off = (height > s.release_height) | (speed > s.release_speed)
-        start = on & ~contact
-        contact = (contact | on) & ~off
-        if start.any():
-            src = (prev_out if prev_out is not None else feet[i]) if s.lock_at == "output" else f
-            lock[start, 0], lock[start, 2] = src[start, 0], src[start, 2]
-            lock[start, 1] = floor + REST[start]  # on the floor: a planted foot never hovers
+        a = 1.0 if a_speed is None else 1.0 - math.exp(-dt / a_speed)
         rate_in = 1.0 if s.blend_in_s <= 0 else dt / s.blend_in_s
         rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
-        ramp = np.where(contact, np.minimum(ramp + rate_in, 1.0), np.maximum(ramp - rate_out, 0.0))
-        weight = ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: the lock eases in and out (no kink)
-        # the ankle targets this frame, before the hips move: do both reach?
-        tgt = _ankle_targets(feet[i][None], f[None], lock[None], weight[None], floor)[0]  # (L, 3)
-        need = _hips_drop(hip[i], tgt, weight.reshape(2, 2).max(1))
-        tau = s.hips_attack_s if need > drop else s.hips_release_s
-        drop = min(drop + (need - drop) * (1.0 if tau <= 0 else 1.0 - math.exp(-dt / tau)), s.max_hips_drop)
-        W[i], LOCK[i], C[i], DROP[i], FLOOR[i] = weight, lock, contact, drop, floor
-        prev_t, prev_in = float(t[i]), f.copy()
-        prev_out = _predict_out(feet[i], tgt, weight)
+        for k in range(4):
+            if prev_in is not None:
+                v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
+                speed[k] += a * (v - speed[k])
+            height = f[k][1] - (floor + REST_L[k])
+            on = height < s.contact_height and speed[k] < s.contact_speed and prev_in is not None
+            if on and not contact[k]:  # a plant begins: lock it where the performer's foot is
+                lock[k] = (f[k][0], floor + REST_L[k], f[k][2])  # on the floor: it never hovers
+            contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
+            ramp[k] = min(ramp[k] + rate_in, 1.0) if contact[k] else max(ramp[k] - rate_out, 0.0)
+        W[i], C[i], LOCK[i], FLOOR[i], DT[i] = ramp, contact, lock, floor, dt
+        prev_t, prev_in = T[i], f
+    W = W * W * (3.0 - 2.0 * W)  # smoothstep: a lock eases in and out (no kink)
+    # 2. the ankle targets (world, whatever the hips do), then how far the hips must come down
+    # for them (attack and release filtered per frame, in order)
+    tgt = _ankle_targets(feet, in_feet, LOCK, W, FLOOR)  # (N, L, 3)
+    need = _hips_drop(pos[:, :, 0], tgt, np.maximum(W[:, [0, 2]], W[:, [1, 3]])).tolist()  # (N,)
+    drop = st.drop
+    DROP = np.empty(N)
+    for i in range(N):
+        tau = s.hips_attack_s if need[i] > drop else s.hips_release_s
+        drop = min(drop + (need[i] - drop) * (1.0 if tau <= 0 else 1.0 - math.exp(-DT[i] / tau)), s.max_hips_drop)
+        DROP[i] = drop
     # apply: hips down, then the legs
     root[:, 1] -= DROP
     pos = pos - np.concatenate((np.zeros((N, 1)), DROP[:, None], np.zeros((N, 1))), 1)[:, None, None, :]
     floors = FLOOR
-    tgt = _ankle_targets(feet, in_feet, LOCK, W, floors)  # (N, L, 3) world, independent of the hips
     out = rot.copy()
     hipw, kw, aw = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
     # the knee bends to the performer's side (the model's knee is not in step with its foot)
@@ -411,15 +417,15 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     lock_t = LOCK[:, [1, 3]] * _XZ + in_feet[:, [1, 3]] * (1.0 - _XZ)
     toe_want = toe_now + wt[..., None] * (lock_t - toe_now)
     d = toe_want - ankle_p
-    d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)  # (N, L, 3) the toe's direction
+    d /= np.maximum(_norm(d, axis=-1, keepdims=True), 1e-9)  # (N, L, 3) the toe's direction
     # the floor: a toe under its level pitches up (the horizontal part keeps its heading)
-    lf = np.linalg.norm(toe_off, axis=-1)  # (N, L) foot length
+    lf = _norm(toe_off, axis=-1)  # (N, L) foot length
     y_min = np.clip((floors[:, None] + TOE_REST - ankle_p[..., 1]) / lf, -1.0, 1.0)
     under = d[..., 1] < y_min
     if under.any():
         h = d[under].copy()
         h[:, 1] = 0.0
-        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+        h /= np.maximum(_norm(h, axis=-1, keepdims=True), 1e-9)
         y = y_min[under]
         h *= np.sqrt(1.0 - y * y)[:, None]
         h[:, 1] = y
@@ -430,8 +436,8 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
         out[:, hj] = qn.mul(qn.conj(hips_w), thigh[:, L])
         out[:, kj] = qn.mul(qn.conj(thigh[:, L]), shin[:, L])
         out[:, aj] = qn.mul(qn.conj(shin[:, L]), foot[:, L])
-    new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, prev_out=prev_out, speed=speed,
-                  contact=contact, lock=lock, ramp=ramp, drop=drop)
+    new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
+                  contact=np.array(contact, bool), lock=lock, ramp=np.array(ramp), drop=drop)
     return out, root, C, new
 
 
@@ -450,34 +456,17 @@ def _ankle_targets(feet: np.ndarray, in_feet: np.ndarray, lock: np.ndarray, w: n
     return tgt
 
 
-def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> float:
-    """How far (cm) the hips must come down for each locked ankle target to be in reach."""
-    need = 0.0
-    for L in range(2):
-        if w[L] <= 0:
-            continue
-        v = tgt[L] - hip[L]
-        # inside the soft IK's exact zone (it falls short by < 0.1 mm 2 mm into its soft zone), so a
-        # planted foot does not slide as the performer's leg straightens at push-off
-        reach = SOFT * (_L1[L] + _L2[L]) + 0.2
-        if v @ v <= reach * reach:
-            continue
-        h2 = v[0] ** 2 + v[2] ** 2
-        dy = -math.sqrt(max(reach * reach - h2, 0.0)) - v[1]  # > 0: lower the hip by dy
-        need = max(need, w[L] * dy)
-    return need
-
-
-def _predict_out(feet: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Where this frame's published foot joints land (K, 3), for the next contact's lock: the
-    ankle at its target, the toe moved with it (the toe aim is a small correction). A
-    prediction, so that a clip gives the same output however it is cut into calls."""
-    out = feet.copy()
-    for L in range(2):
-        d = tgt[L] - feet[2 * L]
-        out[2 * L] = tgt[L]
-        out[2 * L + 1] = feet[2 * L + 1] + d
-    return out
+def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Hips (N, L, 3), ankle targets (N, L, 3), lock weights (N, L) -> how far (N,) cm the hips
+    must come down for each locked ankle target to be in reach (weighted by its lock)."""
+    v = tgt - hip
+    # inside the soft IK's exact zone (it falls short by < 0.1 mm 2 mm into its soft zone), so a
+    # planted foot does not slide as the performer's leg straightens at push-off
+    reach = SOFT * (_L1 + _L2) + 0.2  # (L,)
+    h2 = v[..., 0] ** 2 + v[..., 2] ** 2
+    dy = -np.sqrt(np.maximum(reach * reach - h2, 0.0)) - v[..., 1]  # > 0: lower the hip by dy
+    far = (v * v).sum(-1) > reach * reach
+    return (np.where(far & (w > 0), w * dy, 0.0)).max(-1).clip(0.0)
 
 
 def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray, fps: float,
