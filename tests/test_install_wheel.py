@@ -8,7 +8,6 @@ import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -20,6 +19,8 @@ import numpy as np
 import pytest
 import zmq
 
+from test_live_e2e import free_port, wait_for_text
+
 REPO = Path(__file__).resolve().parents[1]
 # what a user's checkout holds that is not the project: environments, build output, caches
 NOT_SOURCE = shutil.ignore_patterns(".git", ".venv", "node_modules", "build", "dist", "*.egg-info", "__pycache__",
@@ -27,12 +28,6 @@ NOT_SOURCE = shutil.ignore_patterns(".git", ".venv", "node_modules", "build", "d
 # pip's words for "there is no index to install from" (no network, no local wheel of torch)
 NO_INDEX = ("NewConnectionError", "Temporary failure in name resolution", "Network is unreachable",
             "No matching distribution found for torch")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def pip(venv_python: Path, *args: str, cwd: Path) -> None:
@@ -49,13 +44,13 @@ def script_urls(index_html: str, fetch) -> list[str]:
     and the modules viewer.js imports through the import map."""
     urls = re.findall(r'<script[^>]*\ssrc="([^"]+)"', index_html)
     imap = json.loads(re.search(r'<script type="importmap">(.*?)</script>', index_html, re.S).group(1))["imports"]
-    urls += [v for v in imap.values() if not v.endswith("/")]
+    urls = [u.removeprefix("./") for u in urls + [v for v in imap.values() if not v.endswith("/")]]
     for src in list(urls):
         for spec in re.findall(r"""^import[^'"]*['"]([^'"]+)['"]""", fetch(src), re.M):
             prefix = max((k for k in imap if spec.startswith(k)), key=len, default=None)
             if prefix is not None and prefix != spec:
-                urls.append(imap[prefix] + spec[len(prefix):])
-    return [u.removeprefix("./") for u in urls]
+                urls.append((imap[prefix] + spec[len(prefix):]).removeprefix("./"))
+    return urls
 
 
 @pytest.mark.slow
@@ -96,13 +91,11 @@ def test_wheel_installs_and_serves_from_another_folder(tmp_path):
                             cwd=away, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
     poses, pages = [], {}
     try:
-        t_end = time.monotonic() + 120
-        while "running" not in log.read_text():
-            assert proc.poll() is None and time.monotonic() < t_end, log.read_text()
-            time.sleep(0.1)
+        wait_for_text(log, "running", proc, timeout=120)
+        t_end = time.monotonic() + 40
 
         def fetch(path: str) -> str:
-            with urllib.request.urlopen(f"http://127.0.0.1:{http}/{path.removeprefix('./')}", timeout=10) as r:
+            with urllib.request.urlopen(f"http://127.0.0.1:{http}/{path}", timeout=10) as r:
                 pages[path] = r.status
                 return r.read().decode()
 
@@ -114,7 +107,7 @@ def test_wheel_installs_and_serves_from_another_folder(tmp_path):
             if sub.poll(100):
                 topic, payload = sub.recv_multipart()
                 poses.append((topic, msgpack.unpackb(payload)))
-            assert time.monotonic() < t_end + 30, "umsd live did not stop at --duration"
+            assert time.monotonic() < t_end, "umsd live did not stop at --duration"
         rc = proc.wait(15)
     finally:
         if proc.poll() is None:
