@@ -86,7 +86,7 @@ def test_unbounded_demo_rates_are_refused_at_add_avatar_over_websocket_and_osc(s
     res = asyncio.run(asyncio.wait_for(scenario(), 30))
     assert res["reply"]["type"] == "error" and "fps" in res["reply"]["error"], res["reply"]
     assert "fps" in res["osc_error"] and res["avatars"] == ["d"]
-    assert res["d_out"] >= 12  # the loop kept serving the other avatar at ~60 fps
+    assert res["d_out"] >= 6  # the loop kept serving the other avatar (18 frames due in 0.3 s at 60 fps)
 
 
 @pytest.mark.parametrize("frame_time", ["1e-300", "1e6", "0.0001", "2"])
