@@ -204,13 +204,17 @@ class VmcSenderSink(Sink):
         self.sock = socket.socket(info[0], socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self._addr = info[4]
+        self._connected = False
         if ipaddress.ip_address(self._addr[0]).is_loopback:
             # a loopback Marionette: the socket lives on loopback too (unbound, the first sendto
             # bound it to 0.0.0.0, every interface)
             self.sock.bind(("::1", 0) if info[0] == socket.AF_INET6 else ("127.0.0.1", 0))
         else:  # another machine: connected, so the kernel picks the route's own address
-            self.sock.connect(self._addr)
-        self._connected = not ipaddress.ip_address(self._addr[0]).is_loopback
+            try:
+                self.sock.connect(self._addr)
+                self._connected = True
+            except OSError:  # no route yet (network down at start): send unconnected, counted as "udp"
+                pass
 
     def send(self, frames: list[OutFrame]) -> None:
         if self.sock is None:
