@@ -100,3 +100,23 @@ def test_no_ground_flag_prints_and_sends_no_contacts(tmp_path):
     finally:
         proc.terminate()
         proc.wait(20)
+
+
+def test_ground_control_message_is_validated():
+    from umsd_live.adapters.control import ControlError, command_from_osc, parse_json_command
+
+    c = parse_json_command('{"op": "ground", "avatar": "a0", "on": false}')
+    assert (c.op, c.avatar, c.on) == ("ground", "a0", False)
+    assert parse_json_command('{"op": "ground", "on": true}').avatar == "*"
+    assert command_from_osc("/umsd/ground", ["a1", 1]).on is True  # OSC ints 0/1 ...
+    assert command_from_osc("/umsd/ground", ["a1", False]).on is False  # ... and T/F
+    for bad, why in (('{"op": "ground", "avatar": "a0"}', "'on' must be true or false"),
+                     ('{"op": "ground", "on": 2}', "'on' must be true or false"),
+                     ('{"op": "ground", "on": true, "value": 1}', None)):
+        if why is None:  # a field the op does not take is still only a known field: accepted
+            parse_json_command(bad)
+            continue
+        with pytest.raises(ControlError, match=why):
+            parse_json_command(bad)
+    with pytest.raises(ControlError, match="argument"):
+        command_from_osc("/umsd/ground", ["a1"])
