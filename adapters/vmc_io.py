@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import ipaddress
+import math
 import socket
 from typing import Awaitable, Callable
 
@@ -83,18 +84,29 @@ async def _serve_udp(host: str, port: int, protocol: OscPacketProtocol):
 
 
 class VmcReceiverSource(QueueSource):
-    """Pose frames from a VMC Performer (mocap app / tracker) sending Unity bone names."""
+    """Pose frames from a VMC Performer (mocap app / tracker) sending Unity bone names.
+
+    Work per datagram is bounded: of the frames one datagram completes (a real sender
+    completes at most one; a datagram of 256 repeated Hips bones completes 255), only the
+    newest is retargeted, the others are counted ("superseded"); and the sender's rest offsets
+    (its skeleton, whose retarget rig costs ~100 ms to build) are taken up at most once per
+    REST_EVERY_S, so bone positions that change every frame cannot force a rebuild per frame.
+    """
 
     kind = "vmc"
+    REST_EVERY_S = 1.0
 
     def __init__(self, host: str = "127.0.0.1", port: int = 39539, bind_all: bool = False) -> None:
         super().__init__()
         self.host, self.port = check_bind_host(host, bind_all, "VMC receiver"), port
         self.assembler = VmcAssembler(self.counters)
-        self.protocol = OscPacketProtocol(self._on_message, counters=self.counters)
+        self.protocol = OscPacketProtocol(self._on_message, self._on_packet_end, counters=self.counters)
         self.vrm = _vrm()
         self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float32)
         self.transport = None
+        self._pending = None  # the newest frame the current datagram completed
+        self._rest_used: np.ndarray | None = None  # the rest offsets the retargeter uses now
+        self._rest_at = -math.inf
 
     async def start(self) -> None:
         self.transport = await _serve_udp(self.host, self.port, self.protocol)
@@ -102,19 +114,35 @@ class VmcReceiverSource(QueueSource):
 
     def _on_message(self, address: str, args: tuple) -> None:
         f = self.assembler.feed(address, args)
-        if f is None:
-            return
-        hips_p, hips_q = f.hips_world()
-        rot = f.bone_rot.copy()
-        rot[0] = hips_q
+        if f is not None:
+            if self._pending is not None:
+                self.counters.drop("superseded")
+            self._pending = f
+
+    def _rest_of(self, f) -> np.ndarray:
         # VMC bone positions are the sender's rest offsets: they tell the retargeter its T-pose
         # bone directions and leg length; bones it never sent keep the reference VRM's
         rest = self.rest.copy()
         known = f.known.copy()
         known[0] = False  # Hips' local position is its current height, not a rest offset
         rest[known] = f.bone_pos[known]
+        if self._rest_used is None or not np.array_equal(rest, self._rest_used):
+            t = now()
+            if t - self._rest_at < self.REST_EVERY_S:
+                self.counters.ignore("rest_change_deferred")
+                return self._rest_used
+            self._rest_used, self._rest_at = rest, t
+        return self._rest_used
+
+    def _on_packet_end(self) -> None:
+        f, self._pending = self._pending, None
+        if f is None:
+            return
+        hips_p, hips_q = f.hips_world()
+        rot = f.bone_rot.copy()
+        rot[0] = hips_q
         pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
-                                rest_offsets=rest.astype(np.float32))
+                                rest_offsets=self._rest_of(f).astype(np.float32))
         crot, croot = self.vrm.vrm_to_canonical(pose)
         crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)
         if not (np.isfinite(crot).all() and np.isfinite(croot).all()):

@@ -560,3 +560,44 @@ def test_the_4k_control_limit_counts_utf8_bytes_not_characters():
     assert len(text) < 4096 < len(text.encode())
     with pytest.raises(ControlError, match="bytes, at most 4096"):
         parse_json_command(text)
+
+
+def test_one_datagram_cannot_buy_many_retargets_or_rig_builds():
+    """Amplification guards of the VMC receiver: a 16 KiB datagram of 220 repeated Hips bones
+    completes 219 frames (each retarget ~1-2 ms), and bone positions that change every frame
+    would rebuild the retarget rig (~100 ms) per frame."""
+    port = free_udp_port()
+    hips = osc("/VMC/Ext/Bone/Pos", ("Hips", "s"), *[(v, "f") for v in (0, 0.9, 0, 0, 0, 0, 1)])
+    from test_adapters_osc import bundle
+
+    flood = bundle(*[hips] * 220)
+    vrm = _vrm()
+
+    async def scenario():
+        server, keep = make_server([{"spec": f"vmc:127.0.0.1:{port}", "name": "m"}], ws=False, osc=False)
+        task = await running(server)
+        m = server.avatars["m"]
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            tx.sendto(flood, ("127.0.0.1", port))
+        await until(lambda: m.source.counters.received >= 20, 10.0, "flood")
+        flood_s = time.perf_counter() - t0
+        misses0 = vrm._input_rig_cached.cache_info().misses
+        for k in range(60):  # a skeleton that changes every frame
+            rest = vrm.vrm_rest_offsets() * (1.0 + 0.01 * (k + 1))
+            for dg in encode_vmc_frame(k / 60, (0, 0, 0), (0, 0, 0, 1), rest, np.tile([0, 0, 0, 1.0], (21, 1))):
+                tx.sendto(dg, ("127.0.0.1", port))
+            await asyncio.sleep(1 / 60)
+        await until(lambda: m.source.counters.received >= 20 + 120, 10.0, "frames")
+        tx.close()
+        res = {"flood_s": flood_s, "superseded": m.source.counters.reasons.get("superseded", 0),
+               "rig_builds": vrm._input_rig_cached.cache_info().misses - misses0,
+               "deferred": m.source.counters.ignored.get("rest_change_deferred", 0)}
+        await stop(server, task)
+        return res
+
+    res = asyncio.run(asyncio.wait_for(scenario(), 30))
+    print(json.dumps(res))
+    assert res["superseded"] >= 20 * 215 and res["flood_s"] < 2.0  # 20 x 219 retargets: ~7 s
+    assert res["rig_builds"] <= 3 and res["deferred"] >= 50  # at most one per second, not 60
