@@ -164,7 +164,8 @@ def decode_pose(parts: list[bytes], max_bytes: int = MAX_MESSAGE_BYTES) -> PoseM
         raise SchemaError("schema", "field 'stale' must be a bool")
     rot = _array(d, "rot", ROT_BYTES, (NUM_JOINTS, 4))
     root = _array(d, "root_pos", ROOT_BYTES, (3,))
-    norm = np.linalg.norm(rot, axis=-1)
+    with np.errstate(over="ignore"):  # 1e30-sized components: the norm is inf, refused below
+        norm = np.linalg.norm(rot, axis=-1)
     if (norm < 0.5).any() or (norm > 2.0).any():
         raise SchemaError("range", f"rotation quaternion norms {norm.min():.3g}..{norm.max():.3g}, expected ~1")
     if np.abs(root).max() > MAX_ROOT_CM:
