@@ -292,3 +292,42 @@ def test_grounded_transfer_decodes_grounds_and_encodes(motion_dataset, monkeypat
     got = M.foot_stats(M.world_positions(E.GroundedTransfer(glide)(content, None, ds.clips[i], None)), inp, 30.0)
     assert raw.planted_out == 0 and got.planted_out > 0.5 * got.planted_in
     assert got.slide_out / got.slide_n < raw.slide_out / raw.slide_n / 4
+
+
+def test_eval_cli_grounds_the_content_root_row_only(tiny_models, motion_dataset, data_dir, dataset_cache_dir,
+                                                    tmp_path, monkeypatch):
+    """`umsd eval` with a model: the content-root row is grounded (GroundedTransfer), the
+    model-root row stays the network's output, --no-ground grounds neither. The model is a
+    stand-in (noisy joints) so that the wiring is tested without sampling."""
+    from umsd_live.model.eval import transfer as T
+    from umsd_live.runtime.cli import main
+
+    monkeypatch.setenv("UMSD_CACHE", str(dataset_cache_dir))
+    key = C.cache_key(C.dataset_items(motion_dataset), C.ClassifierConfig())
+    tiny_models.save(C.cache_dir() / f"classifiers-{key}.pt", key)
+    ckpt = tmp_path / "fake.pt"
+    ckpt.write_bytes(b"stand-in")
+
+    class Fake:
+        def __init__(self, *a, root="content", **k):
+            self.root = root
+
+        def __call__(self, content, style, ci, si):
+            return _noisy(content, style, ci, si)
+
+        def with_root(self, r):
+            return Fake(root=r)
+
+    grounded = []
+    monkeypatch.setattr(T, "load_model", lambda path=None: (None, None, None))
+    monkeypatch.setattr(T, "ModelTransfer", lambda model, stats, steps, seed, root, *a, **k: Fake(root=root))
+    monkeypatch.setattr(E, "GroundedTransfer", lambda fn: grounded.append(fn.root) or fn)
+    args = ["eval", "--checkpoint", str(ckpt), "--pairs", "4", "--paired", "2", "--max-frames", "60",
+            "--data", str(data_dir), "--no-progress"]
+    out = tmp_path / "e.json"
+    assert main(args + ["--json", str(out)]) == 0
+    names = [r["name"] for r in json.loads(out.read_text())["rows"][:2]]
+    assert names[0].endswith("content root, grounded") and names[1].endswith("model root")
+    assert grounded == ["content"] and json.loads(out.read_text())["grounded"] is True
+    assert main(args + ["--no-ground", "--json", str(out)]) == 0
+    assert grounded == ["content"] and json.loads(out.read_text())["grounded"] is False

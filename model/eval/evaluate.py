@@ -41,7 +41,8 @@ take of each case's target, aligned the same way (the "about 0.6" of DESIGN.md 7
 Grounding of the model rows: `umsd eval` wraps the model's transfer in GroundedTransfer,
 which decodes the output, runs model.motion.ground.ground_motion against the content clip (the
 stage after the model in the runtime, DESIGN.md 4) and encodes the result back, so the rows
-score what a user gets; `--no-ground` scores the network's raw output.
+score what a user gets; `--no-ground` scores the network's raw output. The model-root row is
+never grounded (the stage holds the performer's root path, which that row leaves).
 
 All clips are centre-cropped to max_frames (default 240, 8 s) so that one long dance does
 not dominate run time; the classifiers pool over time, so scores do not depend on length.
@@ -470,8 +471,8 @@ def add_arguments(p) -> None:
                    help="only classify these BVH files (top contents and styles) and measure foot skate and jerk")
     p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
     p.add_argument("--no-ground", action="store_true",
-                   help="score the model's raw output (default: grounded against the content clip by "
-                        "model.motion.ground, as the runtime does)")
+                   help="score the model's raw output (default: the content-root row is grounded against "
+                        "the content clip by model.motion.ground, as the runtime does)")
     p.add_argument("--paired", type=int, default=24,
                    help="paired-error cases: dataset-2 normal takes restyled into the dataset-2 styles "
                         "(default 24; 0 = none)")
@@ -530,8 +531,12 @@ def run(args) -> int:
                 return 2
         for r in roots:
             f = fn if r == roots[0] else fn.with_root(r)
-            transfers.append((f"{label}, {r} root" + ("" if args.no_ground else ", grounded"),
-                              f if args.no_ground else GroundedTransfer(f)))
+            # only the content root is grounded: the stage keeps the performer's root path and
+            # plants, so against the model's own path it would drag the legs (measured: planted
+            # ratio 0.26 on locomotion, paired error 3.1); that row stays the network's output
+            ground = not args.no_ground and r == "content"
+            transfers.append((f"{label}, {r} root" + (", grounded" if ground else ""),
+                              GroundedTransfer(f) if ground else f))
     try:
         ds = load_dataset(args.data, progress=progress)
     except (FileNotFoundError, ValueError) as e:
@@ -555,7 +560,8 @@ def run(args) -> int:
         from pathlib import Path
 
         result["checkpoint_sha1"] = hashlib.sha1(Path(ckpt).read_bytes()).hexdigest()
-    result.update({"grounded": bool(transfers) and not args.no_ground, "checkpoint": ckpt, "mode": args.mode,
+    result.update({"grounded": bool(transfers) and not args.no_ground and args.root != "model",
+                   "checkpoint": ckpt, "mode": args.mode,
                    "steps": args.steps, "guidance": args.guidance, "root": args.root,
                    "hop": args.hop if args.mode == "stream" else None,
                    "lookahead": args.lookahead if args.mode == "stream" else None})
