@@ -76,6 +76,7 @@ class GroundSettings:
     max_hips_drop: float = 20.0  # cm
     floor_rise_s: float = 10.0  # the found floor follows a rise of the input's soles this slowly
     leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps (0: the performer's)
+    foot_style: float = 0.0  # how much of the model's foot orientation (world) the free foot keeps
     hips_attack_s: float = 0.15  # the hips come down toward what reach needs with this time constant
 
     def __post_init__(self) -> None:
@@ -347,7 +348,8 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     # there when the plant begins
     b = s.leg_style
     feet = in_feet + b * (pos[:, :, 2:].reshape(N, 4, 3) - in_feet)
-    foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], b) if b > 0 else in_wr[:, :, 2]  # (N, L, 4) world
+    fb = s.foot_style
+    foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], fb) if fb > 0 else in_wr[:, :, 2]  # (N, L, 4) world
 
     # 1. per frame, in order (scalar work: each frame's contacts depend on the last's)
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
