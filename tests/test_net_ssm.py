@@ -97,3 +97,23 @@ def test_float32_gradients_finite_under_strong_decay():
     m.forward_ref(u)[0].square().sum().backward()
     for a, p in zip(g_ch, m.parameters()):
         assert (a - p.grad).abs().max() <= 1e-2 * (1 + p.grad.abs().max())
+
+
+@pytest.mark.parametrize("T,chunk", [(7, 4), (33, 16), (60, 16)])
+def test_training_cumsum_equals_eval_cumsum(T, chunk):
+    """The training-mode scan sums each chunk with a triangular matrix product (_chunk_cumsum);
+    eval mode keeps torch.cumsum: the same function, values and gradients, to float rounding."""
+    m = _block(chunk, seed=5, big_dt=True).float()
+    u = torch.randn(3, T, 8) * 2
+    outs = []
+    for train in (True, False):
+        m.train(train)
+        m.zero_grad()
+        y, st, _ = m(u)
+        y.square().sum().backward()
+        outs.append((y.detach(), st.h, [p.grad.clone() for p in m.parameters()]))
+    (ya, ha, ga), (yb, hb, gb) = outs
+    assert (ya - yb).abs().max() <= 1e-5 * (1 + yb.abs().max())
+    assert (ha - hb).abs().max() <= 1e-5 * (1 + hb.abs().max())
+    for a, b in zip(ga, gb):
+        assert (a - b).abs().max() <= 1e-4 * (1 + b.abs().max())

@@ -25,6 +25,11 @@ frame) and B's per-frame root velocities are scaled by the warp rate, so the tar
 along A's timeline. The warp is approximate (step phases drift for cyclic motion); the
 position/velocity losses see the warped target too.
 
+align="dtw" (configs/residual.toml) replaces that linear warp: the xfer pairs become the
+(normal take, styled take) pairs of one content and dataset, both directions, and B is put on
+A's timeline by the dynamic time warping of the paired measure (model/motion/pairs.py), so
+steps and gestures line up frame by frame. Their style example C is drawn as before.
+
 Shapes: B batch, W window frames; features are raw (un-normalised; ds.stats normalises).
 """
 from __future__ import annotations
@@ -99,8 +104,12 @@ class _Base:
 class PairSampler(_Base):
     """Draws (content A, style B) pairs for L_dcc / L_dsc; `sample(B, kind)` -> PairBatch."""
 
-    def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0):
+    def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0, align: str = "linear",
+                 aligned=None, progress: bool = False):
         super().__init__(ds, split, window, seed)
+        if align not in ("linear", "dtw"):
+            raise ValueError(f"align must be 'linear' or 'dtw', got {align!r}")
+        self.align = align
         clips = ds.clips
         by_style: dict[str, list[int]] = {}
         by_content: dict[str, list[int]] = {}
@@ -123,9 +132,22 @@ class PairSampler(_Base):
         ok = lambda a, b: 1 / MAX_WARP <= self._len[b] / self._len[a] <= MAX_WARP  # noqa: E731
         self.xfer_partners = {i: [j for j in self.dsc_partners[i] if ok(i, j)] for i in self.dsc_anchors}
         self.xfer_anchors = [i for i in self.dsc_anchors if self.xfer_partners[i]]
+        self.aligned = None
+        if align == "dtw":
+            from .pairs import AlignedPairs
+
+            self.aligned = aligned if aligned is not None else AlignedPairs.build(ds, split, progress=progress)
+            keep = set(self.idx)
+            self.xfer_partners = {a: [b for b in ps if b in keep] for a, ps in self.aligned.partners.items()
+                                  if a in keep}
+            self.xfer_anchors = sorted(a for a, ps in self.xfer_partners.items() if ps)
 
     def _warped(self, a: int, a0: int, b: int):
         """B's frames on A's window timeline (see module doc): motion, contacts, mask."""
+        if self.aligned is not None:
+            from .pairs import warp_window
+
+            return warp_window(self.ds, self.aligned.maps[(a, b)], b, a0, self.window, self._len[a])
         W, Ta, Tb = self.window, self._len[a], self._len[b]
         r = (Tb - 1) / max(Ta - 1, 1)  # B frames per A frame
         ia = np.arange(a0, a0 + W)

@@ -35,6 +35,11 @@ class UMSDConfig:
     # diffusion
     diffusion_steps: int = 1000
     schedule: str = "cosine"
+    # residual parameterisation (denoiser.py): the diffused variable is z0 = (x0 - content) / residual_scale
+    # in the normalised feature space, the network still returns x0_hat = content + residual_scale * z0_hat.
+    # False (absent in checkpoints before it) = the paper's x0 itself, as every committed checkpoint.
+    residual: bool = False
+    residual_scale: float = 1.0
     # training
     window: int = 60  # W frames at 30 fps (2 s)
     batch_size: int = 32
@@ -50,6 +55,7 @@ class UMSDConfig:
     p_dcc: float = 0.5
     p_dsc: float = 0.5
     p_xfer: float = 0.0
+    xfer_align: str = "linear"  # transfer pair targets: "linear" time warp or "dtw" (model/motion/pairs.py)
     w_dcc: float = 1.0
     w_dsc: float = 1.0
     w_xfer: float = 1.0
@@ -68,6 +74,11 @@ class UMSDConfig:
             raise ValueError(f"config norm must be 'layer' or 'instance', got {self.norm!r}")
         if self.schedule not in ("cosine", "linear"):
             raise ValueError(f"config schedule must be 'cosine' or 'linear', got {self.schedule!r}")
+        if self.xfer_align not in ("linear", "dtw"):
+            raise ValueError(f"config xfer_align must be 'linear' or 'dtw', got {self.xfer_align!r}")
+        if not self.residual_scale > 0:
+            raise ValueError(f"config residual_scale must be > 0, got {self.residual_scale}")
+        self.residual = bool(self.residual)
         if self.d_model % self.n_heads:
             raise ValueError(f"d_model {self.d_model} not divisible by n_heads {self.n_heads}")
         if self.dt_rank <= 0:

@@ -33,6 +33,16 @@ Decisions (see also ssm.py, attention.py, diffusion.py):
   `forward(..., hop=H, lookahead=L)` computes all windows of a clip at once (the golden
   reference and the training path); `step_window` computes one window recurrently with an
   explicit `DenoiserState`; hop=None is the offline model (one span = the whole clip).
+- Residual parameterisation (config residual = true; not in the paper): the diffused variable
+  is the residual z0 = (x0 - c) / s from the content c in the normalised feature space (s =
+  residual_scale), and the network's head predicts z0_hat; `forward` and `step_window` still
+  return x0_hat = c + s * z0_hat, so the losses on x0 (eqs. 10-12) and every caller that wants
+  x0 are unchanged. In the paper's terms: eq. 1 runs on z instead of m (x_t -> z_t =
+  sqrt(ab_t) z0 + sqrt(1 - ab_t) eps), eq. 6 feeds z_t where it fed m_t, and the x0 prediction
+  of 3.4 becomes x0_hat = c + s * Lin(D_out); eqs. 2-5 and 7-9 are untouched. A zero head gives
+  x0_hat = c: copying the input is the starting point, and the capacity goes to the style's
+  change. Samplers step z (`to_diffused` / `from_diffused`); the lookahead stand-in for z_t is
+  the noise-free mean of q(z_t | z0 = 0), i.e. 0.
 """
 from __future__ import annotations
 
@@ -119,6 +129,22 @@ class UMSDNet(nn.Module):
         self.register_buffer("sqrt_ab", make_alpha_bar(c.diffusion_steps, c.schedule).sqrt().float(), persistent=False)
 
     # ------------------------------------------------------------------ public API
+    def to_diffused(self, x0: torch.Tensor, content: torch.Tensor) -> torch.Tensor:
+        """x0 (normalised, B, T, 88) -> the diffused variable: x0 itself, or (x0 - content) / s (residual)."""
+        c = self.config
+        return (x0 - content) / c.residual_scale if c.residual else x0
+
+    def from_diffused(self, z: torch.Tensor, content: torch.Tensor) -> torch.Tensor:
+        """The inverse of to_diffused."""
+        c = self.config
+        return content + c.residual_scale * z if c.residual else z
+
+    def _lookahead_stand_in(self, t: torch.Tensor, cw: torch.Tensor, H: int) -> torch.Tensor:
+        """cw (B, nW, Wn, 88) -> what lookahead frames feed as the noisy input (module docstring)."""
+        if self.config.residual:
+            return torch.zeros_like(cw[:, :, H:])
+        return self.sqrt_ab.to(cw.dtype)[t].view(-1, 1, 1, 1) * cw[:, :, H:]
+
     def encode_style(self, style: torch.Tensor, mask: torch.Tensor | None = None) -> StyleCache:
         """style (B, S, 63) normalised style positions -> StyleCache (projected once per clip)."""
         if style.dim() != 3 or style.shape[-1] != self.config.d_style:
@@ -149,7 +175,7 @@ class UMSDNet(nn.Module):
         valid = idx < T
         idx = idx.clamp(max=T - 1)
         cw = content[:, idx]  # (B, nW, H+L, 88)
-        la = self.sqrt_ab.to(x_t.dtype)[t].view(B, 1, 1, 1) * cw[:, :, H:]  # lookahead stand-in for m_t
+        la = self._lookahead_stand_in(t, cw, H)  # lookahead stand-in for m_t
         xw = torch.cat((x_t[:, idx[:, :H]], la), 2)
         out, _ = self._core(xw, cw, valid, t, cache, self.zero_state(B, x_t.dtype, x_t.device), T, H)
         return out[:, :, :H].reshape(B, nW * H, -1)[:, :T]
@@ -164,7 +190,7 @@ class UMSDNet(nn.Module):
         if content_window.shape[0] != B or content_window.shape[1] < h:
             raise ValueError(f"content_window {tuple(content_window.shape)} must cover the window's {h} frames")
         cw = content_window[:, None]  # (B, 1, h+l, 88)
-        la = self.sqrt_ab.to(x_t.dtype)[t].view(B, 1, 1, 1) * cw[:, :, h:]
+        la = self._lookahead_stand_in(t, cw, h)
         xw = torch.cat((x_t[:, None], la), 2)
         valid = torch.ones(1, cw.shape[2], dtype=torch.bool, device=x_t.device)
         out, new = self._core(xw, cw, valid, t, style_cache, state, h, h)
@@ -209,4 +235,5 @@ class UMSDNet(nn.Module):
         mha = self.mha(a, a, vmask)  # within the window only
         sigma = self.norm_a(self.lin_a(d_res), vmask) + mha  # eq. 8
         d_out = self.ffn(sigma) + self.norm_o(sigma, vmask)  # eq. 9
-        return self.head(d_out).view(B, nW, Wn, -1), DenoiserState(tuple(new_states))
+        out = self.head(d_out).view(B, nW, Wn, -1)  # x0_hat, or z0_hat when residual
+        return self.from_diffused(out, cw), DenoiserState(tuple(new_states))

@@ -20,6 +20,10 @@ Loss: L1 on normalised features + L1 on FK joint positions (dm) + L1 on their fr
 velocities (m/s), against the teacher. Optional style guidance (--guidance w): the pool holds
 the teacher's guided samples (model/net/sample.py), so the student learns the guided result
 and runs it at the cost of one conditioning.
+Under `torchrun --nproc_per_node N` (model/net/dist.py) rank 0 builds the pool and the N
+processes share it, each drawing batch_size / N rows a step with its own generator;
+DistributedDataParallel averages the gradients (--rollout, whose K-step chain calls the network
+K times before one backward, averages them with dist.average_gradients); rank 0 alone writes.
 The exported student carries `student_timesteps` (K -> list) and a `style_bank` (one example
 clip per style from the training split) so the runtime needs no data.
 """
@@ -38,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import dist
 from .checkpoint import load_checkpoint, save_checkpoint
 from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
@@ -121,8 +126,9 @@ def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: f
     cache = model.encode_style(style, style_mask)
     x = z
     for i, t in enumerate(sched.timesteps.tolist()):
-        x = sched.step(guided_x0(model, x, t, content, cache, guidance), i, x).prev_sample
-    return x
+        x0 = guided_x0(model, x, t, content, cache, guidance)
+        x = sched.step(model.to_diffused(x0, content), i, x).prev_sample  # z0 for a residual network
+    return model.from_diffused(x, content)
 
 
 def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: int = 64,
@@ -182,7 +188,8 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
         ts.append(tl[int(rng.integers(K))])
     t = torch.tensor(ts, dtype=torch.long)
     a = ab[t].float().view(B, 1, 1)
-    x_t = a.sqrt() * batch["x0"] + (1 - a).sqrt() * batch["z"]
+    z0 = dist.unwrap(student).to_diffused(batch["x0"], batch["content"])  # the teacher's x0 (residual: its z0)
+    x_t = a.sqrt() * z0 + (1 - a).sqrt() * batch["z"]
     hop, la = int(rng.choice(HOPS)), int(rng.choice(LOOKAHEADS))
     pred = student(x_t, t, batch["content"], batch["style"], hop=hop, lookahead=la, style_mask=batch["style_mask"])
     # joint velocities (m/s) against the teacher's among the terms: the streamed windows are
@@ -219,12 +226,22 @@ def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
 
 
 def run(args) -> int:
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    env, dev = dist.setup("cpu")
+    try:
+        rc = _run(args, env)
+        dist.barrier(env)  # rank 0's export is on disk before any rank returns
+        return rc
+    finally:
+        dist.cleanup(env)
+
+
+def _run(args, env: "dist.DistEnv") -> int:
     from tqdm import tqdm
 
     from umsd_live.model.motion.dataset import load_dataset
 
-    if args.threads:
-        torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -235,19 +252,24 @@ def run(args) -> int:
         pool = torch.load(args.pool_from, weights_only=True)
     elif args.resume and pool_path.is_file():
         pool = torch.load(pool_path, weights_only=True)
+    elif not env.main:  # rank 0 builds the pool below; the other ranks read its file
+        dist.barrier(env)
+        pool = torch.load(pool_path, weights_only=True)
     else:
         t0 = time.time()
         pool = build_pool(teacher, norm, ds, args.pool, args.window, args.teacher_steps, args.seed,
                           guidance=args.guidance)
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
+        dist.barrier(env)  # the other ranks wait for this file (the branch above)
     student = make_student(teacher, args.student_msm).train()
     if args.init:
         obj = torch.load(args.init, weights_only=True)
         student.load_state_dict({k: v.float() for k, v in obj["model"].items()})
     tsteps = student_timesteps(cfg.diffusion_steps)
     opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
-    rng = np.random.default_rng(args.seed + 3)
+    rng = np.random.default_rng(env.seed(args.seed + 3))
+    bs = env.share(args.batch_size)  # this process's rows of the global batch
     step, elapsed = 0, 0.0
     last = out / "last.pt"
     if args.resume and last.is_file():
@@ -255,32 +277,45 @@ def run(args) -> int:
         student.load_state_dict(obj["model"])
         opt.load_state_dict(obj["optimizer"])
         step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
-        rng.bit_generator.state = json.loads(obj["rng"])
-    (out / "command.txt").write_text("umsd distill " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
+        per_rank = obj.get("rng_ranks")
+        rng.bit_generator.state = json.loads(per_rank[env.rank] if per_rank and len(per_rank) == env.world
+                                             else obj["rng"])
+    cmd = "umsd distill " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    if env.main:
+        (out / "command.txt").write_text((f"torchrun --nproc_per_node {env.world} " if env.enabled else "") + cmd + "\n")
+    # what the distillation loss calls; --rollout averages gradients itself (dist.average_gradients)
+    net = student if args.rollout else dist.wrap(student, env, torch.device("cpu"))
     sched = NoiseSchedule(cfg.diffusion_steps, cfg.schedule)
     n = pool["x0"].shape[0]
-    log = open(out / "log.jsonl", "a")
+    log = open(out / "log.jsonl", "a") if env.main else open(os.devnull, "w")
 
     def save():
+        """Collective (every rank calls it); rank 0 writes, with every rank's generator state."""
+        states = dist.gather_objects(json.dumps(rng.bit_generator.state), env)
+        if not env.main:
+            return
         torch.save({"model": student.state_dict(), "optimizer": opt.state_dict(), "step": step,
-                    "elapsed_s": elapsed, "rng": json.dumps(rng.bit_generator.state)}, last.with_suffix(".tmp"))
+                    "elapsed_s": elapsed, "rng": states[0], "rng_ranks": states, "world_size": env.world},
+                   last.with_suffix(".tmp"))
         os.replace(last.with_suffix(".tmp"), last)
 
     t_last = time.time()
-    bar = tqdm(total=args.steps, initial=step, desc="distill", unit="step")
+    bar = tqdm(total=args.steps, initial=step, desc="distill", unit="step", disable=not env.main)
     stop = min(args.steps, args.stop_at) if args.stop_at else args.steps
     while step < stop:
         t0 = time.time()
         for gparam in opt.param_groups:
             gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))
-        idx = torch.from_numpy(rng.integers(0, n, args.batch_size))
+        idx = torch.from_numpy(rng.integers(0, n, bs))
         batch = {k: v[idx] for k, v in pool.items()}
         if args.rollout:
             loss, terms = rollout_loss(student, norm, batch, tsteps, rng, args.acc_weight)
         else:
-            loss, terms = distill_loss(student, norm, batch, sched, rng)
+            loss, terms = distill_loss(net, norm, batch, sched, rng)
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        if args.rollout:
+            dist.average_gradients(student, env)
         torch.nn.utils.clip_grad_norm_(student.parameters(), 1.0)
         opt.step()
         step += 1
@@ -290,11 +325,13 @@ def run(args) -> int:
         if step % 10 == 0:
             log.write(json.dumps({"step": step, "loss": loss.item(), **terms, "s_per_step": time.time() - t0}) + "\n")
             log.flush()
-        if time.time() - t_last > args.ckpt_every_s:
+        if dist.agree(time.time() - t_last > args.ckpt_every_s, env, torch.device("cpu")):
             save()
             t_last = time.time()
     bar.close()
     save()
+    if not env.main:
+        return 0
     plot_curve([("rollout fine-tuning" if args.rollout else "distillation", out / "log.jsonl")], out / "curve.png")
     if args.export:
         student.eval()

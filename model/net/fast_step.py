@@ -151,6 +151,8 @@ class FastDenoiser:
         c = model.config
         if c.norm != "layer":
             raise ValueError(f"FastDenoiser supports norm='layer' only (streamable); this model has norm={c.norm!r}")
+        if c.residual:  # the folded graph returns the head's output as x0; a residual student needs c + s z0
+            raise ValueError("FastDenoiser does not support residual networks yet (config residual = true)")
         self.model = model
         self.version = 0
         self.jit = trace

@@ -119,8 +119,10 @@ def world_feet(pos: torch.Tensor, root: torch.Tensor) -> torch.Tensor:
 
 
 def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int | None, lookahead: int,
-              weights: dict[str, float] | None = None, generator: torch.Generator | None = None) -> LossOutput:
-    """One training loss (eq. 12) on a PairBatch; hop/lookahead pick the streaming structure."""
+              weights: dict[str, float] | None = None, generator: torch.Generator | None = None,
+              residual_scale: float | None = None) -> LossOutput:
+    """One training loss (eq. 12) on a PairBatch; hop/lookahead pick the streaming structure.
+    residual_scale: the config's residual_scale for a residual network (None: x0 is diffused)."""
     w = {"dcc": 1.0, "dsc": 1.0, "xfer": 1.0, "pos": 1.0, "vel": 1.0, "foot": 1.0, **(weights or {})}
     kind = batch.kind  # (B,) 0 dcc, 1 dsc, 2 xfer
     target = batch.target.float()  # (B, W, 88) raw: content (dcc) or style_motion (dsc, xfer)
@@ -130,8 +132,10 @@ def umsd_loss(model, batch, norm: Normalizer, schedule: NoiseSchedule, hop: int 
     # drawn on the CPU generator (the same numbers on any device), then moved
     t = torch.randint(0, schedule.num_train_timesteps, (B,), generator=generator).to(x0.device)
     noise = torch.randn(x0.shape, generator=generator).to(x0.device)
-    x_t = schedule.q_sample(x0, t, noise)
     content = norm.norm_motion(batch.content.float())
+    # residual networks (config residual) diffuse z0 = (x0 - content) / s and still return x0_hat
+    z0 = x0 if residual_scale is None else (x0 - content) / residual_scale
+    x_t = schedule.q_sample(z0, t, noise)
     style = norm.norm_style(batch.style_pos.float())
     pred = model(x_t, t, content, style, hop=hop, lookahead=lookahead, style_mask=batch.style_mask.bool())
 

@@ -45,7 +45,7 @@ def sample_chain(model, z: torch.Tensor, content: torch.Tensor, cache, timesteps
     for k in range(len(timesteps)):
         t = torch.full((z.shape[0],), int(sched.timesteps[k]), dtype=torch.long, device=z.device)
         x0 = model(x, t, content, cache, hop=hop, lookahead=lookahead)
-        x = sched.step(x0, k, x).prev_sample
+        x = sched.step(model.to_diffused(x0, content), k, x).prev_sample  # z0 for a residual network
     return x0
 
 

@@ -4,6 +4,8 @@
         x0_hat = net(x_t, t, content, style_cache, hop, lookahead)       # x0 prediction
         x_t    = sched.step(x0_hat, i, x_t, noise_i).prev_sample
 Raw (de-normalised) features in and out; quaternions of the result are re-normalised.
+A residual network (config residual) diffuses z = (x0 - content) / s: the loop steps z with
+z0_hat = model.to_diffused(x0_hat, content) and returns content + s * z (denoiser.py).
 hop=None is the offline (bidirectional) model; hop=H, lookahead=L gives the numbers the
 streaming runtime computes window by window (the golden reference of issue #4).
 
@@ -52,8 +54,8 @@ def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.T
     for i, t in enumerate(sched.timesteps.tolist()):
         x0 = guided_x0(model, x, t, cn, cache, guidance, hop, lookahead)
         noise = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
-        x = sched.step(x0, i, x, noise).prev_sample
-    raw = stats.denormalize_motion(x)
+        x = sched.step(model.to_diffused(x0, cn), i, x, noise).prev_sample
+    raw = stats.denormalize_motion(model.from_diffused(x, cn))
     q = raw[..., :D_ROT].reshape(*raw.shape[:-1], -1, 4)
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-8)
     return torch.cat((q.reshape(*raw.shape[:-1], D_ROT), raw[..., D_ROT:]), -1)

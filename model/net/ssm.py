@@ -45,6 +45,23 @@ DA_MAX = 4.0  # max per-frame log-decay; see module docstring
 MAX_CHUNK = 16  # 16 * DA_MAX = 64 < 88 (float32 exp range)
 
 
+def _cumsum2(x: torch.Tensor) -> torch.Tensor:
+    """Cumulative sum over the chunk's frames, x (B, nc, Tc, E, N): the reference (eval mode)."""
+    return torch.cumsum(x, 2)
+
+
+def _chunk_cumsum(x: torch.Tensor) -> torch.Tensor:
+    """The same cumulative sum as one batched matrix product with the (Tc, Tc) lower-triangular
+    ones matrix (training mode). torch.cumsum over a strided inner axis, and its backward (flip,
+    cumsum, flip), were the largest single cost of a CPU training step (12 % + 5 % of the
+    profile, benchmarks/bench_train_step.py); a GEMM and its transpose are what the CPU does best.
+    Same terms, summed in another order: equal to `_cumsum2` to float rounding (tests/test_net_ssm.py);
+    eval mode keeps torch.cumsum, so inference gives the numbers it always gave."""
+    B, nc, Tc, E, N = x.shape
+    L = torch.ones(Tc, Tc, dtype=x.dtype, device=x.device).tril_()
+    return torch.matmul(L, x.reshape(B * nc, Tc, E * N)).view(B, nc, Tc, E, N)
+
+
 @dataclass
 class SSMState:
     """Recurrent state of one Mamba block: scan state and conv tail (explicit, passed in and out)."""
@@ -161,11 +178,12 @@ class Mamba(nn.Module):
         b = F.pad(delta * xc, (0, 0, 0, pad))[..., None] * F.pad(Bm, (0, 0, 0, pad))[:, :, None, :]
         dA = dA.view(B, nc, Tc, E, N)
         b = b.view(B, nc, Tc, E, N)
-        S = torch.cumsum(dA, 2)  # (B, nc, Tc, E, N), in [-64, 0]
+        csum = _chunk_cumsum if self.training else _cumsum2  # same sums; see _chunk_cumsum
+        S = csum(dA)  # (B, nc, Tc, E, N), in [-64, 0]
         eS = torch.exp(S)
         # sum_{s<=t} exp(-S_s) b_s, at most e^64 |b|. Not b / eS: its gradient -b / eS^2 overflows
         # float32 once eS < 1e-19 (the NaN that stopped the first default run at step 350)
-        inner = torch.cumsum(torch.exp(-S) * b, 2)
+        inner = csum(torch.exp(-S) * b)
         # carry the state across chunks (nc is small: a short Python loop)
         starts = []
         hc = state.h

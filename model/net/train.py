@@ -18,6 +18,10 @@ offline (hop=None, bidirectional over the window) with probability p_offline (0.
 hop H from hops (8, 16, 30) and lookahead L from lookaheads (0, 4, 8), uniformly. One set of
 weights thus serves the offline transfer and every streaming (H, L) the runtime uses.
 LR: linear warmup, then cosine decay to 10 %.
+
+Data parallel: under `torchrun --nproc_per_node N` the same command trains one model on N
+processes (DistributedDataParallel, gloo on CPU, nccl on GPU; model/net/dist.py): the global
+batch stays batch_size, each process draws batch_size / N of it, and rank 0 alone writes.
 """
 from __future__ import annotations
 
@@ -38,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import dist
 from .checkpoint import CheckpointError, arch_mismatch, config_of, export_half, load_state, read_checkpoint, save_checkpoint
 from .config import UMSDConfig
 from .denoiser import UMSDNet
@@ -61,6 +66,13 @@ def add_arguments(p) -> None:
     p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data)")
     p.add_argument("--export", help="after training, write the float16 default checkpoint here")
     p.add_argument("--no-progress", action="store_true")
+
+
+def zero_head(model: UMSDNet) -> None:
+    """A residual network starts as the identity: z0_hat = 0, so x0_hat = content (denoiser.py)."""
+    with torch.no_grad():
+        model.head.weight.zero_()
+        model.head.bias.zero_()
 
 
 def lr_at(step: int, c: UMSDConfig) -> float:
@@ -107,7 +119,8 @@ def _val_loss(model, batch, norm, sched, device) -> dict:
     with torch.no_grad():
         for key, (h, la) in {"offline": (None, 0), "stream": (16, 4)}.items():
             g = torch.Generator().manual_seed(1234)
-            out[key] = umsd_loss(model, batch, norm, sched, h, la, generator=g).terms
+            out[key] = umsd_loss(model, batch, norm, sched, h, la, generator=g,
+                                 residual_scale=model.config.residual_scale if model.config.residual else None).terms
     model.train()
     return out
 
@@ -158,6 +171,11 @@ def model_card(exp: Path, c: UMSDConfig, meta: dict, nbytes: int) -> str:
     return "\n".join(lines)
 
 
+def _command_line(env: "dist.DistEnv") -> str:
+    cmd = "umsd train " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    return f"torchrun --nproc_per_node {env.world} {cmd}" if env.enabled else cmd
+
+
 def run(args) -> int:
     c = UMSDConfig.load(args.config) if args.config else UMSDConfig()
     if args.steps is not None:
@@ -169,7 +187,16 @@ def run(args) -> int:
     if args.device == "cuda" and not torch.cuda.is_available():
         print("umsd train: --device cuda but no CUDA device is available", file=sys.stderr)
         return 2
-    dev = torch.device(args.device)
+    env, dev = dist.setup(args.device)
+    try:
+        rc = _run(args, c, env, dev)
+        dist.barrier(env)  # rank 0's export is on disk before any rank returns
+        return rc
+    finally:
+        dist.cleanup(env)
+
+
+def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path, log_path = out / "last.pt", out / "log.jsonl"
@@ -180,15 +207,18 @@ def run(args) -> int:
     ds = load_dataset(args.data)
     stats = ds.stats.to_dict()
     norm = Normalizer.from_dict(stats)
-    sampler = PairSampler(ds, "train", c.window, seed=args.seed)
-    val_sampler = PairSampler(ds, "val", c.window, seed=999)  # a fixed batch of every pair kind there is
+    sampler = PairSampler(ds, "train", c.window, seed=env.seed(args.seed), align=c.xfer_align,
+                          progress=env.main and not args.no_progress)
+    bs = env.share(c.batch_size)  # this process's part of the global batch
+    val_sampler = PairSampler(ds, "val", c.window, seed=999, align=c.xfer_align)  # a fixed batch of every kind
     val_batch = val_sampler.sample(c.batch_size, mix=(1, 1, 1 if val_sampler.xfer_anchors else 0)).to(dev)
     torch.manual_seed(args.seed)
     model = UMSDNet(c).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=c.lr, weight_decay=c.weight_decay)
     sched = NoiseSchedule(c.diffusion_steps, c.schedule)
-    gen = torch.Generator().manual_seed(args.seed + 1)  # timesteps + noise
-    rng = np.random.default_rng(args.seed + 2)  # (hop, lookahead) draws
+    res_scale = c.residual_scale if c.residual else None  # losses.umsd_loss: what is diffused
+    gen = torch.Generator().manual_seed(env.seed(args.seed + 1))  # timesteps + noise
+    rng = np.random.default_rng(args.seed + 2)  # (hop, lookahead) draws: the same on every rank
     step, elapsed = 0, 0.0
 
     def load_weights(path, what: str) -> dict:
@@ -205,59 +235,86 @@ def run(args) -> int:
         opt.load_state_dict(obj["optimizer"])
         step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
         r = obj["rng"]
+        per_rank = obj.get("rng_ranks")
+        if per_rank is not None and len(per_rank) == env.world:
+            r = per_rank[env.rank]
+        elif env.rank > 0:
+            print(f"umsd train: rank {env.rank}: {ckpt_path} holds no RNG state for {env.world} processes; "
+                  f"this rank's batches restart from its seed", file=sys.stderr)
+            r = {"torch": torch.get_rng_state(), "gen": gen.get_state(), "sampler": sampler.rng.bit_generator.state,
+                 "hop": r["hop"]}
         torch.set_rng_state(r["torch"])
         gen.set_state(r["gen"])
         sampler.rng.bit_generator.state = r["sampler"]
         rng.bit_generator.state = r["hop"]
-        print(f"umsd train: resumed {ckpt_path} at step {step}", file=sys.stderr)
-        if log_path.is_file():  # drop log rows written after that checkpoint
+        if env.main:
+            print(f"umsd train: resumed {ckpt_path} at step {step}", file=sys.stderr)
+        if log_path.is_file() and env.main:  # drop log rows written after that checkpoint
             rows = [x for x in log_path.read_text().splitlines() if x.strip() and json.loads(x)["step"] < step]
             log_path.write_text("".join(r + "\n" for r in rows))
     elif ckpt_path.is_file() and not args.resume:
         print(f"umsd train: {ckpt_path} exists; pass --resume to continue it or choose another --out", file=sys.stderr)
         return 2
     else:
-        log_path.write_text("")
+        if env.main:
+            log_path.write_text("")
         if args.init:
             obj = load_weights(args.init, "initialise from it")
-            print(f"umsd train: initialised from {args.init} (its step {obj.get('step')})", file=sys.stderr)
-    (out / "config.json").write_text(json.dumps(c.to_dict(), indent=1))
-    (out / "command.txt").write_text("umsd train " + " ".join(shlex.quote(a) for a in sys.argv[2:]) + "\n")
+            if env.main:
+                print(f"umsd train: initialised from {args.init} (its step {obj.get('step')})", file=sys.stderr)
+            if c.residual and not config_of(obj, args.init).residual:
+                zero_head(model)
+                if env.main:
+                    print("umsd train: residual run from an x0 network: head zeroed (x0_hat = content at step 0)",
+                          file=sys.stderr)
+        elif c.residual:
+            zero_head(model)
+    dist.barrier(env)  # every rank has read the run folder before rank 0 writes into it
     n_params = sum(p.numel() for p in model.parameters())
-    print(f"umsd train: {n_params} parameters, {len(sampler.idx)} training clips, batch {c.batch_size} x {c.window} "
-          f"frames, steps {step}..{c.steps}, threads {torch.get_num_threads()}", file=sys.stderr)
+    if env.main:
+        (out / "config.json").write_text(json.dumps(c.to_dict(), indent=1))
+        (out / "command.txt").write_text(_command_line(env) + "\n")
+        print(f"umsd train: {n_params} parameters, {len(sampler.idx)} training clips, batch {c.batch_size} x "
+              f"{c.window} frames ({env.world} x {bs} per process), steps {step}..{c.steps}, "
+              f"threads {torch.get_num_threads()}", file=sys.stderr)
+    net = dist.wrap(model, env, dev)  # what the training step calls (DDP when distributed)
 
     weights = {k: getattr(c, f"w_{k}") for k in ("dcc", "dsc", "xfer", "pos", "vel", "foot")}
 
-    def save():
+    def save(collective: bool = True):
+        """Rank 0 writes last.pt; collective (every rank calls it): with every rank's RNG state."""
         rs = {"torch": torch.get_rng_state(), "gen": gen.get_state(), "sampler": sampler.rng.bit_generator.state,
               "hop": rng.bit_generator.state}
+        per_rank = dist.gather_objects(rs, env) if collective and env.enabled else None
+        if not env.main:
+            return
+        extra = {"rng_ranks": per_rank} if per_rank is not None else {}
         save_checkpoint(ckpt_path, model, c, stats, step, optimizer=opt.state_dict(), rng=rs,
-                        elapsed_s=elapsed, n_params=n_params)
+                        elapsed_s=elapsed, n_params=n_params, world_size=env.world, **extra)
         plot_curve(log_path, out / "curve.png")
 
     from tqdm import tqdm
 
-    bar = tqdm(total=c.steps, initial=step, disable=args.no_progress, unit="step", dynamic_ncols=True)
+    bar = tqdm(total=c.steps, initial=step, disable=args.no_progress or not env.main, unit="step", dynamic_ncols=True)
     last_save = time.perf_counter()
     bad = skipped = 0
-    logf = log_path.open("a")
+    logf = log_path.open("a") if env.main else open(os.devnull, "w")
     model.train()
     try:
         while step < c.steps:
             t0 = time.perf_counter()
-            batch = sampler.sample(c.batch_size, mix=(c.p_dcc, c.p_dsc, c.p_xfer)).to(dev)
+            batch = sampler.sample(bs, mix=(c.p_dcc, c.p_dsc, c.p_xfer)).to(dev)
             if rng.random() < c.p_offline:
                 hop, la = None, 0
             else:
                 hop, la = int(rng.choice(c.hops)), int(rng.choice(c.lookaheads))
             for g in opt.param_groups:
                 g["lr"] = lr_at(step, c)
-            res = umsd_loss(model, batch, norm, sched, hop, la, weights, generator=gen)
+            res = umsd_loss(net, batch, norm, sched, hop, la, weights, generator=gen, residual_scale=res_scale)
             opt.zero_grad(set_to_none=True)
-            res.total.backward()
+            res.total.backward()  # DDP: gradients averaged over the ranks here
             gn = torch.nn.utils.clip_grad_norm_(model.parameters(), c.grad_clip)
-            if torch.isfinite(res.total) and torch.isfinite(gn):
+            if dist.all_true(bool(torch.isfinite(res.total) and torch.isfinite(gn)), env, dev):
                 opt.step()
                 bad = 0
             else:  # never let one non-finite batch poison the weights; stop if it persists
@@ -275,24 +332,26 @@ def run(args) -> int:
                        "grad_norm": float(gn), "s_per_step": dt, "elapsed_s": elapsed, "skipped": skipped}
                 logf.write(json.dumps(row) + "\n")
                 logf.flush()
-            if step % 250 == 0 or step == c.steps - 1:
+            if env.main and (step % 250 == 0 or step == c.steps - 1):
                 logf.write(json.dumps({"step": step, "val": _val_loss(model, val_batch, norm, sched, dev)}) + "\n")
                 logf.flush()
             bar.set_postfix(loss=f"{res.terms['total']:.3f}", dcc=f"{res.terms['dcc']:.3f}",
                             dsc=f"{res.terms['dsc']:.3f}", it_s=f"{1 / dt:.2f}")
             bar.update(1)
             step += 1
-            if time.perf_counter() - last_save > c.ckpt_every_s:
+            if dist.agree(time.perf_counter() - last_save > c.ckpt_every_s, env, dev):
                 save()
                 last_save = time.perf_counter()
     except KeyboardInterrupt:
         print("\numsd train: interrupted, saving", file=sys.stderr)
-        save()
+        save(collective=False)
         return 130
     finally:
         bar.close()
         logf.close()
     save()
+    if not env.main:
+        return 0
     summary = summarize(log_path)
     summary["steps"] = step  # the log keeps every log_every-th step; this is the real count
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
@@ -301,8 +360,9 @@ def run(args) -> int:
         obj = read_checkpoint(ckpt_path)
         obj_summary = {"command": (out / "command.txt").read_text().strip(), "summary": summary,
                        "elapsed_s": elapsed, "n_params": n_params}
+        keep = {k: obj[k] for k in ("rng_ranks", "world_size") if k in obj}
         save_checkpoint(ckpt_path, model, c, stats, step, optimizer=obj["optimizer"], rng=obj["rng"],
-                        elapsed_s=elapsed, n_params=n_params, train_summary=obj_summary)
+                        elapsed_s=elapsed, n_params=n_params, train_summary=obj_summary, **keep)
         info = export_half(ckpt_path, args.export)
         exp = Path(args.export)
         exp.with_suffix(".json").write_text(json.dumps({"config": c.to_dict(), **obj_summary,
