@@ -52,7 +52,7 @@ class StreamTransfer:
         out = PoseFrames.concat(outs)
         res = encode(Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64), FPS))
         v = res.vector()
-        v[0, 84:] = content[0, 84:]  # frame 0's root velocity is a copy in `encode` (padding)
+        v[0, 84:87] = content[0, 84:87]  # frame 0's root velocity and yaw rate are padding in `encode`; its height is the output's
         return v
 
 

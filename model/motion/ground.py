@@ -380,7 +380,8 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
                 v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
                 speed[k] += a * (v - speed[k])
             height = f[k][1] - (floor + REST_L[k])
-            on = height < s.contact_height and speed[k] < s.contact_speed and prev_in is not None
+            # the stream's first frame has no speed yet: a foot at its level then counts as planted
+            on = height < s.contact_height and speed[k] < s.contact_speed
             if on and not contact[k]:  # a plant begins: lock it where the performer's foot is
                 lock[k] = (f[k][0], floor + REST_L[k], f[k][2])  # on the floor: it never hovers
             contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
@@ -392,7 +393,7 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     # for them (attack and release filtered per frame, in order)
     tgt = _ankle_targets(feet, in_feet, LOCK, W, FLOOR)  # (N, L, 3)
     need = _hips_drop(pos[:, :, 0], tgt, np.maximum(W[:, [0, 2]], W[:, [1, 3]])).tolist()  # (N,)
-    drop = st.drop
+    drop = st.drop if st.prev_t is not None else need[0]  # a stream starts where reach needs it
     DROP = np.empty(N)
     for i in range(N):
         tau = s.hips_attack_s if need[i] > drop else s.hips_release_s
