@@ -77,6 +77,7 @@ class GroundSettings:
     floor_rise_s: float = 10.0  # the found floor follows a rise of the input's soles this slowly
     leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps (0: the performer's)
     foot_style: float = 0.0  # how much of the model's foot orientation (world) the free foot keeps
+    swing_height: float = 8.0  # cm over the floor where the model's share of the free foot is whole
     hips_attack_s: float = 0.15  # the hips come down toward what reach needs with this time constant
 
     def __post_init__(self) -> None:
@@ -346,10 +347,6 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     # it: the model's legs are not in step with the performer's (its offsets lag, and its gait is
     # its own), and a foot that arrives anywhere but where the performer's lands must be dragged
     # there when the plant begins
-    b = s.leg_style
-    feet = in_feet + b * (pos[:, :, 2:].reshape(N, 4, 3) - in_feet)
-    fb = s.foot_style
-    foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], fb) if fb > 0 else in_wr[:, :, 2]  # (N, L, 4) world
 
     # 1. per frame, in order (scalar work: each frame's contacts depend on the last's)
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
@@ -389,6 +386,16 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
         W[i], C[i], LOCK[i], FLOOR[i], DT[i] = ramp, contact, lock, floor, dt
         prev_t, prev_in = T[i], f
     W = W * W * (3.0 - 2.0 * W)  # smoothstep: a lock eases in and out (no kink)
+    # the free foot: the performer's path plus leg_style of the model's difference from it, but
+    # only in the air: the share fades to 0 as the performer's foot comes down within
+    # swing_height of the floor, so the foot arrives where the performer's lands
+    above = (in_feet[..., 1] - (FLOOR[:, None] + REST)).reshape(N, 2, 2).min(-1)  # (N, L) cm
+    u = np.clip(above / max(s.swing_height, 1e-6), 0.0, 1.0)
+    air = u * u * (3.0 - 2.0 * u)  # (N, L)
+    b = (s.leg_style * air)[..., None, None]  # (N, L, 1, 1)
+    feet = (in_feet.reshape(N, 2, 2, 3) + b * (pos[:, :, 2:] - in_feet.reshape(N, 2, 2, 3))).reshape(N, 4, 3)
+    fb = s.foot_style * air
+    foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], fb[..., None]) if s.foot_style > 0 else in_wr[:, :, 2]
     # 2. the ankle targets (world, whatever the hips do), then how far the hips must come down
     # for them (attack and release filtered per frame, in order)
     tgt = _ankle_targets(feet, in_feet, LOCK, W, FLOOR)  # (N, L, 3)
