@@ -1,5 +1,7 @@
 """Cost of the grounding stage per output frame and avatar, 1 thread, printed as JSON (the same
-measurement `umsd bench` reports as "grounding").
+measurement `umsd bench` reports as "grounding"), and beside it, in the same run, the whole
+streaming step per input frame (the student, traced graphs, one frame per call as live) with
+grounding on and off, interleaved in rounds so the machine's drift hits both alike.
 
     python benchmarks/bench_ground.py [--seconds 10] [--json docs/bench/ground_bench.json]
 """
@@ -13,6 +15,37 @@ import sys
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
+def step_costs(frames, seconds: float, rounds: int = 3) -> dict:
+    import time
+
+    import numpy as np
+
+    from umsd_live.model.motion.ground import GroundSettings
+    from umsd_live.runtime.stream import StreamSettings, Stylizer
+
+    n = min(len(frames), int(seconds * 60))
+    runs = {}
+    for on in (True, False):
+        sty = Stylizer.from_checkpoint(settings=StreamSettings(ground=GroundSettings(enabled=on)))
+        sty.warmup(1)
+        runs[on] = (sty, [])
+    for _ in range(rounds):
+        for on, (sty, costs) in runs.items():
+            st = sty.init_state()
+            for i in range(n):
+                t0 = time.perf_counter()
+                _, st = sty.step(frames.slice(i, i + 1), st)
+                costs.append(time.perf_counter() - t0)
+    res = {}
+    for on, (_, costs) in runs.items():
+        c = np.array(costs) * 1e3
+        res["ground_on" if on else "ground_off"] = {"ms_per_input_frame_median": round(float(np.median(c)), 4),
+                                                    "ms_per_input_frame_mean": round(float(c.mean()), 4),
+                                                    "ms_per_input_frame_p99": round(float(np.percentile(c, 99)), 4)}
+    res["mean_added_ms"] = round(res["ground_on"]["ms_per_input_frame_mean"] - res["ground_off"]["ms_per_input_frame_mean"], 4)
+    return res
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=10.0)
@@ -24,7 +57,8 @@ def main(argv=None) -> int:
 
     torch.set_num_threads(1)
     frames = demo_frames(a.seconds + 1.0)
-    out = {"machine_noise": machine_noise(2.0), "grounding": grounding_cost(frames, a.seconds + 1.0)}
+    out = {"machine_noise": machine_noise(2.0), "grounding": grounding_cost(frames, a.seconds + 1.0),
+           "stylizer_step": step_costs(frames, a.seconds)}
     text = json.dumps(out, indent=1)
     if a.json:
         with open(a.json, "w") as f:
