@@ -59,11 +59,11 @@ def main(argv=None) -> int:
     frames = demo_frames(a.seconds + 1.0)
     out = {"machine_noise": machine_noise(2.0), "grounding": grounding_cost(frames, a.seconds + 1.0),
            "stylizer_step": step_costs(frames, a.seconds)}
-    text = json.dumps(out, indent=1)
     if a.json:
-        with open(a.json, "w") as f:
-            f.write(text + "\n")
-    print(text)
+        from umsd_live.model.eval.evaluate import write_json
+
+        write_json(out, a.json)
+    print(json.dumps(out, indent=1))
     return 0
 
 
