@@ -21,7 +21,7 @@ def test_dtw_matches_loop_twin(T, S, band):
     total, path = P.dtw(cost, band)
     want, want_path = P.dtw_ref(cost, band)
     assert total == pytest.approx(want, rel=1e-12)
-    np.testing.assert_array_equal(path, want_path)
+    assert path.dtype.kind == want_path.dtype.kind == "i" and (path == want_path).all()  # integer index pairs
     assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (T - 1, S - 1)
     steps = np.diff(path, axis=0)
     assert ((steps >= 0) & (steps <= 1)).all() and (steps.sum(1) >= 1).all()  # monotone, unit steps

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from floats import same_bits
 from umsd_live.model.motion import ground as G
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.contacts import foot_contacts
@@ -103,7 +104,7 @@ def test_state_is_returned_not_changed(bandai_d2):
     keep = (st1.lock.copy(), st1.ramp.copy(), st1.speed.copy())
     G.ground_frames(np.arange(20, 40) / FPS, m.rot[20:40], m.root_pos[20:40], m.rot[20:40], m.root_pos[20:40], st1)
     for a, b in zip(keep, (st1.lock, st1.ramp, st1.speed)):
-        np.testing.assert_array_equal(a, b)  # noqa: same object's values, unchanged (copied bits)
+        assert same_bits(a, b)  # the state's own arrays, never written to (copied bits)
 
 
 def test_floor_is_found_or_set_and_no_toe_goes_under_it(bandai_d2):
