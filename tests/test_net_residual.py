@@ -56,6 +56,7 @@ def test_config_switch_defaults_off_and_committed_checkpoints_load_as_before():
 def test_zero_head_returns_the_content_exactly(hop, la):
     m = _net(zero=True)
     x, t, content, style = _inputs()
+    # exact by construction on any CPU: a zero head gives content + s * 0, and x + 0.0 == x in IEEE
     assert torch.equal(m(x, t, content, style, hop=hop, lookahead=la), content)
 
 
