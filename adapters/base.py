@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from umsd_live.runtime.frames import PoseFrames
+from umsd_live.model.motion.frames import PoseFrames
 
 # wall = monotonic + offset, fixed once per process so both clocks agree to the microsecond
 _WALL_OFFSET = time.time() - time.monotonic()

@@ -15,10 +15,10 @@ from abc import abstractmethod
 
 import numpy as np
 
-from umsd_live.model.motion.bvh import read_bvh, write_bvh
+from umsd_live.model.motion.bvh import write_bvh
+from umsd_live.model.motion.frames import PoseFrames
+from umsd_live.model.motion.reader import read_canonical
 from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
-from umsd_live.model.retarget import any_to_canonical
-from umsd_live.runtime.frames import PoseFrames
 
 from .base import OutFrame, Sink, Source, SourceClosed, now
 
@@ -84,11 +84,6 @@ class ClockedSource(Source):
         self._wake.set()
 
 
-def load_canonical(path: str) -> Motion:
-    """Any BVH the foundation reads -> canonical Motion (Bandai directly, other rigs retargeted)."""
-    return any_to_canonical(read_bvh(path))
-
-
 class BvhReplaySource(ClockedSource):
     """A BVH file replayed at real time (x speed), looping with continuous root travel."""
 
@@ -96,9 +91,7 @@ class BvhReplaySource(ClockedSource):
 
     def __init__(self, path: str, speed: float = 1.0, loop: bool = True) -> None:
         self.path = path
-        self.motion = load_canonical(path)
-        if self.motion.num_frames < 1:
-            raise SkeletonError(f"{path}: no frames")
+        self.motion = read_canonical(path)  # MotionReadError when missing, malformed or empty
         super().__init__(self.motion.fps, speed)
         self.loop = loop
         r = self.motion.root_pos

@@ -19,7 +19,7 @@ from typing import Awaitable, Callable
 
 import numpy as np
 
-from umsd_live.runtime.frames import PoseFrames
+from umsd_live.model.motion.frames import PoseFrames
 
 from .base import Counters, OutFrame, QueueSource, Sink, now
 from .control import ControlCommand, ControlError, command_from_osc

@@ -15,7 +15,7 @@ import re
 import zmq
 import zmq.asyncio
 
-from umsd_live.runtime.frames import PoseFrames
+from umsd_live.model.motion.frames import PoseFrames
 
 from .base import OutFrame, Sink, Source, SourceClosed, now
 from .pose_schema import (MAX_MESSAGE_BYTES, SKELETON_PREFIX, SchemaError, decode_pose, encode_pose,

@@ -20,10 +20,10 @@ def stream_and_ground(path: str, style: str, strength: float):
     on (same seed, so the styled motion is the one the grounded output corrects)."""
     import torch
 
-    from umsd_live.model.eval.transfer import read_canonical
+    from umsd_live.model.motion.reader import read_canonical
+    from umsd_live.model.motion.frames import PoseFrames
     from umsd_live.model.motion.ground import GroundSettings
     from umsd_live.model.motion.resample import nominal_fps
-    from umsd_live.runtime.frames import PoseFrames
     from umsd_live.runtime.stream import StreamSettings, Stylizer
 
     torch.set_num_threads(1)

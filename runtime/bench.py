@@ -55,17 +55,16 @@ def demo_frames(seconds: float):
     """A 60 fps input: a real walk from the data when present, else the built-in test walk."""
     from umsd_live.model.motion.resample import resample_motion
 
-    from .frames import PoseFrames
+    from umsd_live.model.motion.frames import PoseFrames
 
     mo = None
     try:
-        from umsd_live.model.motion.bvh import read_bvh
         from umsd_live.model.motion.dataset import data_root
-        from umsd_live.model.motion.skeleton import canonical_from_bvh
+        from umsd_live.model.motion.reader import read_canonical
 
         p = data_root() / "bandai/dataset-2/dataset-2_walk_normal_001.bvh"
         if p.is_file():
-            mo = canonical_from_bvh(read_bvh(p))
+            mo = read_canonical(p)
             mo.fps = 30.0
     except Exception:  # noqa: BLE001 - any failure falls back to the synthetic walk
         mo = None

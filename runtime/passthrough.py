@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, replace
 
-from .frames import PoseFrames
+from umsd_live.model.motion.frames import PoseFrames
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.skeleton import NUM_JOINTS
 
-from .frames import PoseFrames
 from .stream import StreamInputError, StreamSettings, _raise_or_return
 
 MAX_PROCESSES = 8

@@ -36,8 +36,8 @@ import numpy as np
 from umsd_live.adapters.base import Sink, Source, SourceClosed, now
 from umsd_live.adapters.control import ControlCommand, MAX_SPEC
 from umsd_live.adapters.pose_schema import AVATAR_RE, MAX_ROOT_CM
+from umsd_live.model.motion.frames import PoseFrames
 
-from .frames import PoseFrames
 from .server_stream import AvatarStream
 
 MAX_AVATARS = 16

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from umsd_live.adapters.base import OutFrame, Source, now, wall
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.quat import quat_slerp
-from umsd_live.runtime.frames import PoseFrames
 
 HISTORY_S = 4.0
 

@@ -30,6 +30,7 @@ import torch
 
 from umsd_live.model.motion import ground as gnd
 from umsd_live.model.motion.features import D_STYLE, encode, style_positions
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.skeleton import NUM_JOINTS
 from umsd_live.model.net.attention import StyleCache
@@ -39,7 +40,6 @@ from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.model.motion.resample import MODEL_FPS
 
 from .engine import EngineState, WindowEngine, default_timesteps
-from .frames import PoseFrames
 from .stream_io import (EncoderState, GridResampler, OffsetUpsampler, ResampleState, UpsampleState,
                         encode_frames, styled_offsets)
 
@@ -511,7 +511,7 @@ def settle_heap() -> None:
 
 def style_clip_positions(path: str) -> np.ndarray:
     """An example clip (any rig the project reads) -> (S, 63) float32 root-relative positions."""
-    from umsd_live.model.eval.transfer import read_canonical, to_model_rate
+    from umsd_live.model.motion.reader import read_canonical, to_model_rate
 
     pos = style_positions(encode(to_model_rate(read_canonical(path))))  # (S, J, 3)
     return pos.reshape(pos.shape[0], -1)

@@ -37,11 +37,11 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import torch
 
-    from umsd_live.model.eval.transfer import read_canonical
     from umsd_live.model.motion.bvh import write_bvh
+    from umsd_live.model.motion.frames import PoseFrames
+    from umsd_live.model.motion.reader import read_canonical
     from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
 
-    from .frames import PoseFrames
     from .stream import StreamSettings, Stylizer
 
     torch.set_num_threads(max(1, args.threads))

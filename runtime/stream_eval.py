@@ -30,9 +30,8 @@ class StreamTransfer:
         import torch
 
         from umsd_live.model.motion.features import MotionFeatures, decode, encode
+        from umsd_live.model.motion.frames import PoseFrames
         from umsd_live.model.motion.skeleton import Motion
-
-        from .frames import PoseFrames
 
         T = content.shape[0]
         rot = content[:, :84].reshape(T, 21, 4).astype(np.float64)

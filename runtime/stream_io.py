@@ -20,9 +20,8 @@ import numpy as np
 
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.features import D_MOTION
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.resample import MODEL_FPS
-
-from .frames import PoseFrames
 
 ON_GRID_TOL = 1e-3  # s; an input frame this close to a grid time is taken as on the grid
 

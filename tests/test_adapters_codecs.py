@@ -16,10 +16,10 @@ from umsd_live.adapters.demo import DemoWalk
 from umsd_live.adapters.pose_schema import (ROT_BYTES, SchemaError, decode_pose, decode_skeleton, encode_pose,
                                   encode_skeleton)
 from umsd_live.adapters.vmc_codec import VmcAssembler, encode_vmc_frame, vmc_messages
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.quat import quat_angle
 from umsd_live.model.motion.skeleton import FOOT_JOINTS, JOINTS, OFFSETS, PARENTS, UNITY_NAMES, Motion, heading_angle
 from umsd_live.runtime.passthrough import PassThroughStylizer
-from umsd_live.runtime.frames import PoseFrames
 
 from floats import assert_same_bits
 

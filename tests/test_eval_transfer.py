@@ -9,9 +9,10 @@ import pytest
 import torch
 
 from umsd_live.model.eval.transfer import (MIN_STYLE_FRAMES, ModelTransfer, apply_root, load_model, pad_frames,
-                                 read_canonical, sample_features)
+                                           sample_features)
 from umsd_live.model.motion.bvh import read_bvh, write_bvh
 from umsd_live.model.motion.features import D_ROT, encode, style_positions
+from umsd_live.model.motion.reader import read_canonical
 from umsd_live.model.net.checkpoint import save_checkpoint
 from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet

@@ -16,7 +16,7 @@ import pytest
 import zmq
 
 from umsd_live.adapters.pose_schema import decode_pose, decode_skeleton
-from umsd_live.adapters.replay import load_canonical
+from umsd_live.model.motion.reader import read_canonical
 from umsd_live.model.motion.skeleton import JOINTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -116,7 +116,7 @@ def test_bvh_replay_to_zmq_end_to_end(tmp_path):
     assert "every socket closed" in out and "[a0] bvh" in out
     assert port_is_free(port)  # the PUB socket was really closed (no listener left)
 
-    clip = load_canonical(str(CLIP))
+    clip = read_canonical(str(CLIP))
     T = clip.num_frames
     frames = [m for m, _ in got["early"]]
     assert len(frames) >= 5 * 30 * 0.7, f"only {len(frames)} frames in 5 s at 30 fps"
@@ -145,7 +145,7 @@ def test_bvh_replay_to_zmq_end_to_end(tmp_path):
                       "frames": len(frames)}))
 
     # the recorder wrote the styled and input streams as BVH (pass-through: identical to the clip)
-    rec = load_canonical(str(tmp_path / "rec" / "a0_styled.bvh"))
+    rec = read_canonical(str(tmp_path / "rec" / "a0_styled.bvh"))
     assert rec.num_frames >= len(frames) - 5
     k0 = int(np.abs(np.abs((clip.rot * rec.rot[:1]).sum(-1)) - 1.0).max(axis=1).argmin())
     n = min(T - k0, rec.num_frames)

@@ -13,7 +13,8 @@ import pytest
 
 from umsd_live.adapters.base import OutFrame
 from umsd_live.adapters.demo import DemoWalk
-from umsd_live.adapters.replay import BvhRecorderSink, load_canonical, record_folder
+from umsd_live.adapters.replay import BvhRecorderSink, record_folder
+from umsd_live.model.motion.reader import read_canonical
 
 REPO = Path(__file__).resolve().parents[1]
 FPS = 60.0
@@ -34,7 +35,7 @@ def _frames(avatar: str, n: int, shift: float = 0.0) -> list[OutFrame]:
 def _assert_motion(path: Path, frames: list[OutFrame], styled: bool = True) -> None:
     """The file holds the live (not held) frames' poses, up to the BVH text's precision."""
     live = [f for f in frames if not f.stale]
-    m = load_canonical(str(path))
+    m = read_canonical(str(path))
     assert m.num_frames == len(live) and m.fps == pytest.approx(FPS, rel=1e-6)
     rot = np.stack([f.rot if styled else f.in_rot for f in live])
     root = np.stack([f.root_pos if styled else f.in_root_pos for f in live])
@@ -133,7 +134,7 @@ def test_cli_prints_the_paths_at_start_and_at_exit(tmp_path):
     assert target.is_file() and not (tmp_path / "C.bvh").is_dir()
     start = r.stdout.index("running")
     assert f"output BVH recording, written on exit: [a0] {target}" in r.stdout[:start], r.stdout
-    n = load_canonical(str(target)).num_frames
+    n = read_canonical(str(target)).num_frames
     assert n >= 1.5 * 60 * 0.5 and f"  recorded {target} ({n} frames)" in r.stdout[start:], r.stdout
 
     r = _live(["--record", "two.bvh", "--input", "demo", "--input", "demo", "--duration", "1"], tmp_path)

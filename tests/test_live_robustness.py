@@ -135,7 +135,7 @@ class _Spin:
         pass
 
     async def recv(self):
-        from umsd_live.runtime.frames import PoseFrames
+        from umsd_live.model.motion.frames import PoseFrames
         self._k += 1
         return PoseFrames(np.array([self._k * 1e-4]), self.rot[None], self.root[None])
 

@@ -14,7 +14,7 @@ FPS = 30.0
 
 
 def _clip(path):
-    from umsd_live.model.eval.transfer import read_canonical
+    from umsd_live.model.motion.reader import read_canonical
 
     return read_canonical(path)
 
@@ -128,7 +128,7 @@ def test_streamed_walk_keeps_each_plant_within_1cm(bandai_d2):
     a locked toe stays put on the ground plane once its lock is in (after blend_in_s), through
     every contact, at the performer's own toe height (which rises by up to release_height as
     the performer's heel and toe come off the floor before the contact ends)."""
-    from umsd_live.runtime.frames import PoseFrames
+    from umsd_live.model.motion.frames import PoseFrames
     from umsd_live.runtime.stream import Stylizer
 
     m = _clip(bandai_d2 / "dataset-2_walk_normal_008.bvh")
@@ -162,7 +162,7 @@ def test_streamed_walk_keeps_each_plant_within_1cm(bandai_d2):
 
 
 def test_strength_two_stays_inside_the_body_limits(bandai_d2):
-    from umsd_live.runtime.frames import PoseFrames
+    from umsd_live.model.motion.frames import PoseFrames
     from umsd_live.runtime.stream import Stylizer
 
     m = _clip(bandai_d2 / "dataset-2_walk_normal_008.bvh")

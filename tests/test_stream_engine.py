@@ -5,13 +5,13 @@ import pytest
 import torch
 
 from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.resample import resample_motion
 from umsd_live.model.motion.skeleton import canonical_from_bvh
 from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.model.net.losses import Normalizer
 from umsd_live.runtime.engine import EngineState, WindowEngine, default_timesteps, frame_noise, reference_clip
-from umsd_live.runtime.frames import PoseFrames
 from umsd_live.runtime.stream import StreamInputError, StreamSettings, Stylizer
 
 from floats import assert_same_bits

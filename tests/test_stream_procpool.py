@@ -3,8 +3,8 @@ in-process, keeps bad input and a dead worker to their own streams, and forwards
 import numpy as np
 import pytest
 
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.runtime.bench import demo_frames
-from umsd_live.runtime.frames import PoseFrames
 from umsd_live.runtime.procpool import ProcessPool
 from umsd_live.runtime.stream import StreamInputError, Stylizer, student_checkpoint_path
 

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from umsd_live.model.motion.bvh import read_bvh
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.skeleton import Motion, canonical_from_bvh
-from umsd_live.runtime.frames import PoseFrames
 from umsd_live.runtime.stream import StreamSettings, Stylizer, student_checkpoint_path
 
 pytestmark = pytest.mark.skipif(not student_checkpoint_path().is_file(),

@@ -420,13 +420,13 @@ def score_files(models: EvalModels, paths: list[str], json_out: str | None = Non
 
     from umsd_live.model.motion.features import encode
 
-    from .transfer import TransferError, read_canonical, to_model_rate
+    from umsd_live.model.motion.reader import MotionReadError, read_canonical, to_model_rate
 
     rows = []
     for p in paths:
         try:
             x = encode(to_model_rate(read_canonical(p))).vector()
-        except TransferError as e:
+        except MotionReadError as e:
             print(f"umsd eval: {e}", file=sys.stderr)
             return 2
         top = models.top([x])[0]

@@ -2,8 +2,8 @@
 
     umsd transfer --content C.bvh --style S.bvh --out O.bvh [--steps N] [--checkpoint P] [--png F]
 
-Pipeline: BVH -> canonical skeleton (canonical_from_bvh; other humanoid rigs through
-model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
+Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
+through model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
 model.net.sample.sample_clip (DDIM, the whole clip as one bidirectional span) -> decode
 from the content's start pose -> back to the content file's rate -> BVH (canonical rig).
 
@@ -28,16 +28,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from umsd_live.model.motion.bvh import BvhError, read_bvh, write_bvh
+from umsd_live.model.motion.bvh import write_bvh
 from umsd_live.model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
+from umsd_live.model.motion.reader import MotionReadError, read_canonical, to_model_rate
 from umsd_live.model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
-from umsd_live.model.motion.skeleton import Motion, SkeletonError, canonical_to_bvh
+from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
 
 DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
@@ -50,32 +50,6 @@ class TransferError(ValueError):
 
 
 # --------------------------------------------------------------------------------------- input
-
-def read_canonical(path: str | Path) -> Motion:
-    """Any BVH -> a canonical clip; rigs that are not the canonical one go through retargeting."""
-    path = str(path)
-    if not Path(path).is_file():
-        raise TransferError(f"BVH file not found: {path}")
-    try:
-        bvh = read_bvh(path)
-    except BvhError as e:
-        raise TransferError(f"cannot read BVH: {e}") from None
-    if bvh.num_frames < 1:
-        raise TransferError(f"{path}: BVH has no frames")
-    from umsd_live.model.retarget import any_to_canonical
-
-    try:
-        return any_to_canonical(bvh)
-    except (SkeletonError, ValueError) as e:
-        raise TransferError(f"{path}: not on the canonical skeleton, and retargeting it failed: {e}") from None
-
-
-def to_model_rate(m: Motion) -> Motion:
-    src = nominal_fps(m.fps)
-    if abs(src - MODEL_FPS) < 1e-9:
-        return replace(m, fps=MODEL_FPS)
-    return resample_motion(m, MODEL_FPS)
-
 
 def pad_frames(x: np.ndarray, length: int) -> np.ndarray:
     """(T, D) -> (max(T, length), D), padded by repeating the last frame."""
@@ -241,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
         dt = time.perf_counter() - t0
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_bvh(args.out, canonical_to_bvh(out))
-    except (TransferError, OSError) as e:
+    except (TransferError, MotionReadError, OSError) as e:
         print(f"umsd transfer: {e}", file=sys.stderr)
         return 2
     print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps "
@@ -256,6 +230,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["DEFAULT_STEPS", "MIN_STYLE_FRAMES", "ROOT_MODES", "TransferError", "read_canonical", "to_model_rate",
-           "pad_frames", "load_model", "apply_root", "sample_features", "ModelTransfer", "transfer_motion",
-           "add_arguments", "run"]
+__all__ = ["DEFAULT_STEPS", "MIN_STYLE_FRAMES", "ROOT_MODES", "TransferError", "pad_frames", "load_model", "apply_root",
+           "sample_features", "ModelTransfer", "transfer_motion", "add_arguments", "run"]

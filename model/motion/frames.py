@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from umsd_live.model.motion.skeleton import NUM_JOINTS
+from .skeleton import NUM_JOINTS
 
 
 @dataclass
