@@ -42,6 +42,17 @@ def from_wall(w: float) -> float:
     return w - _WALL_OFFSET
 
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
+
+
+def check_bind_host(host: str, bind_all: bool, what: str) -> str:
+    """`host` when it is a loopback name or the user passed --bind-all, else ValueError naming `what`
+    (DESIGN.md section 5: bind everything to 127.0.0.1 unless the user asks for more)."""
+    if host not in LOOPBACK and not bind_all:
+        raise ValueError(f"{what} on {host} binds beyond loopback; pass --bind-all to allow it")
+    return host
+
+
 class SourceClosed(Exception):
     """Raised by `Source.recv()` once the source is stopped or has no more frames."""
 

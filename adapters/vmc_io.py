@@ -21,16 +21,9 @@ import numpy as np
 
 from umsd_live.model.motion.frames import PoseFrames
 
-from .base import Counters, OutFrame, QueueSource, Sink, now
+from .base import Counters, OutFrame, QueueSource, Sink, check_bind_host, now
 from .control import ControlCommand, ControlError, command_from_osc
 from .vmc_codec import MAX_OSC_DATAGRAM, OscError, VmcAssembler, encode_vmc_frame, parse_packet
-from .zmq_io import LOOPBACK
-
-
-def check_bind_host(host: str, bind_all: bool, what: str) -> str:
-    if host not in LOOPBACK and not bind_all:
-        raise ValueError(f"{what} on {host} binds beyond loopback; pass --bind-all to allow it")
-    return host
 
 
 def _vrm():

@@ -39,9 +39,8 @@ from websockets.http11 import Request, Response
 
 from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS
 
-from .base import Counters, OutFrame, Sink
+from .base import Counters, OutFrame, Sink, check_bind_host
 from .control import MAX_JSON_BYTES, ControlCommand, ControlError, message_bytes, parse_json_command
-from .vmc_io import check_bind_host
 
 logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
 SNDBUF = 64 * 1024

@@ -17,11 +17,10 @@ import zmq.asyncio
 
 from umsd_live.model.motion.frames import PoseFrames
 
-from .base import OutFrame, Sink, Source, SourceClosed, now
+from .base import OutFrame, Sink, Source, SourceClosed, check_bind_host, now
 from .pose_schema import (MAX_MESSAGE_BYTES, SKELETON_PREFIX, SchemaError, decode_pose, encode_pose,
                           encode_skeleton)
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
 MAX_RECV_BYTES = 1 << 20  # per message, enforced inside ZeroMQ (decode_pose's own limit is 16 KiB)
 
 
@@ -32,9 +31,7 @@ def check_bind_endpoint(endpoint: str, bind_all: bool) -> str:
         return endpoint
     if not m:
         raise ValueError(f"ZeroMQ endpoint {endpoint!r}: expected tcp://HOST:PORT (or ipc://PATH)")
-    host = m.group(2)
-    if host not in LOOPBACK and not bind_all:
-        raise ValueError(f"ZeroMQ endpoint {endpoint!r} binds beyond loopback; pass --bind-all to allow it")
+    check_bind_host(m.group(2), bind_all, "ZeroMQ endpoint")
     return endpoint
 
 
