@@ -79,6 +79,39 @@ class Counters:
                 "reasons": dict(self.reasons), "ignored": dict(self.ignored)}
 
 
+class Budget:
+    """A token bucket: at most `rate` items per second on average and `burst` at once.
+
+    One per source, so a source flooded with messages (garbage or not) parses a bounded number
+    per second and cannot starve the other avatars on the shared event loop (issue 19, 6).
+    """
+
+    def __init__(self, rate: float, burst: int) -> None:
+        if not (rate > 0 and burst >= 1):
+            raise ValueError(f"budget rate ({rate}) and burst ({burst}) must be positive")
+        self.rate, self.burst = float(rate), int(burst)
+        self._tokens = float(burst)
+        self._t = now()
+
+    def _refill(self) -> None:
+        t = now()
+        self._tokens = min(float(self.burst), self._tokens + (t - self._t) * self.rate)
+        self._t = t
+
+    def take(self, n: int) -> int:
+        """Take up to n tokens -> how many were granted (0 when the bucket is empty)."""
+        self._refill()
+        k = min(int(n), int(self._tokens))
+        self._tokens -= k
+        return k
+
+    def wait_s(self, n: int = 1) -> float:
+        """Seconds until n tokens are there (0 when they are now)."""
+        self._refill()
+        n = min(int(n), self.burst)
+        return max(0.0, (n - self._tokens) / self.rate)
+
+
 class Source(ABC):
     """A timestamped pose stream on the canonical skeleton."""
 

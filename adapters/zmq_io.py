@@ -17,7 +17,7 @@ import zmq.asyncio
 
 from umsd_live.model.motion.frames import PoseFrames
 
-from .base import OutFrame, Sink, Source, SourceClosed, check_bind_host, now
+from .base import Budget, OutFrame, Sink, Source, SourceClosed, check_bind_host, now
 from .pose_schema import (MAX_MESSAGE_BYTES, SKELETON_PREFIX, SchemaError, decode_pose, encode_pose,
                           encode_skeleton)
 
@@ -58,6 +58,16 @@ class _OwnedSocket:
 # without a trace; tests/test_adapters_zmq.py). 4096 takes a 2 s stall of 32 avatars at 60 fps
 # and bounds a subscriber that stops reading to about 2 MB (pose messages are ~500 bytes).
 SEND_HWM = 4096
+
+# The SUB's budget (ZmqSubSource): messages held by ZeroMQ, parsed per second and at once, the
+# tokens an empty bucket waits for, and how many parses run between yields to the loop. 1000/s
+# is the fastest source rate the server takes (MAX_SOURCE_FPS); the fuzz suite's 660 messages
+# a second stay under it.
+RECV_HWM = 64
+PARSE_RATE_HZ = 1000.0
+PARSE_BURST = 128
+PACE_CHUNK = 32
+PARSE_YIELD = 16
 
 
 class ZmqPubSink(_OwnedSocket, Sink):
@@ -146,12 +156,22 @@ class ZmqSubSource(_OwnedSocket, Source):
     and a SUB that connected does not reconnect after that by itself (one 1 MiB message cut
     the input off for good, silently). A monitor task sees the disconnect, counts it
     ("disconnect": the oversized message, or a publisher that went away) and connects again.
+
+    Budget (issue 19, 6: 300k garbage messages in 4.4 s left another avatar at 0 frames, since
+    this reader drained the socket for as long as it had messages): at most `rate` messages per
+    second are parsed (`burst` at once; a `Budget`), the newest first. Per wake-up it takes what
+    its ZeroMQ queue holds (at most RECV_HWM messages; the rest waits in TCP and the publisher's
+    queue, and a PUB drops at its own send HWM, unseen here), parses the newest it has tokens
+    for and counts the older ones as dropped ("budget"); with the bucket empty it sleeps until
+    PACE_CHUNK tokens are back. A flood then costs this loop at most ~RECV_HWM receives per
+    PACE_CHUNK / rate seconds plus `rate` parses per second (measured ~30 us a receive, ~60 us
+    a parse: ~12 % of a core), in slices of PARSE_YIELD parses.
     """
 
     kind = "zmq"
 
     def __init__(self, endpoint: str, avatar: str | None = None, max_bytes: int = MAX_MESSAGE_BYTES,
-                 ctx: zmq.asyncio.Context | None = None) -> None:
+                 ctx: zmq.asyncio.Context | None = None, rate: float = PARSE_RATE_HZ, burst: int = PARSE_BURST) -> None:
         super().__init__()
         self.endpoint = endpoint
         self.avatar = avatar
@@ -164,11 +184,12 @@ class ZmqSubSource(_OwnedSocket, Source):
         self.reconnects = 0
         self._monitor = None
         self._watch_task = None
+        self.budget = Budget(rate, burst)
 
     async def start(self) -> None:
         s = self.ctx.socket(zmq.SUB)
         s.setsockopt(zmq.LINGER, 0)
-        s.setsockopt(zmq.RCVHWM, 256)
+        s.setsockopt(zmq.RCVHWM, RECV_HWM)
         s.setsockopt(zmq.MAXMSGSIZE, MAX_RECV_BYTES)  # memory guard (see the class docstring)
         if self.endpoint.startswith("tcp://["):
             s.setsockopt(zmq.IPV6, 1)
@@ -219,17 +240,31 @@ class ZmqSubSource(_OwnedSocket, Source):
         while True:
             if self._stopped or self.sock is None:
                 raise SourceClosed(self.describe())
+            if self.budget.wait_s(1) > 0:  # over budget: wait for a chunk, not for every token
+                await asyncio.sleep(self.budget.wait_s(PACE_CHUNK))
+                continue
             try:
-                parts = await self.sock.recv_multipart()
+                raw = [await self.sock.recv_multipart()]
+                # what else is already waiting (at most RECV_HWM: ZeroMQ holds no more), newest last
+                while len(raw) < RECV_HWM and self.sock is not None:
+                    try:
+                        raw.append(self.sock.recv_multipart(zmq.NOBLOCK).result())
+                    except zmq.Again:
+                        break
             except (zmq.ZMQError, AttributeError):
                 raise SourceClosed(self.describe()) from None
             t = now()
-            msgs = [m for m in [self._accept(parts)] if m is not None]
-            # drain what else is already waiting into the same batch (completes without waiting)
-            while self.sock is not None and self.sock.getsockopt(zmq.EVENTS) & zmq.POLLIN:
-                m = self._accept(await self.sock.recv_multipart())
+            k = max(1, self.budget.take(len(raw)))
+            if k < len(raw):  # newest wins: the older messages beyond the budget are not parsed
+                self.counters.received += len(raw) - k
+                self.counters.drop("budget", len(raw) - k)
+            msgs = []
+            for i, parts in enumerate(raw[len(raw) - k:]):
+                m = self._accept(parts)
                 if m is not None:
                     msgs.append(m)
+                if i % PARSE_YIELD == PARSE_YIELD - 1:  # a long batch lets the other tasks in between
+                    await asyncio.sleep(0)
             if not msgs:
                 continue
             self.counters.frames += len(msgs)

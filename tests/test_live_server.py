@@ -121,6 +121,7 @@ def test_fuzzed_zmq_input_is_dropped_and_counted_other_streams_unaffected():
                 pub.send_multipart(parts)
                 sent += 1
             await until(lambda: z.source.counters.received - base >= sent, what="fuzz delivery")
+            await asyncio.sleep(0.15)  # under the input's parse budget (1000/s, zmq_io.PARSE_RATE_HZ)
         good_before = z.source.counters.frames
         for k in range(20):  # the fuzzed stream still works afterwards
             seq += 1
