@@ -12,10 +12,12 @@ JSON (WebSocket text message, at most MAX_JSON_BYTES):
     {"op": "add_avatar", "spec": "demo" | "bvh:PATH" | "vmc:HOST:PORT" | "zmq:ENDPOINT", "name": "a2"}
     {"op": "remove_avatar", "avatar": "a2"}
     {"op": "ground", "avatar": "a0" | "*", "on": false}   (grounding: foot plants, leg IK, floor)
+    {"op": "record", "avatar": "a0", "on": true}          (viewer recording to BVH: runtime/recorder.py)
 OSC (address, then args; numbers may be int or float):
     /umsd/style s avatar, s style[, f crossfade]     /umsd/strength s avatar, f value
     /umsd/blend s avatar, s a, s b, f w               /umsd/avatar/add s spec[, s name]
     /umsd/avatar/remove s avatar                     /umsd/ground s avatar, i on (0 or 1; T/F too)
+    /umsd/record s avatar, i on
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ MAX_STR = 256
 MAX_SPEC = 512
 STRENGTH_RANGE = (0.0, 2.0)  # 0 = input, 1 = full style, above 1 exaggerates
 CROSSFADE_RANGE = (0.0, 10.0)  # seconds
-OPS = ("style", "strength", "blend", "add_avatar", "remove_avatar", "ground")
+OPS = ("style", "strength", "blend", "add_avatar", "remove_avatar", "ground", "record")
 
 
 class ControlError(ValueError):
@@ -103,12 +105,14 @@ def command_from_dict(d) -> ControlCommand:
     if op == "blend":
         return ControlCommand(op, _avatar(d.get("avatar", "*")), a=_str(d.get("a"), "a"),
                               b=_str(d.get("b"), "b"), w=_num(d.get("w"), "w", 0.0, 1.0))
-    if op == "ground":
+    if op in ("ground", "record"):
         on = d.get("on")
         if isinstance(on, int) and not isinstance(on, bool) and on in (0, 1):  # OSC sends an int
             on = bool(on)
         if not isinstance(on, bool):
             raise ControlError(f"'on' must be true or false, got {str(on)[:40]!r}")
+        if op == "record":  # one avatar per recording, named
+            return ControlCommand(op, _avatar(d.get("avatar"), allow_all=False), on=on)
         return ControlCommand(op, _avatar(d.get("avatar", "*")), on=on)
     if op == "add_avatar":
         name = d.get("name", "")
@@ -140,7 +144,7 @@ def parse_json_command(text: str | bytes) -> ControlCommand:
 
 
 OSC_ADDRESSES = ("/umsd/style", "/umsd/strength", "/umsd/blend", "/umsd/avatar/add", "/umsd/avatar/remove",
-                 "/umsd/ground")
+                 "/umsd/ground", "/umsd/record")
 
 
 def command_from_osc(address: str, args: list) -> ControlCommand:
@@ -173,6 +177,9 @@ def command_from_osc(address: str, args: list) -> ControlCommand:
     elif address == "/umsd/ground":
         need(2, 2)
         d = {"op": "ground", "avatar": args[0], "on": args[1]}
+    elif address == "/umsd/record":
+        need(2, 2)
+        d = {"op": "record", "avatar": args[0], "on": args[1]}
     else:
         raise ControlError(f"unknown OSC control address {address[:60]!r}")
     return command_from_dict(d)

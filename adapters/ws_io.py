@@ -38,6 +38,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
 from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS
+from umsd_live.model.retarget.vrm import viewer_rig
 
 from .base import Counters, OutFrame, Sink, check_bind_host
 from .control import MAX_JSON_BYTES, ControlCommand, ControlError, message_bytes, parse_json_command
@@ -78,7 +79,8 @@ def encode_frame_json(f: OutFrame) -> str:
 
 def skeleton_json() -> str:
     return json.dumps({"type": "skeleton", "joints": JOINTS, "parents": PARENTS,
-                       "offsets": np.round(OFFSETS, 5).reshape(-1).tolist(), "units": "cm"})
+                       "offsets": np.round(OFFSETS, 5).reshape(-1).tolist(), "units": "cm",
+                       "vrm": viewer_rig()})  # the VRM preview's retarget (VMC's conventions)
 
 
 class _Client:
@@ -124,6 +126,7 @@ class WebSocketServer(Sink):
         self.control = Counters()
         self.server = None
         self.http_requests = 0
+        self.downloads: Callable[[str], str | None] | None = None  # recording name -> path (runtime/recorder.py)
 
     # -- HTTP ---------------------------------------------------------------------------
     def _file_response(self, path: str) -> Response:
@@ -149,6 +152,9 @@ class WebSocketServer(Sink):
 
     def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
         path = urlsplit(request.path).path
+        if path.startswith("/recordings/"):
+            self.http_requests += 1
+            return self._download(request, path[len("/recordings/"):])
         if path != "/ws":
             self.http_requests += 1
             return self._file_response(path)
@@ -165,6 +171,20 @@ class WebSocketServer(Sink):
         if len(self.clients) >= self.max_clients:
             return self._response(http.HTTPStatus.SERVICE_UNAVAILABLE, b"too many viewers\n", "text/plain")
         return None
+
+    def _download(self, request: Request, name: str) -> Response:
+        """A finished viewer recording as an attachment. The name is looked up among the files the
+        recorder wrote (never joined to a path), under a Host this server serves."""
+        hosts = request.headers.get_all("Host")
+        if not self.host_allowed(hosts[0] if len(hosts) == 1 else ""):
+            return self._response(http.HTTPStatus.FORBIDDEN, b"unknown Host refused\n", "text/plain")
+        path = self.downloads(name) if self.downloads is not None else None
+        if path is None:
+            return self._response(http.HTTPStatus.NOT_FOUND, b"no such recording\n", "text/plain; charset=utf-8")
+        with open(path, "rb") as fh:
+            resp = self._response(http.HTTPStatus.OK, fh.read(), "text/plain; charset=utf-8")
+        resp.headers["Content-Disposition"] = f'attachment; filename="{os.path.basename(path)}"'
+        return resp
 
     def host_allowed(self, host: str) -> bool:
         """Is `host` (a Host header) a name this server serves? IP literals cannot be rebound by

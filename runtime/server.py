@@ -38,6 +38,7 @@ from umsd_live.adapters.control import ControlCommand, MAX_SPEC
 from umsd_live.adapters.pose_schema import AVATAR_RE, MAX_ROOT_CM
 from umsd_live.model.motion.frames import PoseFrames
 
+from .recorder import PageRecorder
 from .server_stream import AvatarStream
 
 MAX_AVATARS = 16
@@ -111,6 +112,7 @@ class LiveServer:
         self.sinks: list[Sink] = list(sinks or [])
         self.ws = None  # the WebSocketServer sink, when the viewer is on
         self.osc_control = None
+        self.recorder = PageRecorder()  # the viewer's record start/stop (runtime/recorder.py)
         self.avatars: dict[str, AvatarStream] = {}
         self._wake = asyncio.Event()
         self._stop = asyncio.Event()
@@ -136,6 +138,7 @@ class LiveServer:
         for s in self.sinks:
             await s.start()
         if self.ws is not None:
+            self.ws.downloads = self.recorder.path_of  # GET /recordings/<name>
             await self.ws.start()
         if self.osc_control is not None:
             await self.osc_control.start()
@@ -157,6 +160,7 @@ class LiveServer:
     async def shutdown(self) -> None:
         for name in list(self.avatars):
             await self._remove(name, quiet=True)
+        self.recorder.close()
         for s in self.sinks:
             try:
                 await s.aclose()
@@ -170,7 +174,7 @@ class LiveServer:
 
     @property
     def all_sinks(self) -> list[Sink]:
-        return self.sinks + ([self.ws] if self.ws is not None else [])
+        return self.sinks + [self.recorder] + ([self.ws] if self.ws is not None else [])
 
     # -- avatars ------------------------------------------------------------------------------
     async def add_avatar(self, inp: dict) -> str:
@@ -373,6 +377,8 @@ class LiveServer:
             self._targets(cmd.avatar)
             await self._remove(cmd.avatar)
             return {"avatar": cmd.avatar}
+        if cmd.op == "record":
+            return self.recorder.control(cmd.avatar, cmd.on, list(self.avatars))
         raise ValueError(f"unknown op {cmd.op}")
 
     # -- processing -----------------------------------------------------------------------------
@@ -478,7 +484,9 @@ class LiveServer:
     # -- reporting ------------------------------------------------------------------------------
     def hello(self) -> dict:
         return {"version": 1, "stylizer": getattr(self.stylizer, "name", "umsd-streaming"),
-                "styles": list(self.stylizer.styles), "avatars": self.avatar_list()}
+                "styles": list(self.stylizer.styles), "avatars": self.avatar_list(),
+                "outputs": [s.describe() for s in self.sinks if s.kind != "null"],
+                "recording": self.recorder.name}
 
     def avatar_list(self) -> list[dict]:
         return [{"avatar": a.name, "source": a.source.describe(), "test_signal": a.source.test_signal,

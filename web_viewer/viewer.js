@@ -2,9 +2,13 @@
 // Wire format (JSON): hello {styles, stylizer, avatars}, skeleton {joints, parents, offsets (cm)},
 // pose {avatar, seq, lat_ms, fps, style, stale, rot (J*4, w x y z), root (cm), in_rot, in_root},
 // avatars, stats, ack, error. Controls go back as {op: "style"|"strength"|..., ...}.
+// Views: sticks (two skeletons), avatar (the styled motion on a VRM, vrm_view.js, the input as a
+// ghost skeleton) or two avatars. It renders only when something changed (a new frame, the
+// camera, a BVH playing) and not at all while the page is hidden.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { BVHLoader } from 'three/addons/loaders/BVHLoader.js';
+import { AvatarView, parseVrm } from './vrm_view.js';
 
 const $ = (id) => document.getElementById(id);
 const SIDE_CM = 70; // each skeleton this far left/right of the centre
@@ -12,7 +16,8 @@ const SIDE_CM = 70; // each skeleton this far left/right of the centre
 const ui = {
   skeleton: null, avatar: null, avatars: [], styles: [], stylizer: '', latest: {}, drawnSeq: -1,
   arrivals: [], received: 0, lastLatency: null, errors: [], bvh: null, connected: false, connects: 0,
-  contactFrames: 0,
+  contactFrames: 0, renders: 0, mode: 'avatar', vrm: null, outputs: [], recording: null, recordings: [],
+  acks: [], serverErrors: [],
 };
 window.addEventListener('error', (e) => ui.errors.push(String(e.message || e)));
 window.addEventListener('unhandledrejection', (e) => ui.errors.push(String(e.reason)));
@@ -113,6 +118,12 @@ class SkeletonView {
 const CONTACT_JOINTS = [15, 16, 19, 20]; // Foot_L, Toes_L, Foot_R, Toes_R on the canonical skeleton
 const inputView = new SkeletonView(0x6fa8dc, -SIDE_CM);
 const styledView = new SkeletonView(0xf6a04d, SIDE_CM);
+const styledAvatar = new AvatarView(scene, SIDE_CM);
+const inputAvatar = new AvatarView(scene, -SIDE_CM);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x334455, 2.2));
+const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+sun.position.set(150, 300, 250);
+scene.add(sun);
 
 // ---- BVH files (written by the project, or any BVH three.js reads) ------------------------
 const bvhGroup = new THREE.Group();
@@ -197,6 +208,11 @@ function handle(msg) {
       $('stylizer').textContent = msg.stylizer === 'passthrough'
         ? 'stylizer: pass-through (no model loaded: output = input)' : `stylizer: ${msg.stylizer}`;
       setAvatars(msg.avatars);
+      ui.outputs = msg.outputs || [];
+      $('outputs').textContent = ui.outputs.length ? 'output → ' + ui.outputs.join(' · ') : 'output → none';
+      fillSelect($('blend-a'), msg.styles); fillSelect($('blend-b'), msg.styles);
+      if (msg.styles.length > 1 && $('blend-b').value === $('blend-a').value) $('blend-b').value = msg.styles[1];
+      setRecording(msg.recording || null);
       break;
     case 'skeleton':
       ui.skeleton = msg;
@@ -211,10 +227,15 @@ function handle(msg) {
         ui.received++;
         ui.arrivals.push(performance.now());
         ui.lastLatency = msg.lat_ms;
+        requestRender();
       }
       break;
-    case 'error': $('msg').textContent = 'server: ' + msg.error; break;
-    case 'ack': $('msg').textContent = ''; break;
+    case 'error':
+      ui.serverErrors.push(msg.error);
+      $('msg').textContent = 'server: ' + msg.error;
+      if (msg.op === 'record') setRecording(null);
+      break;
+    case 'ack': ui.acks.push(msg); $('msg').textContent = ''; onAck(msg); break;
     default: break;
   }
 }
@@ -261,18 +282,34 @@ function resize() {
 window.addEventListener('resize', resize);
 resize();
 
-function frame() {
+// Render only when something changed: a new frame of the shown avatar, the camera, the window,
+// the view; continuously only while a BVH plays. Hidden pages render nothing (and
+// requestAnimationFrame is not even asked), so a background tab costs the server nothing.
+let rafPending = false;
+function requestRender() {
+  if (rafPending || document.hidden) return;
+  rafPending = true;
   requestAnimationFrame(frame);
+}
+document.addEventListener('visibilitychange', () => { if (!document.hidden) requestRender(); });
+if (controls) controls.addEventListener('change', requestRender);
+window.addEventListener('resize', requestRender);
+
+function frame() {
+  rafPending = false;
   const dt = clock.getDelta();
   if (mixer) {
     mixer.update(dt);
     if ($('in-place').checked && bvhRoot) { bvhRoot.position.x = 0; bvhRoot.position.z = 0; }
+    requestRender();
   }
   const msg = ui.avatar ? ui.latest[ui.avatar] : null;
   if (msg && ui.skeleton && msg.seq !== ui.drawnSeq) {
     const inPlace = $('in-place').checked;
     inputView.update(ui.skeleton, msg.in_rot, msg.in_root, inPlace);
     styledView.update(ui.skeleton, msg.rot, msg.root, inPlace);
+    if (ui.mode !== 'sticks') styledAvatar.update(ui.skeleton, msg.rot, msg.root, inPlace, msg.seq);
+    if (ui.mode === 'avatars') inputAvatar.update(ui.skeleton, msg.in_rot, msg.in_root, inPlace, msg.seq);
     const contacts = $('contacts').checked ? msg.contacts : null;
     styledView.showContacts(contacts);
     if (contacts && contacts.some(Boolean)) ui.contactFrames += 1;
@@ -280,13 +317,125 @@ function frame() {
     $('stale').hidden = !msg.stale;
     $('style-name').textContent = `(${msg.style}, strength ${Number(msg.strength).toFixed(2)})`;
   }
+  if (renderer) renderer.render(scene, camera);
+  ui.renders++;
+}
+// the readouts need no render: twice a second
+setInterval(() => {
   const t = performance.now();
   while (ui.arrivals.length && ui.arrivals[0] < t - 1000) ui.arrivals.shift();
   $('fps').textContent = ui.arrivals.length ? String(ui.arrivals.length) : '–';
   $('latency').textContent = ui.lastLatency == null ? '–' : ui.lastLatency.toFixed(2);
-  if (renderer) renderer.render(scene, camera);
+}, 500);
+
+// ---- VRM avatars ------------------------------------------------------------------------------
+async function loadVrmBuffer(buffer, name) {
+  try {
+    const a = await parseVrm(buffer, name);
+    styledAvatar.set(a.vrm, a.version, name);
+    const b = await parseVrm(buffer, name); // the input's copy: a second parse, drawn translucent
+    inputAvatar.set(b.vrm, b.version, name, true);
+    ui.vrm = { name, version: a.version, bones: Object.keys(styledAvatar.readBack().normalized).length, error: null };
+    $('vrm-name').textContent = `· ${name} (VRM ${a.version === '0' ? '0.x' : '1.0'})`;
+    ui.drawnSeq = -1; // pose it with the newest frame now
+    applyMode();
+  } catch (e) {
+    ui.vrm = { name, error: String(e.message || e) };
+    $('msg').textContent = `could not load ${name}: ${ui.vrm.error}`;
+  }
+  return ui.vrm;
 }
-frame();
+async function loadVrmUrl(url) {
+  const r = await fetch(url);
+  if (!r.ok) throw new Error(`${url}: HTTP ${r.status}`);
+  return loadVrmBuffer(await r.arrayBuffer(), url.split('/').pop());
+}
+function applyMode() {
+  ui.mode = $('mode').value;
+  const avatar = ui.mode !== 'sticks';
+  styledView.group.visible = !avatar;
+  inputView.group.visible = ui.mode !== 'avatars';
+  styledAvatar.visible = avatar;
+  inputAvatar.visible = ui.mode === 'avatars';
+  ui.drawnSeq = -1;
+  requestRender();
+}
+$('mode').addEventListener('change', applyMode);
+$('vrm-builtin').addEventListener('change', (e) => { if (e.target.value) loadVrmUrl(e.target.value); });
+$('vrm-file').addEventListener('change', async (ev) => {
+  const f = ev.target.files[0];
+  if (f) { $('vrm-builtin').value = ''; await loadVrmBuffer(await f.arrayBuffer(), f.name); }
+});
+// drag and drop: a .vrm becomes the avatar, a .bvh plays between the two
+window.addEventListener('dragover', (e) => { e.preventDefault(); document.body.classList.add('drop'); });
+window.addEventListener('dragleave', () => document.body.classList.remove('drop'));
+window.addEventListener('drop', async (e) => {
+  e.preventDefault();
+  document.body.classList.remove('drop');
+  const f = e.dataTransfer && e.dataTransfer.files[0];
+  if (!f) return;
+  if (/\.vrm$/i.test(f.name)) { $('vrm-builtin').value = ''; await loadVrmBuffer(await f.arrayBuffer(), f.name); }
+  else if (/\.bvh$/i.test(f.name)) loadBvhText(await f.text(), f.name);
+  else $('msg').textContent = `${f.name}: drop a .vrm avatar or a .bvh clip`;
+});
+
+// ---- show controls: record, blend, add / remove an avatar ------------------------------------
+function setRecording(file) {
+  ui.recording = file;
+  $('rec').classList.toggle('on', !!file);
+  $('rec').textContent = file ? '■ stop' : '● record';
+  if (file) $('rec-state').textContent = `recording ${file}…`;
+}
+function onAck(msg) {
+  if (msg.op === 'record') {
+    if (msg.on) { setRecording(msg.file); $('rec-link').hidden = true; return; }
+    setRecording(null);
+    ui.recordings.push({ file: msg.file, frames: msg.frames, url: msg.url || null });
+    $('rec-state').textContent = msg.frames ? `${msg.file}: ${msg.frames} frames` : `${msg.file}: no frames recorded`;
+    if (msg.url) {
+      $('rec-link').href = msg.url; $('rec-link').download = msg.file;
+      $('rec-link').textContent = 'download'; $('rec-link').hidden = false;
+    }
+  } else if (msg.op === 'add_avatar' && msg.avatar) {
+    ui.avatar = msg.avatar; ui.arrivals = [];
+    fillSelect($('avatar'), ui.avatars.map((a) => a.avatar), ui.avatar);
+  }
+}
+$('rec').addEventListener('click', () => {
+  if (!ui.avatar) { $('msg').textContent = 'no avatar to record'; return; }
+  send({ op: 'record', avatar: ui.recording ? (ui.recordingAvatar || ui.avatar) : ui.avatar, on: !ui.recording });
+  if (!ui.recording) ui.recordingAvatar = ui.avatar;
+});
+function sendBlend() {
+  send({ op: 'blend', avatar: ui.avatar || '*', a: $('blend-a').value, b: $('blend-b').value, w: Number($('blend-w').value) });
+}
+let blendTimer = null;
+$('blend-w').addEventListener('input', (e) => {
+  $('blend-w-val').textContent = Number(e.target.value).toFixed(2);
+  clearTimeout(blendTimer);
+  blendTimer = setTimeout(sendBlend, 50);
+});
+$('blend-apply').addEventListener('click', sendBlend);
+const ADD_HINT = { demo: '(nothing needed)', bvh: '/path/to/clip.bvh', vmc: 'port, e.g. 39541' };
+$('add-kind').addEventListener('change', (e) => { $('add-arg').placeholder = ADD_HINT[e.target.value]; });
+$('add').addEventListener('click', () => {
+  const kind = $('add-kind').value, arg = $('add-arg').value.trim();
+  let spec = 'demo';
+  if (kind === 'bvh') {
+    if (!arg) { $('msg').textContent = 'add: give the BVH file\'s path on the server'; return; }
+    spec = 'bvh:' + arg;
+  } else if (kind === 'vmc') {
+    const port = Number(arg);
+    if (!Number.isInteger(port) || port < 1 || port > 65535) { $('msg').textContent = 'add: a VMC port is 1-65535'; return; }
+    spec = `vmc:127.0.0.1:${port}`;
+  }
+  send({ op: 'add_avatar', spec });
+});
+$('remove').addEventListener('click', () => { if (ui.avatar) send({ op: 'remove_avatar', avatar: ui.avatar }); });
+
+applyMode();
+loadVrmUrl($('vrm-builtin').value).catch((e) => { ui.errors.push(String(e.message || e)); });
+requestRender();
 connect();
 
 // for tests and the curious: window.__umsd.jointPositions() etc.
@@ -302,4 +451,7 @@ window.__umsd = {
     return out;
   },
   webgl: !!renderer,
+  loadVrmUrl, loadVrmBuffer,
+  vrmBones: () => ({ styled: styledAvatar.readBack(), input: inputAvatar.readBack() }),
+  send,
 };

@@ -179,6 +179,17 @@ def vrm_to_canonical(pose: VrmPose) -> tuple[np.ndarray, np.ndarray]:
     return local.numpy().astype(np.float32), hips.astype(np.float32)
 
 
+def viewer_rig() -> dict:
+    """What the browser viewer needs to pose a VRM avatar as canonical_to_vrm does
+    (web_viewer/vrm_view.js, sent in the WebSocket's skeleton message): the canonical rig's
+    T-pose reference R (J*4, w x y z) and the root scale. In glTF's right-handed frame (a VRM 1.0
+    avatar faces +Z), L[j] = R[parent] L_can[j] R[j]^-1 and L[Hips] = L_can[Hips] R[Hips]^-1: the
+    same rotations as canonical_to_vrm before its change to Unity axes."""
+    can, vrm = _can_rig(), _vrm_rig()
+    return {"ref": np.round(np.asarray(can.ref_world, np.float64), 7).reshape(-1).tolist(),
+            "hips_scale": float(vrm.leg_length / can.leg_length)}
+
+
 def vrm_positions(pose: VrmPose) -> np.ndarray:
     """World joint positions (N, 21, 3) in Unity metres, by forward kinematics from the rest
     offsets and the local rotations (how a receiver poses its avatar)."""
