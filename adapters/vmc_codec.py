@@ -1,4 +1,12 @@
-"""VMC protocol (OSC) codec: Unity-space poses <-> datagrams, no sockets.
+"""VMC protocol (OSC) codec: canonical pose frames <-> datagrams, no sockets.
+
+    dgs = encode_canonical_frame(t, rot, root_pos)        # canonical frame -> list[bytes]
+    dec = VmcDecoder(); fr = dec.receive_datagram(dg, t)  # bytes -> PoseFrames (1 frame) or None
+
+Both ends go through model/retarget/vrm.py (canonical <-> the VRM T-pose rest, Unity's
+left-handed metres); the socket drivers in adapters/vmc_io.py only move the bytes.
+Quaternions: the wire and VrmPose carry Unity's (x, y, z, w); every product or rotation here is
+model/motion/quat_np.py's, in its (w, x, y, z) order, reached through `from_wire` / `to_wire`.
 
 Sending (we are a Performer, the VTuber app a Marionette), per frame:
   /VMC/Ext/Root/Pos "root" px py pz qx qy qz qw
@@ -34,6 +42,8 @@ import numpy as np
 from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message_builder import OscMessageBuilder
 
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.skeleton import NUM_JOINTS, UNITY_NAMES
 
 from .base import Counters
@@ -45,6 +55,27 @@ MAX_MESSAGES = 256  # per datagram: a VMC frame is 24 messages, a hand-tracked o
 MAX_ARGS = 64  # per message
 BONE_INDEX = {n: i for i, n in enumerate(UNITY_NAMES)}
 CHEST = BONE_INDEX["Chest"]
+REST_EVERY_S = 1.0  # VmcDecoder takes up a sender's changed rest offsets at most this often
+
+
+def from_wire(q) -> np.ndarray:
+    """Wire / Unity order (x, y, z, w) (..., 4) -> (w, x, y, z), the order of quat_np."""
+    return np.asarray(q, np.float64)[..., [3, 0, 1, 2]]
+
+
+def to_wire(q) -> np.ndarray:
+    """(w, x, y, z) (..., 4) -> the wire / Unity order (x, y, z, w)."""
+    return np.asarray(q, np.float64)[..., [1, 2, 3, 0]]
+
+
+def load_vrm():
+    """model.retarget.vrm (issue 6), imported when first needed so the rest runs without it."""
+    try:
+        from umsd_live.model.retarget import vrm
+    except ImportError as e:
+        raise RuntimeError("VMC needs model/retarget/vrm.py (canonical <-> VRM T-pose retargeting), "
+                           f"which is not installed: {e}") from None
+    return vrm
 
 
 def _msg(address: str, args: list, types: str):
@@ -231,21 +262,8 @@ class VmcFrame:
 
     def hips_world(self) -> tuple[np.ndarray, np.ndarray]:
         """Hips world position (3,) m and rotation (4,) xyzw: root transform o Hips local."""
-        return (self.root_pos + qrot_xyzw(self.root_rot, self.bone_pos[0]),
-                qmul_xyzw(self.root_rot, self.bone_rot[0]))
-
-
-def qmul_xyzw(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
-
-
-def qrot_xyzw(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    u, w = q[:3], q[3]
-    uv = np.cross(u, v)
-    return v + 2.0 * (w * uv + np.cross(u, uv))
+        r = from_wire(self.root_rot)
+        return self.root_pos + qn.rotate(r, self.bone_pos[0]), to_wire(qn.mul(r, from_wire(self.bone_rot[0])))
 
 
 MAX_POS_M = 1000.0  # 1 km from the origin: a mocap volume is tens of metres (1e4 m drove the model to NaN)
@@ -354,10 +372,99 @@ class VmcAssembler:
             return None
         rot = self._rot.copy()
         if self._upper_chest is not None:  # fold: Chest_local' = Chest o UpperChest
-            rot[CHEST] = qmul_xyzw(rot[CHEST], self._upper_chest)
+            rot[CHEST] = to_wire(qn.mul(from_wire(rot[CHEST]), from_wire(self._upper_chest)))
         f = VmcFrame(t, self._root_pos.copy(), self._root_rot.copy(), self._pos.copy(), rot, len(self._seen),
                      self._known.copy())
         self._seen = set()
         self._dirty = False
         self.counters.frames += 1
         return f
+
+
+# ---------------------------------------------------------------- canonical frames <-> datagrams
+def encode_canonical_frame(t: float, rot, root_pos, rest=None, bundle: bool = True,
+                           max_bytes: int = MAX_DATAGRAM) -> list[bytes]:
+    """One canonical frame -> its VMC datagrams (module docstring's send order).
+
+    rot (J, 4) canonical local rotations (w, x, y, z; Hips' = world), root_pos (3,) Hips world
+    position (cm), t the /VMC/Ext/T time (s), rest (J, 3) the bone positions to send (m, Unity;
+    default the VRM T-pose of the canonical bone lengths). Root/Pos carries the ground-plane
+    travel, the Hips bone its height and rotation. VmcError("nonfinite") rather than a NaN or
+    inf on the wire."""
+    vrm = load_vrm()
+    pose = vrm.canonical_to_vrm(np.asarray(rot, np.float32)[None], np.asarray(root_pos, np.float32)[None])
+    q = np.asarray(pose.rot, np.float64)[0]  # (J, 4) Unity local, wire order
+    hips = np.asarray(pose.root_pos, np.float64)[0]  # (3,) m Unity
+    if not (np.isfinite(q).all() and np.isfinite(hips).all()):
+        raise VmcError("nonfinite", "the retargeted pose holds NaN/inf")
+    bone_pos = np.array(vrm.vrm_rest_offsets() if rest is None else rest, np.float64)
+    bone_pos[0] = (0.0, hips[1], 0.0)
+    return encode_vmc_frame(t, (hips[0], 0.0, hips[2]), (0.0, 0.0, 0.0, 1.0), bone_pos, q, bundle, max_bytes)
+
+
+class VmcDecoder:
+    """Sans-I/O VMC receiver: `receive_datagram(bytes, t)` -> a one-frame canonical PoseFrames or None.
+
+    Per datagram: parse (a malformed one is dropped whole, counted by OscError.reason), feed
+    each message to the VmcAssembler, keep only the newest frame the datagram completed (the
+    others are counted "superseded": a datagram of 256 repeated Hips bones completes 255), and
+    retarget it from the sender's avatar to the canonical skeleton, stamped `t`. The sender's
+    bone positions are its rest offsets: they tell the retargeter its T-pose bone directions and
+    leg length (bones it never sent keep the reference VRM's); a change of them is taken up at
+    most once per `rest_every_s`, since a new retarget rig costs ~100 ms to build.
+    """
+
+    def __init__(self, counters: Counters | None = None, max_datagram: int = MAX_OSC_DATAGRAM,
+                 rest_every_s: float = REST_EVERY_S) -> None:
+        self.counters = counters if counters is not None else Counters()
+        self.max_datagram, self.rest_every_s = max_datagram, rest_every_s
+        self.assembler = VmcAssembler(self.counters)
+        self.vrm = load_vrm()
+        self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float32)
+        self._rest_used: np.ndarray | None = None  # the rest offsets the retargeter uses now
+        self._rest_at = -math.inf
+
+    def receive_datagram(self, data: bytes, t: float) -> PoseFrames | None:
+        self.counters.received += 1
+        try:
+            msgs = parse_packet(data, self.max_datagram)
+        except OscError as e:
+            self.counters.drop(e.reason)
+            return None
+        newest = None
+        for m in msgs:
+            try:
+                f = self.assembler.feed(m.address, m.args)
+            except Exception:  # a bug on one message must not kill the receiver; count it
+                self.counters.drop("handler_error")
+                continue
+            if f is not None:
+                if newest is not None:
+                    self.counters.drop("superseded")
+                newest = f
+        return None if newest is None else self._canonical(newest, t)
+
+    def _rest_of(self, f: VmcFrame, t: float) -> np.ndarray:
+        rest = self.rest.copy()
+        known = f.known.copy()
+        known[0] = False  # Hips' local position is its current height, not a rest offset
+        rest[known] = f.bone_pos[known]
+        if self._rest_used is None or not np.array_equal(rest, self._rest_used):
+            if t - self._rest_at < self.rest_every_s:
+                self.counters.ignore("rest_change_deferred")
+                return self._rest_used
+            self._rest_used, self._rest_at = rest, t
+        return self._rest_used
+
+    def _canonical(self, f: VmcFrame, t: float) -> PoseFrames | None:
+        hips_p, hips_q = f.hips_world()
+        rot = f.bone_rot.copy()
+        rot[0] = hips_q
+        pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
+                                rest_offsets=self._rest_of(f, t).astype(np.float32))
+        crot, croot = self.vrm.vrm_to_canonical(pose)
+        crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)
+        if not (np.isfinite(crot).all() and np.isfinite(croot).all()):
+            self.counters.drop("nan")
+            return None
+        return PoseFrames(np.array([t]), crot.reshape(1, -1, 4), croot.reshape(1, 3))

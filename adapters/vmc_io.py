@@ -1,54 +1,51 @@
 """VMC/OSC drivers: the UDP sender to a Marionette, the receiver for mocap apps, OSC control.
 
-The receivers are a plain asyncio datagram protocol around the bounded parser in
-adapters/vmc_codec.py (`parse_packet`; python-osc's parser loops for good on a bundle element
-of size -4). One bad datagram is dropped whole and counted by its reason; the receiver never
-logs per datagram (the server reports the counters, rate-limited). asyncio reads whole
-datagrams; anything over `max_datagram` is dropped as "oversize".
-
-Canonical <-> VRM/Unity conversion is model/retarget/vrm.py (the VRM T-pose rest with
-identity local rotations, Unity's left-handed coordinates); this file only moves bytes.
+Thin drivers around the sans-I/O codec in adapters/vmc_codec.py: the sender hands each frame
+to `encode_canonical_frame` and sends the datagrams; the receiver hands each datagram to a
+`VmcDecoder` and queues the canonical frame it returns; OSC control parses with the same
+bounded `parse_packet` (python-osc's parser loops for good on a bundle element of size -4).
+One bad datagram is dropped whole and counted by its reason; the receivers never log per
+datagram (the server reports the counters, rate-limited). asyncio reads whole datagrams;
+anything over `max_datagram` is dropped as "oversize". This file only moves bytes.
 """
 from __future__ import annotations
 
 import asyncio
 import ipaddress
-import math
 import socket
 from typing import Awaitable, Callable
 
-import numpy as np
-
-from umsd_live.model.motion.frames import PoseFrames
-
 from .base import Counters, OutFrame, QueueSource, Sink, check_bind_host, now
 from .control import ControlCommand, ControlError, command_from_osc
-from .vmc_codec import MAX_OSC_DATAGRAM, OscError, VmcAssembler, encode_vmc_frame, parse_packet
+from .vmc_codec import (MAX_OSC_DATAGRAM, OscError, VmcDecoder, VmcError, encode_canonical_frame, load_vrm,
+                        parse_packet)
 
 
-def _vrm():
-    """model.retarget.vrm (issue 6), imported when first needed so the rest runs without it."""
-    try:
-        from umsd_live.model.retarget import vrm
-    except ImportError as e:
-        raise RuntimeError("VMC needs model/retarget/vrm.py (canonical <-> VRM T-pose retargeting), "
-                           f"which is not installed: {e}") from None
-    return vrm
+class _DatagramProtocol(asyncio.DatagramProtocol):
+    """UDP datagrams -> `on_datagram(bytes)`; ICMP errors on a UDP socket are counted, never fatal."""
+
+    def __init__(self, on_datagram: Callable[[bytes], None], counters: Counters) -> None:
+        self.on_datagram, self.counters = on_datagram, counters
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.on_datagram(data)
+
+    def error_received(self, exc: Exception) -> None:
+        self.counters.drop("socket_error")
 
 
-class OscPacketProtocol(asyncio.DatagramProtocol):
-    """UDP datagrams -> `on_message(address, args)` per message, then `on_packet_end()`.
+class OscPacketProtocol(_DatagramProtocol):
+    """UDP datagrams -> `on_message(address, args)` per message.
 
     Malformed datagrams are counted in `counters.reasons` (oversize, alignment, truncated,
     bad_size, depth, too_many, type_tag, trailing, address, bad_string) and go no further."""
 
-    def __init__(self, on_message: Callable[[str, tuple], None], on_packet_end: Callable[[], None] | None = None,
-                 counters: Counters | None = None, max_datagram: int = MAX_OSC_DATAGRAM) -> None:
-        self.on_message, self.on_packet_end = on_message, on_packet_end
-        self.counters = counters or Counters()
-        self.max_datagram = max_datagram
+    def __init__(self, on_message: Callable[[str, tuple], None], counters: Counters | None = None,
+                 max_datagram: int = MAX_OSC_DATAGRAM) -> None:
+        super().__init__(self._datagram, counters or Counters())
+        self.on_message, self.max_datagram = on_message, max_datagram
 
-    def datagram_received(self, data: bytes, addr) -> None:
+    def _datagram(self, data: bytes) -> None:
         self.counters.received += 1
         try:
             msgs = parse_packet(data, self.max_datagram)
@@ -60,14 +57,9 @@ class OscPacketProtocol(asyncio.DatagramProtocol):
                 self.on_message(m.address, m.args)
             except Exception:  # a handler bug must not kill the receiver; count it
                 self.counters.drop("handler_error")
-        if self.on_packet_end is not None:
-            self.on_packet_end()
-
-    def error_received(self, exc: Exception) -> None:  # ICMP errors on a UDP socket: not fatal
-        self.counters.drop("socket_error")
 
 
-async def _serve_udp(host: str, port: int, protocol: OscPacketProtocol):
+async def _serve_udp(host: str, port: int, protocol: asyncio.DatagramProtocol):
     transport, _ = await asyncio.get_running_loop().create_datagram_endpoint(lambda: protocol,
                                                                              local_addr=(host, port))
     sock = transport.get_extra_info("socket")
@@ -79,69 +71,28 @@ async def _serve_udp(host: str, port: int, protocol: OscPacketProtocol):
 class VmcReceiverSource(QueueSource):
     """Pose frames from a VMC Performer (mocap app / tracker) sending Unity bone names.
 
-    Work per datagram is bounded: of the frames one datagram completes (a real sender
-    completes at most one; a datagram of 256 repeated Hips bones completes 255), only the
-    newest is retargeted, the others are counted ("superseded"); and the sender's rest offsets
-    (its skeleton, whose retarget rig costs ~100 ms to build) are taken up at most once per
-    REST_EVERY_S, so bone positions that change every frame cannot force a rebuild per frame.
+    Each datagram goes to a VmcDecoder (adapters/vmc_codec.py), stamped with its arrival on the
+    runtime clock; the decoder bounds the work per datagram (only the newest frame it completes
+    is retargeted; the sender's rest offsets are taken up at most once per REST_EVERY_S).
     """
 
     kind = "vmc"
-    REST_EVERY_S = 1.0
 
     def __init__(self, host: str = "127.0.0.1", port: int = 39539, bind_all: bool = False) -> None:
         super().__init__()
         self.host, self.port = check_bind_host(host, bind_all, "VMC receiver"), port
-        self.assembler = VmcAssembler(self.counters)
-        self.protocol = OscPacketProtocol(self._on_message, self._on_packet_end, counters=self.counters)
-        self.vrm = _vrm()
-        self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float32)
+        self.decoder = VmcDecoder(self.counters)
+        self.protocol = _DatagramProtocol(self._on_datagram, self.counters)
         self.transport = None
-        self._pending = None  # the newest frame the current datagram completed
-        self._rest_used: np.ndarray | None = None  # the rest offsets the retargeter uses now
-        self._rest_at = -math.inf
 
     async def start(self) -> None:
         self.transport = await _serve_udp(self.host, self.port, self.protocol)
         self.port = self.transport.get_extra_info("sockname")[1]
 
-    def _on_message(self, address: str, args: tuple) -> None:
-        f = self.assembler.feed(address, args)
-        if f is not None:
-            if self._pending is not None:
-                self.counters.drop("superseded")
-            self._pending = f
-
-    def _rest_of(self, f) -> np.ndarray:
-        # VMC bone positions are the sender's rest offsets: they tell the retargeter its T-pose
-        # bone directions and leg length; bones it never sent keep the reference VRM's
-        rest = self.rest.copy()
-        known = f.known.copy()
-        known[0] = False  # Hips' local position is its current height, not a rest offset
-        rest[known] = f.bone_pos[known]
-        if self._rest_used is None or not np.array_equal(rest, self._rest_used):
-            t = now()
-            if t - self._rest_at < self.REST_EVERY_S:
-                self.counters.ignore("rest_change_deferred")
-                return self._rest_used
-            self._rest_used, self._rest_at = rest, t
-        return self._rest_used
-
-    def _on_packet_end(self) -> None:
-        f, self._pending = self._pending, None
-        if f is None:
-            return
-        hips_p, hips_q = f.hips_world()
-        rot = f.bone_rot.copy()
-        rot[0] = hips_q
-        pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
-                                rest_offsets=self._rest_of(f).astype(np.float32))
-        crot, croot = self.vrm.vrm_to_canonical(pose)
-        crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)
-        if not (np.isfinite(crot).all() and np.isfinite(croot).all()):
-            self.counters.drop("nan")
-            return
-        self.push(PoseFrames(np.array([now()]), crot.reshape(1, -1, 4), croot.reshape(1, 3)))
+    def _on_datagram(self, data: bytes) -> None:
+        frames = self.decoder.receive_datagram(data, now())
+        if frames is not None:
+            self.push(frames)
 
     def stop(self) -> None:
         if self.transport is not None:
@@ -214,8 +165,7 @@ class VmcSenderSink(Sink):
                  bundle: bool = True, t0: float | None = None) -> None:
         super().__init__()
         self.host, self.port, self.avatar, self.bundle = host, port, avatar, bundle
-        self.vrm = _vrm()
-        self.rest = np.asarray(self.vrm.vrm_rest_offsets(), np.float64)  # (J, 3) m
+        self.rest = load_vrm().vrm_rest_offsets()  # (J, 3) m, Unity: the bone positions sent
         self.sock: socket.socket | None = None
         self.t0 = now() if t0 is None else t0
         self.datagrams = 0
@@ -246,16 +196,12 @@ class VmcSenderSink(Sink):
         if not mine:
             return
         f = mine[-1]
-        pose = self.vrm.canonical_to_vrm(f.rot[None].astype(np.float32), f.root_pos[None].astype(np.float32))
-        rot = np.asarray(pose.rot, np.float64)[0]  # (J, 4) xyzw Unity local
-        hips = np.asarray(pose.root_pos, np.float64)[0]  # (3,) m Unity
-        if not (np.isfinite(rot).all() and np.isfinite(hips).all()):  # never a non-finite float on the wire
-            self.counters.drop("nonfinite")
+        try:
+            dgs = encode_canonical_frame(f.t - self.t0, f.rot, f.root_pos, self.rest, self.bundle)
+        except VmcError as e:  # never a non-finite float on the wire
+            self.counters.drop(e.reason)
             return
-        bone_pos = self.rest.copy()
-        bone_pos[0] = (0.0, hips[1], 0.0)
-        root_pos = (hips[0], 0.0, hips[2])
-        for dg in encode_vmc_frame(f.t - self.t0, root_pos, (0.0, 0.0, 0.0, 1.0), bone_pos, rot, self.bundle):
+        for dg in dgs:
             try:
                 if self._connected:
                     self.sock.send(dg)

@@ -140,9 +140,9 @@ def test_the_20_byte_bundle_no_longer_hangs_vmc_input_or_osc_control():
         tx.sendto(osc("/umsd/strength", ("m", "s"), (0.5, "f")), ("127.0.0.1", ctl.port))
         await until(lambda: m.strength == 0.5, 5.0, "valid control after the bad bundle")
         rot = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
-        from umsd_live.adapters.vmc_io import _vrm
+        from umsd_live.adapters.vmc_codec import load_vrm
         for k in range(6):
-            for dg in encode_vmc_frame(k / 60, (0, 0, 0), (0, 0, 0, 1), _vrm().vrm_rest_offsets(), rot):
+            for dg in encode_vmc_frame(k / 60, (0, 0, 0), (0, 0, 0, 1), load_vrm().vrm_rest_offsets(), rot):
                 tx.sendto(dg, ("127.0.0.1", port))
             await asyncio.sleep(1 / 60)
         await until(lambda: m.stats.frames_out >= 5, 5.0, "valid VMC frames")

@@ -24,8 +24,8 @@ from umsd_live.adapters.base import NullSink
 from umsd_live.adapters.control import MAX_JSON_BYTES
 from umsd_live.adapters.demo import DemoWalk
 from umsd_live.adapters.pose_schema import decode_pose, encode_pose
-from umsd_live.adapters.vmc_codec import MAX_DEPTH, MAX_MESSAGES, OscError, encode_vmc_frame, parse_packet
-from umsd_live.adapters.vmc_io import VmcSenderSink, _vrm
+from umsd_live.adapters.vmc_codec import MAX_DEPTH, MAX_MESSAGES, OscError, encode_vmc_frame, load_vrm, parse_packet
+from umsd_live.adapters.vmc_io import VmcSenderSink
 from umsd_live.model.motion.bvh import BvhError, read_bvh
 from umsd_live.model.motion.skeleton import UNITY_NAMES
 from umsd_live.runtime.live import build_server
@@ -37,7 +37,7 @@ from test_adapters_osc import TAG, bundle, osc, pad
 N_BAD = 2000
 PER_TICK = 10  # malformed inputs per 60 fps tick of the valid stream: 2000 take ~3.4 s
 DURATION = 15.0  # the server's --duration: room for the fuzz on a loaded 2-core machine (7.6 s at load 7.8)
-REST = _vrm().vrm_rest_offsets()
+REST = load_vrm().vrm_rest_offsets()
 IDENT = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
 OK7 = [0.0, 0.9, 0.0, 0.0, 0.0, 0.0, 1.0]
 

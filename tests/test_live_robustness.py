@@ -25,8 +25,8 @@ from websockets.exceptions import InvalidStatus
 
 from umsd_live.adapters.base import NullSink, now
 from umsd_live.adapters.demo import DemoWalk
-from umsd_live.adapters.vmc_codec import encode_vmc_frame
-from umsd_live.adapters.vmc_io import VmcSenderSink, _vrm
+from umsd_live.adapters.vmc_codec import encode_vmc_frame, load_vrm
+from umsd_live.adapters.vmc_io import VmcSenderSink
 from umsd_live.model.motion.bvh import BvhError, read_bvh
 from umsd_live.runtime.live import build_server
 from umsd_live.runtime.passthrough import PassThroughStylizer
@@ -219,7 +219,7 @@ def test_far_root_positions_never_reach_the_real_model():
 def test_vmc_root_far_away_is_dropped_as_range():
     """Issue 3 on VMC: Root/Pos (-9999, 9999, -9999) m was inside the old 1e4 m limit."""
     port = free_udp_port()
-    rest = _vrm().vrm_rest_offsets()
+    rest = load_vrm().vrm_rest_offsets()
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
 
     async def scenario():
@@ -305,7 +305,7 @@ def test_a_stream_whose_state_goes_bad_resets_itself_and_says_so():
 # -- 4: a performer with its own bone lengths ---------------------------------------------------------
 def test_a_performer_with_other_bone_lengths_costs_what_the_reference_does():
     port = free_udp_port()
-    rest = _vrm().vrm_rest_offsets() * 1.1
+    rest = load_vrm().vrm_rest_offsets() * 1.1
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
 
     async def scenario():
@@ -326,7 +326,7 @@ def test_a_performer_with_other_bone_lengths_costs_what_the_reference_does():
         return res
 
     res = asyncio.run(asyncio.wait_for(scenario(), 30))
-    vrm = _vrm()
+    vrm = load_vrm()
 
     def cost_ms(scale: float) -> float:
         pose = vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=np.zeros((1, 3), np.float32),
@@ -384,7 +384,7 @@ def test_bundles_of_empty_elements_cost_one_count_each_and_no_valid_frame(caplog
     """80 bundles of 3000 empty elements (12 KB each) among 60 valid frames: python-osc logged
     3000 lines per bundle (10 MB) and lost 20 of the 60 frames."""
     port = free_udp_port()
-    rest = _vrm().vrm_rest_offsets()
+    rest = load_vrm().vrm_rest_offsets()
     rot = np.tile([0.0, 0.0, 0.0, 1.0], (21, 1))
     flood = b"#bundle\0" + TAG + struct.pack(">i", 0) * 3000
     logs: list[str] = []
@@ -571,7 +571,7 @@ def test_one_datagram_cannot_buy_many_retargets_or_rig_builds():
     from test_adapters_osc import bundle
 
     flood = bundle(*[hips] * 220)
-    vrm = _vrm()
+    vrm = load_vrm()
 
     async def scenario():
         server, keep = make_server([{"spec": f"vmc:127.0.0.1:{port}", "name": "m"}], ws=False, osc=False)
