@@ -24,6 +24,7 @@ import torch
 from umsd_live.model.net.attention import StyleCache
 from umsd_live.model.net.denoiser import DenoiserState, UMSDNet
 from umsd_live.model.net.diffusion import DDIMScheduler, NoiseSchedule, default_timesteps  # noqa: F401 (re-export)
+from umsd_live.model.net.diffusion import fused_step, sample_loop
 from umsd_live.model.net.fast_step import FastDenoiser, FastStyle
 from umsd_live.model.net.rollout import sample_chain
 from umsd_live.model.net.ssm import SSMState
@@ -106,11 +107,12 @@ class WindowEngine:
         self._fast_styles: dict[int, tuple[StyleCache, FastStyle]] = {}
         self._batch: tuple[list[FastStyle], FastStyle] | None = None  # last rows' styles and their cat
         self.hop, self.lookahead = hop, lookahead
+        # the sampling plan, derived here once: the K timesteps and their fused DDIM (eta 0) steps
         self.sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
         self.sched.set_timesteps(timesteps=timesteps)
-        self.K = len(timesteps)
-        self.coefs = [self.sched.step_coefficients(k) for k in range(self.K)]  # DDIM (eta 0) as 2 scalars
         self.ts = [int(t) for t in self.sched.timesteps]
+        self.K = len(self.ts)
+        self.coefs = self.sched.fused_coefficients()
 
     def _fast_style(self, cache: StyleCache) -> FastStyle:
         got = self._fast_styles.get(id(cache))
@@ -219,19 +221,21 @@ class WindowEngine:
             w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h), advances the ramps
             row_stream = torch.tensor([si for si, _ in rows])
             wsum = torch.zeros(B, h).index_add_(0, row_stream, w).clamp_min(1e-8)
-        x0 = x
-        for k in range(self.K):
-            t = torch.full((R,), int(self.sched.timesteps[k]), dtype=torch.long)
-            den = _cat_states([slot.den[k] for _, slot in rows])
-            x0_rows, den_new = denoise(x if plain else x[row_stream], t, cw, style, den)  # (R, h, D)
-            for (_, slot), s in zip(rows, _split_state(den_new, R)):
-                slot.den[k] = s
+
+        def step(k: int, t: int, x: torch.Tensor, den: DenoiserState):
+            tt = torch.full((R,), t, dtype=torch.long)
+            x0_rows, den_new = denoise(x if plain else x[row_stream], tt, cw, style, den)  # (R, h, D)
             if plain:
-                x0 = x0_rows
-            else:  # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
-                x0 = torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None]
-            c0, c1 = self.coefs[k]  # == self.sched.step(x0, k, x).prev_sample
-            x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
+                return x0_rows, den_new
+            # mix the slots' predictions per frame (x0 space), then one DDIM step per stream
+            return torch.zeros_like(x).index_add_(0, row_stream, x0_rows * w[..., None]) / wsum[..., None], den_new
+
+        dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
+        # fused_step with coefs[k] == self.sched.step(x0, k, x).prev_sample
+        _, x0, news = sample_loop(step, lambda x0, k, x: fused_step(x0, x, self.coefs[k]), x, self.ts, dens)
+        for k, dn in enumerate(news):
+            for (_, slot), s in zip(rows, _split_state(dn, R)):
+                slot.den[k] = s
         return x0
 
 

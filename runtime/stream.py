@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import functools
 import gc
 import os
 from dataclasses import dataclass, field
@@ -34,7 +33,7 @@ from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.skeleton import NUM_JOINTS
 from umsd_live.model.net.attention import StyleCache
-from umsd_live.model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj
+from umsd_live.model.net.checkpoint import default_checkpoint_path, load_checkpoint_obj, student_config_of
 from umsd_live.model.net.denoiser import UMSDNet
 
 from umsd_live.model.motion.resample import MODEL_FPS
@@ -44,7 +43,6 @@ from .stream_io import (EncoderState, GridResampler, OffsetUpsampler, ResampleSt
                         encode_frames, styled_offsets)
 
 MAX_STRENGTH = 3.0
-MAX_FIR = 6  # binomial order of the offset FIR: 6 is 100 ms of delay at the 30 fps grid
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -97,11 +95,6 @@ class StreamSettings:
     # less of the jitter near 15 Hz (0.10 against 0.17).
     smooth_s: float = 0.05
     smooth_stages: int = 2
-    # a binomial FIR on the same offsets, before the one-pole stages: order n averages the last
-    # n + 1 grid frames with weights C(n, k) / 2^n (0 = none). Its gain is cos(pi f / 30)^n: exactly
-    # 0 at 15 Hz, where per-frame jitter costs the most jerk, and near 1 across the style's own
-    # 1-3 Hz; linear phase, a delay of n / 2 grid frames at every frequency.
-    smooth_fir: int = 0
     crossfade_s: float = 0.5
     # grounding after the model (model/motion/ground.py): the performer's foot plants locked,
     # legs by two-bone IK, toes above the floor, body limits when strength > 1. On by default;
@@ -118,8 +111,6 @@ class StreamSettings:
 
     def __post_init__(self) -> None:
         # here, not in Stylizer: the CLIs and the pool's workers build settings too
-        if not (isinstance(self.smooth_fir, int) and not isinstance(self.smooth_fir, bool) and 0 <= self.smooth_fir <= MAX_FIR):
-            raise ValueError(f"smooth_fir must be an integer in [0, {MAX_FIR}], got {self.smooth_fir!r}")
         if not (isinstance(self.smooth_stages, int) and 1 <= self.smooth_stages <= 4):
             raise ValueError(f"smooth_stages must be an integer in [1, 4], got {self.smooth_stages!r}")
         if not (isinstance(self.smooth_s, (int, float)) and np.isfinite(self.smooth_s) and 0.0 <= self.smooth_s <= 5.0):
@@ -138,8 +129,6 @@ class StreamState:
     strength: float = 1.0
     smooth_off: np.ndarray | None = None  # (stages, J, 4) low-pass stages of the style offset (unnormalised)
     smooth_dh: np.ndarray | None = None  # (stages,) low-pass stages of the Hips height offset
-    fir_off: np.ndarray | None = None  # (n, J, 4) the FIR's last n input offsets, oldest first
-    fir_dh: np.ndarray | None = None  # (n,) the same for the Hips height offset
     last_t: float | None = None  # last accepted input timestamp
     ground: gnd.GroundState = field(default_factory=gnd.GroundState)
     ground_on: bool = True
@@ -188,9 +177,9 @@ class Stylizer:
                 path = default_checkpoint_path()
         model, cfg, stats, obj = load_checkpoint_obj(path)
         bank = {k: v.float() for k, v in (obj.get("style_bank") or {}).items()}
-        sched = obj.get("student_timesteps") or {}
-        ts = sched.get(str(settings.steps)) if isinstance(sched, dict) else None
-        st = cls(model, stats, bank, list(ts) if ts else None, settings)
+        plan = student_config_of(obj, path)  # None for a teacher; an older student's extras converted
+        ts = plan.timesteps_for(settings.steps) if plan is not None else None
+        st = cls(model, stats, bank, ts, settings)
         st.checkpoint_path = str(path)
         st.distilled = bool(ts)
         if style is not None:
@@ -451,52 +440,30 @@ class Stylizer:
 
     def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Causal filters over grid frames, on the offsets' quaternion components (each input
-        turned to the hemisphere of what it is combined with), normalised at the end: first the
-        binomial FIR (smooth_fir), then the one-pole stages, z_s <- z_s + alpha (x_s - z_s) with x_s
-        the previous stage's output. Linear filters on the components are what the frequency
+        turned to the hemisphere of what it is combined with), normalised at the end: one-pole
+        stages, z_s <- z_s + alpha (x_s - z_s) with x_s the previous stage's output. Linear
+        filters on the components are what the frequency
         figures in StreamSettings describe: at 30 fps the offsets move by a few degrees per frame,
         where they and slerp filters agree."""
         a = self._smooth_alpha()
-        n = self.settings.smooth_fir
-        if a >= 1.0 and n == 0:
+        if a >= 1.0:
             return off, dh
-        w = _binomial(n)  # (n + 1,) oldest first
         out_o, out_h = np.empty_like(off), np.empty_like(dh)
         for k in range(off.shape[0]):
             x, xh = off[k], float(dh[k])
-            if n:
-                if st.fir_off is None:  # the first frame: the FIR starts settled on it
-                    st.fir_off, st.fir_dh = np.repeat(x[None], n, 0), np.full(n, xh)
-                hist = qn.toward(st.fir_off, x)
-                y = np.tensordot(w[:-1], hist, 1) + w[-1] * x  # (J, 4)
-                yh = float(w[:-1] @ st.fir_dh) + w[-1] * xh
-                st.fir_off = np.concatenate((st.fir_off[1:], x[None]))
-                st.fir_dh = np.append(st.fir_dh[1:], xh)
-                x, xh = y, yh
-            if a < 1.0:
-                if st.smooth_off is None:  # the first frame: every stage starts settled on it
-                    st.smooth_off = np.repeat(x[None], self.settings.smooth_stages, 0)
-                    st.smooth_dh = np.full(self.settings.smooth_stages, xh)
-                else:
-                    z, zh = st.smooth_off, st.smooth_dh
-                    for i in range(z.shape[0]):
-                        x = qn.toward(x, z[i])  # q and -q: one rotation
-                        z[i] += a * (x - z[i])
-                        zh[i] += a * (xh - zh[i])
-                        x, xh = z[i], zh[i]
-                x, xh = st.smooth_off[-1], st.smooth_dh[-1]
+            if st.smooth_off is None:  # the first frame: every stage starts settled on it
+                st.smooth_off = np.repeat(x[None], self.settings.smooth_stages, 0)
+                st.smooth_dh = np.full(self.settings.smooth_stages, xh)
+            else:
+                z, zh = st.smooth_off, st.smooth_dh
+                for i in range(z.shape[0]):
+                    x = qn.toward(x, z[i])  # q and -q: one rotation
+                    z[i] += a * (x - z[i])
+                    zh[i] += a * (xh - zh[i])
+                    x, xh = z[i], zh[i]
+            x, xh = st.smooth_off[-1], st.smooth_dh[-1]
             out_o[k], out_h[k] = qn.normalize(x), xh
         return out_o, out_h
-
-
-@functools.lru_cache(maxsize=None)
-def _binomial(n: int) -> np.ndarray:
-    """(n + 1,) weights C(n, k) / 2^n, read-only. Cached: _smooth asks for them once per window."""
-    w = np.ones(1)
-    for _ in range(n):
-        w = np.convolve(w, (0.5, 0.5))
-    w.flags.writeable = False
-    return w
 
 
 def settle_heap() -> None:

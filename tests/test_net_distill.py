@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from umsd_live.model.net import distill, train
-from umsd_live.model.net.checkpoint import load_checkpoint_obj
+from umsd_live.model.net.checkpoint import load_checkpoint_obj, student_config_of
 from umsd_live.model.net.config import UMSDConfig
 from umsd_live.model.net.denoiser import UMSDNet
+from umsd_live.model.net.diffusion import StudentConfig
 from umsd_live.model.net.distill import make_student
 
 from conftest import link_walk_clips
@@ -72,7 +73,8 @@ def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path
         assert_close_ulps(v, b["model"][k], 64, what=k)
     model, cfg, stats, obj = load_checkpoint_obj(tmp_path / "student.pt")
     assert cfg.n_msm == 2 and len(model.msm) == 2 and cfg.d_model == 16
-    assert set(obj["student_timesteps"]) == {"1", "2", "4"} and obj["distill"]["student_msm"] == 2
+    assert "student_timesteps" not in obj and obj["distill"]["student_msm"] == 2
+    assert student_config_of(obj) == StudentConfig(((999,), (999, 500), (999, 749, 500, 250)), 1000, cfg.schedule)
     assert obj["distill"]["teacher_msm"] == 3 and set(obj["style_bank"]) == {"normal", "old"}
     # the runtime runs it
     import numpy as np

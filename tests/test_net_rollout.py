@@ -120,7 +120,7 @@ def test_rollout_loss_terms_add_up(teacher):  # noqa: F811
              "style_mask": torch.ones(3, 20, dtype=torch.bool)}
     batch["x0"] = batch["content"] * 0.5
     rng = np.random.default_rng(0)
-    loss, terms = rollout_loss(net, norm, batch, distill.student_timesteps(cfg.diffusion_steps), rng, 0.05)
+    loss, terms = rollout_loss(net, norm, batch, distill.student_plan(cfg.diffusion_steps), rng, 0.05)
     want = terms["feat"] + terms["pos"] + terms["vel"] + 0.05 * terms["acc"]
     assert abs(loss.item() - want) < 1e-5 * max(1.0, want)
     assert terms["K"] in (1, 2, 4) and terms["hop"] in (1, 2, 4, 8) and terms["lookahead"] in (0, 1, 2, 4)

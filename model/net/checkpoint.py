@@ -4,6 +4,9 @@ Layout (FORMAT = "umsd-checkpoint", FORMAT_VERSION = 1):
     format, format_version, config (UMSDConfig.to_dict()), stats (normalisation mean/std lists),
     step, model (state_dict; float16 in the committed default), and in training checkpoints
     also optimizer (AdamW state_dict), rng (torch / sampler / generator states), elapsed_s.
+    A distilled student also holds student (StudentConfig.to_dict(): its K and timesteps);
+    older students hold student_timesteps ({str(K): [t, ...]}) instead, which
+    `student_config_of` converts on load.
 Written atomically (temp file + rename), so an interrupted save never leaves a torn file.
 """
 from __future__ import annotations
@@ -17,6 +20,7 @@ import torch
 
 from .config import UMSDConfig
 from .denoiser import UMSDNet
+from .diffusion import StudentConfig
 from .losses import Normalizer
 
 FORMAT = "umsd-checkpoint"
@@ -36,8 +40,10 @@ def default_checkpoint_path() -> Path:
 
 
 def save_checkpoint(path: str | Path, model: UMSDNet, config: UMSDConfig, stats: dict, step: int,
-                    half: bool = False, **extra) -> Path:
+                    half: bool = False, student: StudentConfig | None = None, **extra) -> Path:
     path = Path(path)
+    if student is not None:
+        extra["student"] = student.to_dict()
     path.parent.mkdir(parents=True, exist_ok=True)
     sd = {k: (v.half() if half and v.is_floating_point() else v).detach().cpu().clone()
           for k, v in model.state_dict().items()}
@@ -76,6 +82,22 @@ def config_of(obj: dict, path: str | Path = "checkpoint") -> UMSDConfig:
         return UMSDConfig.from_dict(d)
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{path}: checkpoint config does not fit this code's UMSDConfig: {e}") from None
+
+
+def student_config_of(obj: dict, path: str | Path = "checkpoint") -> StudentConfig | None:
+    """The checkpoint's StudentConfig: its "student" field, or an older student's
+    "student_timesteps" extra converted (over the config's schedule); None for a teacher."""
+    cfg = obj.get("config") or {}
+    try:
+        if obj.get("student") is not None:
+            return StudentConfig.from_dict(obj["student"])
+        legacy = obj.get("student_timesteps")
+        if legacy:
+            return StudentConfig.from_legacy(legacy, int(cfg.get("diffusion_steps", 1000)),
+                                             str(cfg.get("schedule", "cosine")))
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: checkpoint student sampling config is not usable: {e}") from None
+    return None
 
 
 def arch_mismatch(a: UMSDConfig, b: UMSDConfig) -> list[str]:

@@ -11,12 +11,19 @@ Decisions:
   for i, t in enumerate(sched.timesteps): x = sched.step(x0_hat, i, x, noise).prev_sample.
   The scheduler keeps no step counter: the caller passes the index. Few-step sampling (and
   the distilled student later) is the same interface with a short explicit timestep list.
+- One K-step loop, `sample_loop`, for every caller: whole-clip sampling (sample.py), the
+  teacher's pool (distill.py), the rollout chain (rollout.py), the window engine's per-step
+  path (runtime/engine.py) and the fused window graph (fast_step.py's `sample_window`). The
+  caller gives the network call and the update: `sched.step`, or on the streaming hot path
+  `fused_step` with the deterministic DDIM step's two coefficients (`fused_coefficients`).
+- The distilled student's sampling travels in its checkpoint as a `StudentConfig` (the K it
+  offers and each K's timestep list), typed, instead of a dict keyed by str(K).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import torch
 
@@ -139,6 +146,94 @@ class DDIMScheduler(_Scheduler):
         a_t, a_p = (float(v) for v in self._abs(t_index, torch.float64, "cpu"))
         c_x = math.sqrt(1 - a_p) / math.sqrt(1 - a_t)
         return math.sqrt(a_p) - c_x * math.sqrt(a_t), c_x
+
+    def fused_coefficients(self) -> list[tuple[float, float]]:
+        """`step_coefficients` of every step index: the K (c_x0, c_x) pairs `fused_step` takes."""
+        return [self.step_coefficients(k) for k in range(len(self.timesteps))]
+
+
+def fused_step(x0: torch.Tensor, x: torch.Tensor, coef: tuple[float, float]) -> torch.Tensor:
+    """The deterministic DDIM step (eq. 12, eta = 0) as c_x0 * x0 + c_x * x, coef from
+    `DDIMScheduler.step_coefficients`; the last step (c_x = 0) hands x0 on as it is."""
+    c0, c1 = coef
+    return x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
+
+
+def sample_loop(denoise: Callable[[int, int, torch.Tensor, Any], tuple[torch.Tensor, Any]],
+                update: Callable[[torch.Tensor, int, torch.Tensor], torch.Tensor], x: torch.Tensor,
+                timesteps: Sequence[int], states: Sequence[Any] | None = None) -> tuple[torch.Tensor, torch.Tensor, list]:
+    """The K-step sampling loop (the one of the package; module doc):
+
+        for k, t in enumerate(timesteps):
+            x0_k, state_k = denoise(k, t, x, state_k)   # network call: x0 prediction at t
+            x = update(x0_k, k, x)                      # scheduler step to the next level
+
+    x (B, T, D) the start sample (x_T, noise); states: per step index k whatever `denoise`
+    carries for that step (the streaming forward-SSM states), or None. Returns (x after the
+    last step, the last x0 prediction, the K new states). Plain Python around tensor ops:
+    the fused window graph traces through it unchanged."""
+    K = len(timesteps)
+    if states is not None and len(states) != K:
+        raise ValueError(f"sample_loop: {len(states)} states for {K} steps")
+    x0, new = x, []
+    for k, t in enumerate(timesteps):
+        x0, s = denoise(k, int(t), x, states[k] if states is not None else None)
+        new.append(s)
+        x = update(x0, k, x)
+    return x, x0, new
+
+
+@dataclass(frozen=True)
+class StudentConfig:
+    """The few-step student's sampling, saved in its checkpoint ("student", `to_dict`): which
+    K it was distilled for and each K's descending timestep list (default_timesteps), over the
+    noise schedule of its network (UMSDConfig.diffusion_steps / schedule)."""
+
+    timesteps: tuple[tuple[int, ...], ...]  # one descending list per K offered, K = len(list)
+    diffusion_steps: int = 1000
+    schedule: str = "cosine"
+
+    def __post_init__(self) -> None:
+        ts = tuple(tuple(int(t) for t in row) for row in self.timesteps)
+        object.__setattr__(self, "timesteps", ts)
+        ks = [len(r) for r in ts]
+        if not ts or 0 in ks or len(set(ks)) != len(ks):
+            raise ValueError(f"StudentConfig: one non-empty timestep list per K expected, got {ts}")
+        for r in ts:
+            if any(not 0 <= t < self.diffusion_steps for t in r) or any(a <= b for a, b in zip(r, r[1:])):
+                raise ValueError(f"StudentConfig: timesteps must be strictly decreasing in [0, {self.diffusion_steps}), got {r}")
+        if self.schedule not in ("cosine", "linear"):
+            raise ValueError(f"StudentConfig: schedule must be 'cosine' or 'linear', got {self.schedule!r}")
+
+    @property
+    def ks(self) -> tuple[int, ...]:
+        """The K (sampling steps) offered, ascending."""
+        return tuple(sorted(len(r) for r in self.timesteps))
+
+    def timesteps_for(self, K: int) -> list[int] | None:
+        """K's timestep list, None when the student was not distilled for K."""
+        return next((list(r) for r in self.timesteps if len(r) == K), None)
+
+    @classmethod
+    def default(cls, ks: Sequence[int], diffusion_steps: int = 1000, schedule: str = "cosine") -> "StudentConfig":
+        return cls(tuple(tuple(default_timesteps(k, diffusion_steps)) for k in sorted(ks)), diffusion_steps, schedule)
+
+    def to_dict(self) -> dict:
+        """Plain python (lists, ints, str): loadable with torch.load(weights_only=True)."""
+        return {"timesteps": [list(r) for r in self.timesteps], "diffusion_steps": self.diffusion_steps,
+                "schedule": self.schedule}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StudentConfig":
+        return cls(tuple(tuple(r) for r in d["timesteps"]), int(d["diffusion_steps"]), str(d["schedule"]))
+
+    @classmethod
+    def from_legacy(cls, by_k: dict, diffusion_steps: int = 1000, schedule: str = "cosine") -> "StudentConfig":
+        """The older checkpoints' `student_timesteps` extra ({str(K): [t, ...]}) -> StudentConfig."""
+        bad = [k for k, r in by_k.items() if int(k) != len(r)]
+        if bad:
+            raise ValueError(f"student_timesteps: K {bad} do not match their lists' lengths")
+        return cls(tuple(tuple(by_k[k]) for k in sorted(by_k, key=int)), diffusion_steps, schedule)
 
 
 def make_scheduler(kind: str, schedule: NoiseSchedule, **kw) -> _Scheduler:

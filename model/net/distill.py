@@ -24,8 +24,9 @@ Under `torchrun --nproc_per_node N` (model/net/dist.py) rank 0 builds the pool a
 processes share it, each drawing batch_size / N rows a step with its own generator;
 DistributedDataParallel averages the gradients (--rollout, whose K-step chain calls the network
 K times before one backward, averages them with dist.average_gradients); rank 0 alone writes.
-The exported student carries `student_timesteps` (K -> list) and a `style_bank` (one example
-clip per style from the training split) so the runtime needs no data.
+The exported student carries its `StudentConfig` (checkpoint field "student": the K it offers
+and each K's timesteps, model/net/diffusion.py) and a `style_bank` (one example clip per style
+from the training split) so the runtime needs no data.
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ import torch
 from . import dist
 from .checkpoint import load_checkpoint, save_checkpoint
 from .denoiser import UMSDNet
-from .diffusion import DDIMScheduler, NoiseSchedule, default_timesteps
+from .diffusion import DDIMScheduler, NoiseSchedule, StudentConfig, sample_loop
 from .losses import match_teacher
 from .rollout import rollout_loss
 from .sample import guided_styles, guided_x0
@@ -80,8 +81,9 @@ def make_student(teacher, n_msm: int | None = None):
     return student
 
 
-def student_timesteps(T: int = 1000) -> dict[str, list[int]]:
-    return {str(k): default_timesteps(k, T) for k in KS}
+def student_plan(T: int = 1000, schedule: str = "cosine") -> StudentConfig:
+    """The student's sampling: K in KS, each with default_timesteps(K)."""
+    return StudentConfig.default(KS, T, schedule)
 
 
 def add_arguments(p) -> None:
@@ -124,10 +126,9 @@ def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: f
     sched = DDIMScheduler(NoiseSchedule(model.config.diffusion_steps, model.config.schedule))
     sched.set_timesteps(steps)
     cache = model.encode_style(style, style_mask)
-    x = z
-    for i, t in enumerate(sched.timesteps.tolist()):
-        x0 = guided_x0(model, x, t, content, cache, guidance)
-        x = sched.step(model.to_diffused(x0, content), i, x).prev_sample  # z0 for a residual network
+    x, _, _ = sample_loop(lambda i, t, x, _: (guided_x0(model, x, t, content, cache, guidance), None),
+                          lambda x0, i, x: sched.step(model.to_diffused(x0, content), i, x).prev_sample,  # z0 if residual
+                          z, sched.timesteps.tolist())
     return model.from_diffused(x, content)
 
 
@@ -181,10 +182,11 @@ def build_style_bank(ds) -> dict[str, torch.Tensor]:
 def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.random.Generator) -> tuple:
     B = batch["x0"].shape[0]
     ab = sched.alpha_bar
+    plan = student_plan(sched.num_train_timesteps)
     ts = []
     for _ in range(B):
         K = int(rng.choice(KS))
-        tl = student_timesteps(sched.num_train_timesteps)[str(K)]
+        tl = plan.timesteps_for(K)
         ts.append(tl[int(rng.integers(K))])
     t = torch.tensor(ts, dtype=torch.long)
     a = ab[t].float().view(B, 1, 1)
@@ -266,7 +268,7 @@ def _run(args, env: "dist.DistEnv") -> int:
     if args.init:
         obj = torch.load(args.init, weights_only=True)
         student.load_state_dict({k: v.float() for k, v in obj["model"].items()})
-    tsteps = student_timesteps(cfg.diffusion_steps)
+    plan = student_plan(cfg.diffusion_steps, cfg.schedule)
     opt = torch.optim.AdamW(student.parameters(), lr=args.lr, weight_decay=0.0)
     rng = np.random.default_rng(env.seed(args.seed + 3))
     bs = env.share(args.batch_size)  # this process's rows of the global batch
@@ -309,7 +311,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         idx = torch.from_numpy(rng.integers(0, n, bs))
         batch = {k: v[idx] for k, v in pool.items()}
         if args.rollout:
-            loss, terms = rollout_loss(student, norm, batch, tsteps, rng, args.acc_weight)
+            loss, terms = rollout_loss(student, norm, batch, plan, rng, args.acc_weight)
         else:
             loss, terms = distill_loss(net, norm, batch, sched, rng)
         opt.zero_grad(set_to_none=True)
@@ -337,7 +339,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         student.eval()
         bank = build_style_bank(ds)
         save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
-                        student_timesteps=tsteps, style_bank=bank,
+                        student=plan, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,

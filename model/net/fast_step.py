@@ -67,6 +67,7 @@ import torch.nn.functional as F
 from .aot_window import compile_window
 from .attention import Attention, StyleCache, sinusoid
 from .denoiser import DenoiserState, UMSDNet
+from .diffusion import fused_step, sample_loop
 from .ssm import DA_MAX, SSMState
 
 MAX_TRACED = 64  # traced graphs kept, one per input shape (B, h, l, S, dtype)
@@ -409,7 +410,7 @@ class FastDenoiser:
         if plan is None:
             tb_flat = tuple(v for t in timesteps for v in self._time_bias(int(t)))
             co = tuple((float(a), float(b)) for a, b in coefs)
-            plan = self._plans[key] = (tb_flat, self._window_fn(B, h, W, K, co, self._pos_bias(W, B)))
+            plan = self._plans[key] = (tb_flat, self._window_fn(B, h, W, tuple(int(t) for t in timesteps), co, self._pos_bias(W, B)))
         tb_flat, run = plan
         args = (x_t.to(self.dtype), cw.to(self.dtype), *tb_flat, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
@@ -427,25 +428,26 @@ class FastDenoiser:
         if fs.k1.shape[0] != B:
             raise ValueError(f"fast_style has {fs.k1.shape[0]} rows, the window {B}")
 
-    def _window_fn(self, B: int, h: int, W: int, K: int, co: tuple, pos: torch.Tensor):
-        """The K-step window computation on plain tensors (traceable), for `sample_window`."""
-        per = 2 * len(self.msm)
+    def _window_fn(self, B: int, h: int, W: int, ts: tuple, co: tuple, pos: torch.Tensor):
+        """The K-step window computation on plain tensors (traceable), for `sample_window`: the
+        package's K-step loop (diffusion.sample_loop) over timesteps ts with the fused DDIM steps co."""
+        K, per = len(ts), 2 * len(self.msm)
 
         def run(*a):
             x, cw_, rest = a[0], a[1], a[2:]
             tb_sab, style, flat = rest[:2 * K], rest[2 * K:2 * K + 6], rest[2 * K + 6:]
-            x0, new = x, []
             # the UMSD attention's content half depends on the content window and the style only, not
             # on x_t or t: computed once for all K steps (explicitly; the graph optimiser's CSE would
             # merge the K copies only while no view-returning op like split sits in between)
             zc = self._content(B, W, pos, cw_, *style)
-            for k in range(K):
-                out = self._denoise(B, h, W, zc, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *flat[k * per:(k + 1) * per])
-                x0 = out[0]
-                new += list(out[1:])
-                c0, c1 = co[k]
-                x = x0 if c1 == 0.0 else torch.add(x0 * c0, x, alpha=c1)
-            return (x0, *new)
+
+            def denoise(k, t, x, st):  # t enters through the step's precomputed time bias
+                out = self._denoise(B, h, W, zc, x, cw_, tb_sab[2 * k], tb_sab[2 * k + 1], *st)
+                return out[0], out[1:]
+
+            states = [flat[k * per:(k + 1) * per] for k in range(K)]
+            _, x0, new = sample_loop(denoise, lambda x0, k, x: fused_step(x0, x, co[k]), x, ts, states)
+            return (x0, *[v for st in new for v in st])
         return run
 
     def _graph(self, key, fn, args, rows: int):

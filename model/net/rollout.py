@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .diffusion import DDIMScheduler, NoiseSchedule
+from .diffusion import DDIMScheduler, NoiseSchedule, StudentConfig, sample_loop
 from .losses import match_teacher
 
 ROLLOUT_HOPS = (1, 1, 1, 2, 4, 8)  # hop 1 half the time (see the docstring)
@@ -41,23 +41,26 @@ def sample_chain(model, z: torch.Tensor, content: torch.Tensor, cache, timesteps
     cfg = model.config
     sched = DDIMScheduler(NoiseSchedule(cfg.diffusion_steps, cfg.schedule))
     sched.set_timesteps(timesteps=timesteps)
-    x = x0 = z
-    for k in range(len(timesteps)):
-        t = torch.full((z.shape[0],), int(sched.timesteps[k]), dtype=torch.long, device=z.device)
-        x0 = model(x, t, content, cache, hop=hop, lookahead=lookahead)
-        x = sched.step(model.to_diffused(x0, content), k, x).prev_sample  # z0 for a residual network
-    return x0
+
+    def denoise(k, t, x, _):
+        tt = torch.full((z.shape[0],), t, dtype=torch.long, device=z.device)
+        return model(x, tt, content, cache, hop=hop, lookahead=lookahead), None
+
+    def update(x0, k, x):
+        return sched.step(model.to_diffused(x0, content), k, x).prev_sample  # z0 for a residual network
+
+    return sample_loop(denoise, update, z, sched.timesteps.tolist())[1]
 
 
-def rollout_loss(student, norm, batch: dict, timesteps: dict[str, list[int]], rng: np.random.Generator,
+def rollout_loss(student, norm, batch: dict, plan: StudentConfig, rng: np.random.Generator,
                  acc_weight: float) -> tuple[torch.Tensor, dict]:
-    """One pool batch (distill.build_pool's fields): a random K, hop and lookahead, the chain
-    from batch["z"], the teacher-matching terms plus acc_weight * acceleration."""
-    K = str(rng.choice(sorted(timesteps, key=int)))
+    """One pool batch (distill.build_pool's fields): a random K of the student's plan, hop and
+    lookahead, the chain from batch["z"], the teacher-matching terms plus acc_weight * acceleration."""
+    K = int(rng.choice(plan.ks))
     hop = int(rng.choice(ROLLOUT_HOPS))
     la = int(rng.choice((0, 1, 2, 4)))
     cache = student.encode_style(batch["style"], batch["style_mask"])
-    pred = sample_chain(student, batch["z"], batch["content"], cache, timesteps[K], hop, la)
+    pred = sample_chain(student, batch["z"], batch["content"], cache, plan.timesteps_for(K), hop, la)
     m = match_teacher(norm, pred, batch["x0"])
     loss = m["feat"] + m["pos"] + m["vel"] + acc_weight * m["acc"]
-    return loss, {**{k: v.item() for k, v in m.items()}, "K": int(K), "hop": hop, "lookahead": la}
+    return loss, {**{k: v.item() for k, v in m.items()}, "K": K, "hop": hop, "lookahead": la}

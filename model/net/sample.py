@@ -1,4 +1,5 @@
-"""Whole-clip sampling with a trained UMSD network: the loop that the scheduler interface leaves to the caller.
+"""Whole-clip sampling with a trained UMSD network, through the package's one K-step loop
+(diffusion.sample_loop):
 
     x_T ~ N(0, I);  for i, t in enumerate(sched.timesteps):
         x0_hat = net(x_t, t, content, style_cache, hop, lookahead)       # x0 prediction
@@ -24,7 +25,7 @@ import torch
 from umsd_live.model.motion.features import D_ROT, from_vector, local_positions
 
 from .denoiser import UMSDNet
-from .diffusion import NoiseSchedule, make_scheduler
+from .diffusion import NoiseSchedule, make_scheduler, sample_loop
 
 
 @torch.no_grad()
@@ -51,10 +52,13 @@ def sample_clip(model: UMSDNet, stats, content: torch.Tensor, style_pos: torch.T
     cache = model.encode_style(stats.normalize_style(style_pos.to(dt)), style_mask)
     sched = make_scheduler(sampler, NoiseSchedule(c.diffusion_steps, c.schedule)).set_timesteps(steps)
     x = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
-    for i, t in enumerate(sched.timesteps.tolist()):
-        x0 = guided_x0(model, x, t, cn, cache, guidance, hop, lookahead)
+
+    def update(x0, i, x):  # each step's noise is drawn after its network call, as ever
         noise = torch.randn(cn.shape, generator=generator, dtype=dt).to(dev)
-        x = sched.step(model.to_diffused(x0, cn), i, x, noise).prev_sample
+        return sched.step(model.to_diffused(x0, cn), i, x, noise).prev_sample
+
+    x, _, _ = sample_loop(lambda i, t, x, _: (guided_x0(model, x, t, cn, cache, guidance, hop, lookahead), None),
+                          update, x, sched.timesteps.tolist())
     raw = stats.denormalize_motion(model.from_diffused(x, cn))
     q = raw[..., :D_ROT].reshape(*raw.shape[:-1], -1, 4)
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-8)
