@@ -65,9 +65,6 @@ def add_arguments(p) -> None:
                    help="time constant of the style-offset low-pass, seconds (0 = off; default: StreamSettings')")
     p.add_argument("--smooth-stages", type=int, default=None, choices=(1, 2, 3, 4),
                    help="one-pole stages of that low-pass (default: StreamSettings')")
-    p.add_argument("--smooth-fir", type=int, default=None,
-                   help="binomial order of the style-offset FIR, before the one-pole stages (0 = none; "
-                        "default: StreamSettings')")
     p.add_argument("--no-ground", action="store_true", help="turn the stylizer's grounding stage off")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--paired", type=int, default=24,
@@ -95,8 +92,7 @@ def run(args) -> int:
         s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
                            lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps,
                            smooth_s=args.smooth_s if args.smooth_s is not None else d.smooth_s,
-                           smooth_stages=args.smooth_stages or d.smooth_stages,
-                           smooth_fir=args.smooth_fir if args.smooth_fir is not None else d.smooth_fir)
+                           smooth_stages=args.smooth_stages or d.smooth_stages)
     except ValueError as e:
         print(f"umsd eval-stream: {e}", file=sys.stderr)
         return 2
@@ -112,13 +108,12 @@ def run(args) -> int:
         + (f" strength {args.strength:g}" if args.strength != 1.0 else "") \
         + (f" smooth {s.smooth_stages} x {s.smooth_s:g} s"
            if (s.smooth_s, s.smooth_stages) != (d.smooth_s, d.smooth_stages) else "") \
-        + (f" FIR {s.smooth_fir}" if s.smooth_fir != d.smooth_fir else "") + (" no ground" if args.no_ground else "")
+        + (" no ground" if args.no_ground else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
                       not args.no_progress, max(args.paired, 0))
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
                    "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength,
-                   "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages,
-                   "smooth_fir": s.smooth_fir, "grounded": not args.no_ground})
+                   "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages, "grounded": not args.no_ground})
     report(result, models, args.json)
     return 0

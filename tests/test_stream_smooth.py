@@ -1,6 +1,5 @@
-"""The style-offset filters (Stylizer._smooth): the measured gains of the one-pole cascade and of
-the binomial FIR are their analytic ones, a constant offset passes unchanged, and q / -q on the
-input are one rotation."""
+"""The style-offset filter (Stylizer._smooth): the measured gains of the one-pole cascade are its
+analytic ones, a constant offset passes unchanged, and q / -q on the input are one rotation."""
 import numpy as np
 import pytest
 
@@ -35,11 +34,10 @@ def _filter(sty, settings, off, frames_per_call=1):
     return np.concatenate(out)
 
 
-def _gain(tau: float, stages: int, f: float, fir: int = 0) -> float:
-    """Analytic gain at f Hz of the FIR (order fir: |cos(pi f / 30)|^fir) then the cascade."""
+def _gain(tau: float, stages: int, f: float) -> float:
+    """Analytic gain at f Hz of the cascade of `stages` one-pole stages."""
     a = 1.0 - np.exp(-1.0 / (FPS * tau)) if tau > 0 else 1.0
-    return float(abs(a / (1.0 - (1.0 - a) * np.exp(-2j * np.pi * f / FPS))) ** stages
-                 * abs(np.cos(np.pi * f / FPS)) ** fir)
+    return float(abs(a / (1.0 - (1.0 - a) * np.exp(-2j * np.pi * f / FPS))) ** stages)
 
 
 def _measured_gain(sty, settings, f: float, n: int = 600) -> float:
@@ -61,35 +59,6 @@ def test_gain_is_the_cascades(stylizer, stages, tau, f):
     assert measured == pytest.approx(_gain(tau, stages, f), rel=0.02), (measured, _gain(tau, stages, f))
 
 
-@pytest.mark.parametrize("fir,tau", [(3, 0.0), (4, 0.0), (2, 0.05)])
-@pytest.mark.parametrize("f", [1.0, 2.0, 5.0, 10.0])
-def test_gain_of_the_binomial_fir(stylizer, fir, tau, f):
-    measured = _measured_gain(stylizer, StreamSettings(smooth_s=tau, smooth_stages=1, smooth_fir=fir), f)
-    assert measured == pytest.approx(_gain(tau, 1, f, fir), rel=0.02), (measured, _gain(tau, 1, f, fir))
-
-
-def test_fir_removes_frame_to_frame_alternation(stylizer):
-    # +-10 degrees every other grid frame (15 Hz, the jitter the FIR exists for) around a 20-degree
-    # offset: any binomial order >= 1 returns the 20 degrees, the one-pole cascade keeps 10 %
-    ang = np.radians(20.0) + np.radians(10.0) * (-1.0) ** np.arange(60)
-    for fir in (1, 3):
-        out = _filter(stylizer, StreamSettings(smooth_s=0.0, smooth_fir=fir), _offsets(ang))
-        got = 2 * np.arctan2(out[fir:, 0, 1], out[fir:, 0, 0])
-        assert np.abs(got - np.radians(20.0)).max() < np.radians(0.05)
-    out = _filter(stylizer, StreamSettings(), _offsets(ang))
-    wobble = np.abs(np.diff(2 * np.arctan2(out[30:, 0, 1], out[30:, 0, 0])))
-    assert np.radians(1.0) < wobble.min()
-
-
-def test_fir_delay_is_half_its_order(stylizer):
-    # a slow ramp comes out n / 2 grid frames late (linear phase)
-    ang = np.radians(0.5) * np.arange(80)
-    for fir in (2, 4):
-        out = _filter(stylizer, StreamSettings(smooth_s=0.0, smooth_fir=fir), _offsets(ang))
-        got = 2 * np.arctan2(out[10:, 0, 1], out[10:, 0, 0])
-        assert np.allclose(got, ang[10:] - np.radians(0.5) * fir / 2, atol=1e-9)
-
-
 def test_default_keeps_more_style_and_less_jitter_than_one_stage():
     d = StreamSettings()
     assert (d.smooth_stages, d.smooth_s) == (2, 0.05)
@@ -101,11 +70,10 @@ def test_constant_offset_and_sign_flips_pass_unchanged(stylizer):
     off = _offsets(np.full(40, np.radians(20.0)))
     flipped = off.copy()
     flipped[1::2] *= -1  # the same rotations, every other one written as -q
-    for settings in (StreamSettings(), StreamSettings(smooth_fir=3), StreamSettings(smooth_s=0.0, smooth_fir=4)):
-        for fpc in (1, 3):  # one grid frame per call, or several
-            out = _filter(stylizer, settings, flipped, fpc)
-            dots = np.abs((out * off).sum(-1))
-            assert dots.min() > 1 - 1e-9
+    for fpc in (1, 3):  # one grid frame per call, or several
+        out = _filter(stylizer, StreamSettings(), flipped, fpc)
+        dots = np.abs((out * off).sum(-1))
+        assert dots.min() > 1 - 1e-9
 
 
 def test_off_is_the_identity(stylizer):
@@ -119,6 +87,3 @@ def test_bad_settings_are_refused():
         Stylizer.from_checkpoint(settings=StreamSettings(smooth_stages=0))
     with pytest.raises(ValueError, match="smooth_s"):
         Stylizer.from_checkpoint(settings=StreamSettings(smooth_s=float("nan")))
-    for bad in (-1, 7, 2.0, "3", True):
-        with pytest.raises(ValueError, match="smooth_fir"):
-            StreamSettings(smooth_fir=bad)
