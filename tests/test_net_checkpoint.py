@@ -114,3 +114,31 @@ def test_committed_default_loads_without_flags(monkeypatch):
     meta = p.with_suffix(".json")
     if meta.is_file():
         assert json.loads(meta.read_text())["config"]["d_model"] == c.d_model
+
+
+def test_student_config_saved_and_older_extras_converted(tmp_path):
+    from umsd_live.model.net.checkpoint import student_config_of
+    from umsd_live.model.net.diffusion import StudentConfig
+
+    c = _tiny()
+    m = UMSDNet(c).eval()
+    sc = StudentConfig.default((1, 2, 4), c.diffusion_steps, c.schedule)
+    obj = torch.load(save_checkpoint(tmp_path / "s.pt", m, c, STATS, 3, student=sc), weights_only=True)
+    assert obj["student"] == sc.to_dict() and student_config_of(obj) == sc
+    old = torch.load(save_checkpoint(tmp_path / "o.pt", m, c, STATS, 3,
+                                     student_timesteps={str(k): sc.timesteps_for(k) for k in sc.ks}), weights_only=True)
+    assert student_config_of(old) == sc  # an older student's untyped extras, converted on load
+    assert student_config_of(torch.load(save_checkpoint(tmp_path / "t.pt", m, c, STATS, 3), weights_only=True)) is None
+    with pytest.raises(CheckpointError, match="student"):
+        student_config_of({**obj, "student": {"timesteps": [[5, 9]], "diffusion_steps": 1000, "schedule": "cosine"}})
+
+
+def test_committed_student_loads_with_its_sampling_config():
+    """model/checkpoints/student.pt predates StudentConfig: its student_timesteps extras convert."""
+    from umsd_live.model.net.checkpoint import student_config_of
+
+    p = default_checkpoint_path().with_name("student.pt")
+    if not p.is_file():
+        pytest.skip("no committed student checkpoint")
+    sc = student_config_of(read_checkpoint(p), p)
+    assert sc.ks == (1, 2, 4) and sc.timesteps_for(4) == [999, 749, 500, 250] and sc.diffusion_steps == 1000

@@ -103,3 +103,48 @@ def test_ddim_step_coefficients_equal_step(ts):
     assert sched.step_coefficients(len(ts) - 1) == (1.0, 0.0)
     with pytest.raises(ValueError, match="eta = 0"):
         DDIMScheduler(NoiseSchedule(1000, "cosine"), eta=1.0).set_timesteps(2).step_coefficients(0)
+
+
+@pytest.mark.parametrize("ts", [[999], [999, 499], [999, 749, 499, 249]])
+def test_sample_loop_with_fused_steps_is_the_ddim_chain(ts):
+    """The one K-step loop: with `fused_step` and `fused_coefficients` it runs the DDIM chain of
+    `sched.step`, hands each step index its own carried state and returns the K new ones."""
+    from umsd_live.model.net.diffusion import fused_step, sample_loop
+
+    sched = DDIMScheduler(NoiseSchedule(1000, "cosine")).set_timesteps(timesteps=ts)
+    g = torch.Generator().manual_seed(0)
+    target, z = torch.randn(2, 5, 88, generator=g), torch.randn(2, 5, 88, generator=g)
+    pred = lambda x, t: 0.5 * x + target * (t / 1000)  # noqa: E731 - a stand-in network depending on x and t
+    seen = []
+
+    def denoise(k, t, x, st):
+        seen.append((k, t, st))
+        return pred(x, t), st + 1
+
+    coefs = sched.fused_coefficients()
+    assert coefs == [sched.step_coefficients(k) for k in range(len(ts))]
+    x, x0, new = sample_loop(denoise, lambda x0, k, x: fused_step(x0, x, coefs[k]), z, ts, [10 * k for k in range(len(ts))])
+    assert seen == [(k, t, 10 * k) for k, t in enumerate(ts)] and new == [10 * k + 1 for k in range(len(ts))]
+    ref = z
+    for k, t in enumerate(ts):  # the same chain written out with the scheduler's own step
+        ref_x0 = pred(ref, t)
+        ref = sched.step(ref_x0, k, ref).prev_sample
+    assert_same_bits(x, x0)  # the last step (c_x = 0) hands x0 on as it is
+    assert (x - ref).abs().max().item() < 1e-5
+    with pytest.raises(ValueError, match="states"):
+        sample_loop(denoise, lambda x0, k, x: x0, z, ts, [0] * (len(ts) + 1))
+
+
+def test_student_config_round_trip_and_legacy_extras():
+    from umsd_live.model.net.diffusion import StudentConfig, default_timesteps
+
+    sc = StudentConfig.default((4, 1, 2), 1000, "cosine")
+    assert sc.ks == (1, 2, 4) and sc.timesteps_for(2) == default_timesteps(2) == [999, 500] and sc.timesteps_for(3) is None
+    assert StudentConfig.from_dict(sc.to_dict()) == sc
+    legacy = {"1": [999], "2": [999, 500], "4": [999, 749, 500, 250]}  # the committed student's extras
+    assert StudentConfig.from_legacy(legacy) == sc
+    for bad in ({"2": [999]}, {"1": [999], "2": [500, 999]}):
+        with pytest.raises(ValueError):
+            StudentConfig.from_legacy(bad)
+    with pytest.raises(ValueError, match="schedule"):
+        StudentConfig(((999,),), 1000, "quadratic")
