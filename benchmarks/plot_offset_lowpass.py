@@ -1,7 +1,7 @@
 """The runtime's style-offset low-pass, old (one stage, 0.1 s) against the default (two stages of
 0.05 s): analytic gain and the gain measured through Stylizer._smooth on 4-degree sinusoids.
 
-    .venv/bin/python docs/eval/offset_lowpass_plot.py   # -> docs/eval/offset_lowpass.png
+    .venv/bin/python benchmarks/plot_offset_lowpass.py   # -> docs/eval/offset_lowpass.png
 """
 import sys
 from pathlib import Path
@@ -12,7 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 from umsd_live.model.motion.skeleton import NUM_JOINTS  # noqa: E402
 from umsd_live.runtime.stream import StreamSettings, StreamState, Stylizer  # noqa: E402
 
@@ -53,7 +54,7 @@ def main():
     ax.title.set_fontsize(9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    out = Path(__file__).with_name("offset_lowpass.png")
+    out = REPO / "docs" / "eval" / "offset_lowpass.png"
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     print(f"wrote {out}")

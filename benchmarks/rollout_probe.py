@@ -1,10 +1,15 @@
 """Fixed probe of the rollout fine-tuning: the K = 2, hop 1, lookahead 1 chain (model.net.rollout.sample_chain)
 on 31 windows of the distillation pool (the last 124, every 4th), per student training checkpoint: feature and joint-position error
-against the teacher, mean joint acceleration (m/s^2) and its error. Usage: rollout_probe.py CKPT [CKPT ...]"""
+against the teacher, mean joint acceleration (m/s^2) and its error (model/checkpoints/README.md quotes it).
+
+    .venv/bin/python benchmarks/rollout_probe.py runs/student2/last.pt runs/student3/last.pt
+
+It reads the distillation pool runs/student2/pool.pt (made by stage 1 of the student, same README)."""
 import sys, torch, numpy as np
 torch.set_num_threads(1)
 from umsd_live.model.net.checkpoint import load_checkpoint
-from umsd_live.model.net.distill import make_student, student_timesteps
+from umsd_live.model.net.diffusion import default_timesteps
+from umsd_live.model.net.distill import make_student
 from umsd_live.model.net.losses import joint_acceleration as _acc
 from umsd_live.model.net.rollout import sample_chain
 from umsd_live.model.net.losses import motion_positions
@@ -12,7 +17,7 @@ teacher, cfg, norm = load_checkpoint(None)
 pool = torch.load("runs/student2/pool.pt", weights_only=True)
 idx = torch.arange(900, 1024, 4)
 b = {k: v[idx] for k, v in pool.items()}
-ts = student_timesteps(cfg.diffusion_steps)["2"]
+ts = default_timesteps(2, cfg.diffusion_steps)  # what the student was distilled for at K = 2
 pt, _ = motion_positions(norm.denorm_motion(b["x0"]))
 pc, _ = motion_positions(norm.denorm_motion(b["content"]))
 print("teacher |acc|", _acc(pt).abs().mean().item(), "content |acc|", _acc(pc).abs().mean().item())

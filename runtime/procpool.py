@@ -185,6 +185,11 @@ class _LocalConn:
 
 
 class ProcessPool:
+    """Implements StylizerProtocol (runtime/stylizer.py) over worker processes."""
+
+    name = "umsd-streaming"
+    runs_inline = False  # the server steps it on its worker thread
+
     def __init__(self, checkpoint=None, settings: StreamSettings | None = None, workers: int = 2,
                  style: str | None = None, timeout_s: float = 120.0, local=True):
         """workers: shares of the streams, one per core. local=True: share 0 runs in this process
@@ -358,6 +363,10 @@ class ProcessPool:
             for i in live:
                 self._send(i, ("warmup", shares[i]))
             return max(self._reply(i)[1] for i in live) if live else 0.0
+
+    def graphs(self) -> dict:
+        """{}: each share compiles its own window graphs; there is no one answer to report."""
+        return {}
 
     def close(self) -> None:
         for i, c in enumerate(self._conns):
