@@ -1,4 +1,4 @@
-"""A stylizer with the real one's interface whose output is its input.
+"""A stylizer with the real one's interface (runtime/stylizer.py) whose output is its input.
 
 `umsd live` falls back to it when the streaming model (runtime/stream.py) or a default
 checkpoint is not there, and tests and benchmarks use it to measure the plumbing alone.
@@ -23,9 +23,13 @@ class PassThroughState:
 
 
 class PassThroughStylizer:
+    """Implements StylizerProtocol (runtime/stylizer.py)."""
+
     name = "passthrough"
     delay_s = 0.0  # added latency: none
     runs_inline = True  # cheap enough to call on the event loop (no worker thread)
+    checkpoint_path = None  # no model: nothing for a process pool to share out
+    settings = None  # no window engine, nothing to compile
 
     def __init__(self, styles: tuple[str, ...] = ("neutral",), style: str | None = None) -> None:
         self.styles = list(styles)
@@ -44,8 +48,12 @@ class PassThroughStylizer:
             return name_or_path
         raise KeyError(f"unknown style {name_or_path!r}; styles: {', '.join(self.styles)} or a .bvh clip")
 
-    def init_state(self) -> PassThroughState:
-        return PassThroughState(self.default_style)
+    def init_state(self, style: str | None = None, seed: int = 0, strength: float = 1.0) -> PassThroughState:
+        """seed is accepted for the interface's sake (no noise here)."""
+        return PassThroughState(self._resolve(style) if style else self.default_style, strength=float(strength))
+
+    def close_state(self, state: PassThroughState) -> None:
+        """Nothing held per stream."""
 
     def step(self, frames: PoseFrames, state: PassThroughState) -> tuple[PoseFrames, PassThroughState]:
         return frames, replace(state, frames=state.frames + len(frames))
@@ -53,8 +61,23 @@ class PassThroughStylizer:
     def step_many(self, batch: list[tuple[PoseFrames, PassThroughState]]) -> list[tuple[PoseFrames, PassThroughState]]:
         return [self.step(f, s) for f, s in batch]
 
-    def set_style(self, state: PassThroughState, name_or_path: str, crossfade_s: float = 0.5) -> PassThroughState:
-        return replace(state, style=self._resolve(name_or_path), blend=None, crossfade_s=float(crossfade_s))
+    def flush(self, state: PassThroughState) -> tuple[PoseFrames, PassThroughState]:
+        """Nothing is held back: no frames."""
+        return PoseFrames.empty(), state
+
+    def warmup(self, n_streams: int = 1, fps: float = 60.0) -> None:
+        """Nothing to warm up."""
+        return None
+
+    def graphs(self) -> dict:
+        return {}
+
+    def close(self) -> None:
+        """Nothing runs."""
+
+    def set_style(self, state: PassThroughState, name_or_path: str, crossfade_s: float | None = None) -> PassThroughState:
+        cf = 0.5 if crossfade_s is None else float(crossfade_s)
+        return replace(state, style=self._resolve(name_or_path), blend=None, crossfade_s=cf)
 
     def set_strength(self, state: PassThroughState, x: float) -> PassThroughState:
         return replace(state, strength=float(x))

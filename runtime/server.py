@@ -40,6 +40,7 @@ from umsd_live.model.motion.frames import PoseFrames
 
 from .recorder import PageRecorder
 from .server_stream import AvatarStream
+from .stylizer import StylizerProtocol
 
 MAX_AVATARS = 16
 MIN_SOURCE_FPS, MAX_SOURCE_FPS = 1.0, 1000.0  # frames per second of a source, speed included
@@ -106,7 +107,7 @@ def _same_threads(n: int | None) -> None:
 
 
 class LiveServer:
-    def __init__(self, cfg: LiveConfig, stylizer, make_source: Callable[[dict, LiveConfig], Source],
+    def __init__(self, cfg: LiveConfig, stylizer: StylizerProtocol, make_source: Callable[[dict, LiveConfig], Source],
                  sinks: list[Sink] | None = None, log: Callable[[str], None] = print) -> None:
         self.cfg, self.stylizer, self.make_source, self.log = cfg, stylizer, make_source, log
         self.sinks: list[Sink] = list(sinks or [])
@@ -117,7 +118,7 @@ class LiveServer:
         self._wake = asyncio.Event()
         self._stop = asyncio.Event()
         self._controls: list[tuple[ControlCommand, asyncio.Future]] = []
-        self._executor = None if getattr(stylizer, "runs_inline", False) else \
+        self._executor = None if stylizer.runs_inline else \
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer", initializer=_same_threads,
                                                   initargs=(_torch_threads(),))
         self._next_id = 0
@@ -197,7 +198,7 @@ class LiveServer:
         await src.start()
         setup = {"style": ("set_style", (self.cfg.style, 0.0)) if self.cfg.style else None, "strength": None}
         state = self._fresh_state(setup)
-        style = self.cfg.style or getattr(self.stylizer, "default_style", None) or self.stylizer.styles[0]
+        style = self.cfg.style or self.stylizer.default_style or self.stylizer.styles[0]
         self._setup[name] = setup
         a = AvatarStream(name, src, inp["spec"], state, _label(style), stale_after_s=self.cfg.stale_after_s,
                          resume_s=self.cfg.resume_s)
@@ -209,11 +210,13 @@ class LiveServer:
 
     def _fresh_state(self, setup: dict):
         """A new stylizer state with the avatar's style (no crossfade), strength and grounding applied."""
-        state = self.stylizer.init_state()
+        sty = self.stylizer
+        setters = {"set_style": sty.set_style, "set_strength": sty.set_strength, "set_ground": sty.set_ground}
+        state = sty.init_state()
         for key in ("style", "strength", "ground"):
             if setup.get(key) is not None:
                 fn, args = setup[key]
-                state = _apply(getattr(self.stylizer, fn), state, *args)
+                state = _apply(setters[fn], state, *args)
         return state
 
     def _reset_state(self, a: AvatarStream, lost: int) -> None:
@@ -222,12 +225,10 @@ class LiveServer:
         self.resets[a.name] = n
         a.stats.dropped += lost
         a.state = self._fresh_state(self._setup.get(a.name, {}))
-        close_state = getattr(self.stylizer, "close_state", None)
-        if close_state is not None:
-            try:
-                close_state(old)
-            except Exception:  # noqa: BLE001 - the fresh state is what matters
-                pass
+        try:
+            self.stylizer.close_state(old)
+        except Exception:  # noqa: BLE001 - the fresh state is what matters
+            pass
         if self._log_allowed(f"reset {a.name}"):
             self.log(f"  [{a.name}] stylizer output not finite: {lost} frame(s) dropped, stream state reset "
                      f"(reset {n})")
@@ -274,12 +275,10 @@ class LiveServer:
                 pass
         for s in self.all_sinks:
             s.avatar_removed(name)
-        close_state = getattr(self.stylizer, "close_state", None)  # a ProcessPool holds the state remotely
-        if close_state is not None:
-            try:
-                close_state(a.state)
-            except Exception as e:  # noqa: BLE001 - a dead worker must not stop the removal
-                self.log(f"  [{name}] stylizer state not released: {type(e).__name__}: {e}")
+        try:  # a ProcessPool holds the state remotely
+            self.stylizer.close_state(a.state)
+        except Exception as e:  # noqa: BLE001 - a dead worker must not stop the removal
+            self.log(f"  [{name}] stylizer state not released: {type(e).__name__}: {e}")
         if not quiet:
             self.log(f"  removed [{name}]")
             self._announce()
@@ -450,10 +449,7 @@ class LiveServer:
                         self.log(f"  sink {s.kind} error: {type(e).__name__}: {e}")
 
     def _step(self, pairs):
-        many = getattr(self.stylizer, "step_many", None)
-        if many is not None:
-            return many(pairs)
-        return [self.stylizer.step(fr, st) for fr, st in pairs]
+        return self.stylizer.step_many(pairs)
 
     def _step_safe(self, pairs, batch):
         """One batched call. A stream whose slot holds an error (step_many's per-stream
@@ -483,7 +479,7 @@ class LiveServer:
 
     # -- reporting ------------------------------------------------------------------------------
     def hello(self) -> dict:
-        return {"version": 1, "stylizer": getattr(self.stylizer, "name", "umsd-streaming"),
+        return {"version": 1, "stylizer": self.stylizer.name,
                 "styles": list(self.stylizer.styles), "avatars": self.avatar_list(),
                 "outputs": [s.describe() for s in self.sinks if s.kind != "null"],
                 "recording": self.recorder.name}

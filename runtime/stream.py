@@ -144,6 +144,13 @@ class StreamState:
 
 
 class Stylizer:
+    """The UMSD streaming model; implements StylizerProtocol (runtime/stylizer.py)."""
+
+    name = "umsd-streaming"
+    runs_inline = False  # a window costs milliseconds: the server steps it on a worker thread
+    checkpoint_path: str | None = None  # set by from_checkpoint
+    distilled = False  # set by from_checkpoint: the checkpoint carries this K's student timesteps
+
     def __init__(self, model: UMSDNet, stats, style_bank: dict[str, torch.Tensor] | None = None,
                  timesteps: list[int] | None = None, settings: StreamSettings | None = None):
         self.model = model.eval()
@@ -261,6 +268,12 @@ class Stylizer:
         slot = self.engine.new_slot(name, self.style_cache(name))
         return StreamState(EngineState(seed, [slot]), strength=self._check_strength(strength),
                            ground=gnd.init_state(self.settings.ground), ground_on=self.settings.ground.enabled)
+
+    def close_state(self, st: StreamState) -> None:
+        """Nothing held per stream: the caller holds the whole state."""
+
+    def close(self) -> None:
+        """Nothing runs beside the caller."""
 
     def set_ground(self, st: StreamState, on: bool) -> StreamState:
         """Grounding on or off for this stream (turned on again, it starts afresh)."""
