@@ -26,6 +26,7 @@ from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
 
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
+from .stylizer import StylizerProtocol
 
 TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all", "allowed_hosts",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
@@ -187,10 +188,10 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
     return st, f"UMSD streaming model ({checkpoint or 'default checkpoint'})"
 
 
-def _graphs_note(stylizer) -> str:
+def _graphs_note(stylizer: StylizerProtocol) -> str:
     """The warm-up line's tail: ', N window graph(s) compiled', or why they were traced instead
     ('' when compilation is off, or for a ProcessPool, whose shares compile for themselves)."""
-    g = stylizer.graphs() if hasattr(stylizer, "graphs") else {}
+    g = stylizer.graphs()
     if not g.get("compile"):
         return ""
     if g["compile_error"]:
@@ -240,7 +241,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
     if cfg.record_dir:  # an unwritable --record fails now, not after the warm-up or at exit
         record_folder(cfg.record_dir)
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile, cfg.ground)
-    if cfg.workers > 1 and hasattr(stylizer, "checkpoint_path"):  # the pass-through has nothing to share out
+    if cfg.workers > 1 and stylizer.checkpoint_path is not None:  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 
         # the checkpoint and style were just checked here in the parent (clear errors before any
@@ -250,13 +251,15 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
-    if hasattr(stylizer, "set_ground") and not isinstance(stylizer, PassThroughStylizer):
+    if not isinstance(stylizer, PassThroughStylizer):
         print("  grounding " + ("on: the performer's foot plants locked, leg IK, toes above the floor, body limits "
                                 "(--no-ground turns it off)" if cfg.ground else "off (--no-ground)"))
-    if hasattr(stylizer, "warmup"):  # trace / compile the window graphs now, not on the first live frames
-        if getattr(getattr(stylizer, "settings", None), "compile", False):
-            print("  compiling the window graphs (--no-compile skips this)", flush=True)
-        print(f"  warmed up in {stylizer.warmup(len(cfg.inputs)):.1f} s{_graphs_note(stylizer)}", flush=True)
+    # trace / compile the window graphs now, not on the first live frames
+    if stylizer.settings is not None and stylizer.settings.compile:
+        print("  compiling the window graphs (--no-compile skips this)", flush=True)
+    took = stylizer.warmup(len(cfg.inputs))  # None: nothing to warm up (the pass-through)
+    if took is not None:
+        print(f"  warmed up in {took:.1f} s{_graphs_note(stylizer)}", flush=True)
     server = build_server(cfg, stylizer)
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -288,9 +291,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         await server.serve()
     finally:
         await server.shutdown()
-        close = getattr(stylizer, "close", None)  # a ProcessPool: stop its workers
-        if close is not None:
-            close()
+        stylizer.close()  # a ProcessPool: stop its workers
         if rec is not None:
             for path, n in rec.written:
                 print(f"  recorded {path} ({n} frames)")
