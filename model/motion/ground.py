@@ -14,18 +14,30 @@ given the performer's input pose at the same timestamp and the styled pose:
    The floor is the input's own (the lowest its soles reach, tracked fast down and slowly up)
    or `floor_y` when set. The model predicts no contacts (its foot loss shapes its output;
    it emits no labels), so the input's are the only ones: they are the performer's real plants.
-3. Locks: when a joint's contact begins, its lock is where that joint of the *published*
-   output was on the previous frame (horizontally) at the input's height (so a planted foot
-   never hovers). The lock's weight rises over `blend_in_s` and falls over `blend_out_s` after
-   release, so nothing pops.
-4. Leg IK, analytic two-bone (hip-knee-ankle), knee in the plane the styled knee gives, then
-   the foot turned so the toe meets its lock (or keeps the styled foot's world orientation).
-   A target beyond reach lowers the hips (at once, so the knee never snaps straight; released
-   over `hips_release_s`). Every ankle and toe stays at or above its level over the floor.
-Upper body and the style's timing are left as the model made them; the root path is the input's.
+3. Locks: when a joint's contact begins, its lock is where the performer's joint is
+   (horizontally) plus the style's stance, at the floor's height (so a planted foot never
+   hovers). The stance is the styled feet's offset from the performer's in the performer's
+   heading frame, low-passed over `stance_smooth_s` (1 s): where the style puts the feet (wide,
+   narrow, toes out, one foot ahead), not the phase of its gait, which is not the performer's.
+   The free foot follows the performer's path moved by the same stance, so it lands on its
+   lock. The lock's weight rises over `blend_in_s` and falls over `blend_out_s` after release,
+   so nothing pops.
+4. Leg IK, analytic two-bone (hip-knee-ankle), knee bending to the styled knee's side, then
+   the foot turned so the toe meets its lock (or keeps the performer's foot's world orientation).
+   A target beyond `drop_reach` of the leg's length lowers the hips (attack `hips_attack_s`,
+   so the knee never snaps straight; released over `hips_release_s`). Every ankle and toe stays
+   at or above its level over the floor.
+Upper body, the Hips' height (but for that drop) and the style's timing are left as the model
+made them; the root path is the input's.
 
-Cost: NumPy float64, batched over the frames of one call; the per-frame part (contacts and
-locks) is a short loop of scalar work.
+Why the stance, the styled knee and the 0.995 reach (docs/grounding.md): with the legs on the
+performer's plants, the performer's knee side and the hips lowered whenever the IK entered its
+soft zone, the style classifier read the performer's style in the legs and hips (teacher SRA
+46.9 -> 18.8 % on 32 validation pairs); each of the three gives some back, together all of it.
+
+Cost: `ground_frames` is the fast path (model/motion/ground_fast.py, plain Python floats per
+frame: a live call carries one or two frames, where every NumPy call costs a microsecond
+whatever its size); `ground_frames_ref` is its NumPy twin, batched over a call's frames.
 
 Glossary: N frames in a call, J = 21 canonical joints, K = 4 foot joints (FOOT_JOINTS order:
 Foot_L, Toes_L, Foot_R, Toes_R), legs L = 2.
@@ -75,19 +87,31 @@ class GroundSettings:
     hips_release_s: float = 0.4
     max_hips_drop: float = 20.0  # cm
     floor_rise_s: float = 10.0  # the found floor follows a rise of the input's soles this slowly
-    leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps (0: the performer's)
+    leg_style: float = 0.0  # how much of the model's own foot path the free foot keeps, in the air
     foot_style: float = 0.0  # how much of the model's foot orientation (world) the free foot keeps
     swing_height: float = 8.0  # cm over the floor where the model's share of the free foot is whole
     hips_attack_s: float = 0.15  # the hips come down toward what reach needs with this time constant
+    # the style's stance: the styled feet's offset from the performer's (heading frame), low-passed
+    # over stance_smooth_s, moves every lock and the free foot's path by stance_style of it
+    stance_style: float = 1.0
+    stance_smooth_s: float = 1.0
+    pole_style: float = 1.0  # the knee bends to the styled knee's side (0: the performer's)
+    # the hips come down only for a target beyond this fraction of the leg's length (the soft IK
+    # falls short by up to 0.7 cm between SOFT and it); 0: SOFT, where the IK is exact
+    drop_reach: float = 0.995
 
     def __post_init__(self) -> None:
         for k in ("contact_height", "release_height", "contact_speed", "release_speed", "speed_smooth_s",
-                  "blend_in_s", "blend_out_s", "hips_release_s", "max_hips_drop", "floor_rise_s"):
+                  "blend_in_s", "blend_out_s", "hips_release_s", "max_hips_drop", "floor_rise_s", "stance_smooth_s"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 1e4):
                 raise ValueError(f"ground setting {k} must be a finite number >= 0, got {v!r}")
         if self.floor_y is not None and not (isinstance(self.floor_y, (int, float)) and abs(self.floor_y) < 1e5):
             raise ValueError(f"ground setting floor_y must be a number of cm, got {self.floor_y!r}")
+        for k in ("leg_style", "foot_style", "stance_style", "pole_style", "drop_reach"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+                raise ValueError(f"ground setting {k} must be a number in [0, 1], got {v!r}")
         if self.release_height < self.contact_height or self.release_speed < self.contact_speed:
             raise ValueError("ground settings: release thresholds must not be below the contact ones")
 
@@ -104,6 +128,7 @@ class GroundState:
     lock: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # (K, 3)
     ramp: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) lock ramps in [0, 1] (weight = smoothstep)
     drop: float = 0.0  # cm the hips are lowered by
+    stance: np.ndarray | None = None  # (K, 2) smoothed styled - input foot offset, heading frame (x, z)
 
 
 @dataclass(frozen=True)
@@ -330,7 +355,26 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, GroundState]:
     """One call's frames, in time order: t (N,), the input pose (N, J, 4) + (N, 3) and the styled
     pose at the same timestamps -> grounded (rot (N, J, 4), root (N, 3)), the input's contacts
-    (N, K) bool and the new state. `limits` given = the style is extrapolated (strength > 1)."""
+    (N, K) bool and the new state. `limits` given = the style is extrapolated (strength > 1).
+
+    The fast path (model/motion/ground_fast.py: scalar per frame, ~10x cheaper on the one or two
+    frames a live call carries); `ground_frames_ref` is its NumPy twin, batched over the frames."""
+    from .ground_fast import ground_frames_fast
+
+    return ground_frames_fast(t, in_rot, in_root, rot, root, st, settings, limits)
+
+
+def _heading_frame(in_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin (N,) of the performer's heading (the yaw of the Hips)."""
+    yaw = qn.heading_angle(in_rot[:, 0])
+    return np.cos(yaw), np.sin(yaw)
+
+
+def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
+                      st: GroundState, settings: GroundSettings | None = None, limits: BodyLimits | None = None,
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, GroundState]:
+    """The reference twin of `ground_frames`: the same stage, NumPy float64 batched over the
+    call's frames (only the contacts, locks, stance and hips filters loop per frame)."""
     s = settings or GroundSettings()
     N = len(t)
     if N == 0 or not s.enabled:
@@ -343,21 +387,27 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     both_p, both_r = leg_fk(np.concatenate((in_rot, rot)), np.concatenate((np.asarray(in_root, np.float64), root)))
     in_pos, in_wr, pos, wr = both_p[:N], both_r[:N], both_p[N:], both_r[N:]  # (N, L, 4, 3), (N, L, 4, 4)
     in_feet = in_pos[:, :, 2:].reshape(N, 4, 3)  # (N, K, 3) FOOT_K order
-    # the free foot follows the performer's path, plus leg_style of the model's difference from
-    # it: the model's legs are not in step with the performer's (its offsets lag, and its gait is
-    # its own), and a foot that arrives anywhere but where the performer's lands must be dragged
-    # there when the plant begins
+    # the stance: the styled feet's offset from the performer's in the performer's heading frame
+    # (x across, z ahead), low-passed (stance_smooth_s) so what is kept is where the style puts
+    # the feet (wide, narrow, toes out, a foot ahead), not its gait's phase, which is its own
+    cy, sy = _heading_frame(in_rot)  # (N,)
+    dw = pos[:, :, 2:].reshape(N, 4, 3) - in_feet  # (N, K, 3)
+    d_loc = np.stack((cy[:, None] * dw[..., 0] - sy[:, None] * dw[..., 2],
+                      sy[:, None] * dw[..., 0] + cy[:, None] * dw[..., 2]), -1).tolist()  # (N, K, 2)
 
     # 1. per frame, in order (scalar work: each frame's contacts depend on the last's)
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
     speed, contact, lock, ramp = list(st.speed), list(st.contact), st.lock.copy(), list(st.ramp)
+    stance = None if st.stance is None else st.stance.tolist()
     fixed_floor = s.floor_y is not None
     a_speed = None if s.speed_smooth_s <= 0 else s.speed_smooth_s
+    keep = s.stance_style
     W = np.empty((N, 4))
     LOCK = np.empty((N, 4, 3))
     C = np.empty((N, 4), bool)
     FLOOR = np.empty(N)
     DT = np.empty(N)
+    OFF = np.zeros((N, 4, 3))  # (N, K, 3) the kept stance, world (x, z)
     F = in_feet.tolist()  # Python floats: cheaper than NumPy on 4 joints at a time
     T = np.asarray(t, np.float64).tolist()
     for i in range(N):
@@ -372,34 +422,45 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
         a = 1.0 if a_speed is None else 1.0 - math.exp(-dt / a_speed)
         rate_in = 1.0 if s.blend_in_s <= 0 else dt / s.blend_in_s
         rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
+        # a stream starts on the first frame's stance (a standing performer keeps the style's at once)
+        a_st = 1.0 if stance is None or s.stance_smooth_s <= 0 else 1.0 - math.exp(-dt / s.stance_smooth_s)
+        stance = [[0.0, 0.0] for _ in range(4)] if stance is None else stance
+        c_, s_ = cy[i], sy[i]
         for k in range(4):
+            sx, sz = stance[k]
+            sx += a_st * (d_loc[i][k][0] - sx)
+            sz += a_st * (d_loc[i][k][1] - sz)
+            stance[k] = [sx, sz]
+            ox, oz = keep * (c_ * sx + s_ * sz), keep * (c_ * sz - s_ * sx)  # back to world
+            OFF[i, k, 0], OFF[i, k, 2] = ox, oz
             if prev_in is not None:
                 v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
                 speed[k] += a * (v - speed[k])
             height = f[k][1] - (floor + REST_L[k])
             # the stream's first frame has no speed yet: a foot at its level then counts as planted
             on = height < s.contact_height and speed[k] < s.contact_speed
-            if on and not contact[k]:  # a plant begins: lock it where the performer's foot is
-                lock[k] = (f[k][0], floor + REST_L[k], f[k][2])  # on the floor: it never hovers
+            if on and not contact[k]:  # a plant begins: lock it where the performer's foot is, plus the stance
+                lock[k] = (f[k][0] + ox, floor + REST_L[k], f[k][2] + oz)  # on the floor: it never hovers
             contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
             ramp[k] = min(ramp[k] + rate_in, 1.0) if contact[k] else max(ramp[k] - rate_out, 0.0)
         W[i], C[i], LOCK[i], FLOOR[i], DT[i] = ramp, contact, lock, floor, dt
         prev_t, prev_in = T[i], f
     W = W * W * (3.0 - 2.0 * W)  # smoothstep: a lock eases in and out (no kink)
-    # the free foot: the performer's path plus leg_style of the model's difference from it, but
-    # only in the air: the share fades to 0 as the performer's foot comes down within
-    # swing_height of the floor, so the foot arrives where the performer's lands
+    # the free foot: the performer's path moved by the stance, plus leg_style of the model's
+    # remaining difference, but only in the air: the share fades to 0 as the performer's foot
+    # comes down within swing_height of the floor, so the foot arrives where its lock will be
     above = (in_feet[..., 1] - (FLOOR[:, None] + REST)).reshape(N, 2, 2).min(-1)  # (N, L) cm
     u = np.clip(above / max(s.swing_height, 1e-6), 0.0, 1.0)
     air = u * u * (3.0 - 2.0 * u)  # (N, L)
     b = (s.leg_style * air)[..., None, None]  # (N, L, 1, 1)
-    feet = (in_feet.reshape(N, 2, 2, 3) + b * (pos[:, :, 2:] - in_feet.reshape(N, 2, 2, 3))).reshape(N, 4, 3)
+    base = (in_feet + OFF).reshape(N, 2, 2, 3)
+    feet = (base + b * (pos[:, :, 2:] - base)).reshape(N, 4, 3)
     fb = s.foot_style * air
     foot_w = qn.slerp(in_wr[:, :, 2], wr[:, :, 2], fb[..., None]) if s.foot_style > 0 else in_wr[:, :, 2]
     # 2. the ankle targets (world, whatever the hips do), then how far the hips must come down
     # for them (attack and release filtered per frame, in order)
     tgt = _ankle_targets(feet, in_feet, LOCK, W, FLOOR)  # (N, L, 3)
-    need = _hips_drop(pos[:, :, 0], tgt, np.maximum(W[:, [0, 2]], W[:, [1, 3]])).tolist()  # (N,)
+    need = _hips_drop(pos[:, :, 0], tgt, np.maximum(W[:, [0, 2]], W[:, [1, 3]]), s.drop_reach).tolist()  # (N,)
     drop = st.drop if st.prev_t is not None else need[0]  # a stream starts where reach needs it
     DROP = np.empty(N)
     for i in range(N):
@@ -412,8 +473,10 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
     floors = FLOOR
     out = rot.copy()
     hipw, kw, aw = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
-    # the knee bends to the performer's side (the model's knee is not in step with its foot)
-    pole = knee_pole(*(in_pos[:, :, i] for i in range(4)))
+    # the knee bends to the side the styled knee does, blended with the performer's by pole_style
+    # (unit poles, so neither wins by its length)
+    pole = _blend_pole(knee_pole(*(in_pos[:, :, i] for i in range(4))), knee_pole(*(pos[:, :, i] for i in range(4))),
+                       s.pole_style)
     r1, r2 = two_bone_ik(hipw, kw, aw, tgt, _L1, _L2, pole)
     thigh = qn.mul(r1, wr[:, :, 0])  # (N, L, 4) world
     shin = qn.mul(r2, qn.mul(r1, wr[:, :, 1]))
@@ -447,8 +510,18 @@ def ground_frames(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: n
         out[:, kj] = qn.mul(qn.conj(thigh[:, L]), shin[:, L])
         out[:, aj] = qn.mul(qn.conj(shin[:, L]), foot[:, L])
     new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
-                  contact=np.array(contact, bool), lock=lock, ramp=np.array(ramp), drop=drop)
+                  contact=np.array(contact, bool), lock=lock, ramp=np.array(ramp), drop=drop,
+                  stance=np.array(stance))
     return out, root, C, new
+
+
+def _blend_pole(p_in: np.ndarray, p_sty: np.ndarray, share: float) -> np.ndarray:
+    """Knee poles (..., 3) of the performer and of the styled pose -> the one the IK uses."""
+    if share <= 0:
+        return p_in
+    u_in = p_in / np.maximum(_norm(p_in, axis=-1, keepdims=True), 1e-9)
+    u_sty = p_sty / np.maximum(_norm(p_sty, axis=-1, keepdims=True), 1e-9)
+    return (1.0 - share) * u_in + share * u_sty
 
 
 def _ankle_targets(feet: np.ndarray, in_feet: np.ndarray, lock: np.ndarray, w: np.ndarray, floor) -> np.ndarray:
@@ -466,13 +539,13 @@ def _ankle_targets(feet: np.ndarray, in_feet: np.ndarray, lock: np.ndarray, w: n
     return tgt
 
 
-def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray) -> np.ndarray:
+def _hips_drop(hip: np.ndarray, tgt: np.ndarray, w: np.ndarray, frac: float = 0.0) -> np.ndarray:
     """Hips (N, L, 3), ankle targets (N, L, 3), lock weights (N, L) -> how far (N,) cm the hips
     must come down for each locked ankle target to be in reach (weighted by its lock)."""
     v = tgt - hip
     # inside the soft IK's exact zone (it falls short by < 0.1 mm 2 mm into its soft zone), so a
     # planted foot does not slide as the performer's leg straightens at push-off
-    reach = SOFT * (_L1 + _L2) + 0.2  # (L,)
+    reach = SOFT * (_L1 + _L2) + 0.2 if frac <= 0 else frac * (_L1 + _L2)  # (L,)
     h2 = v[..., 0] ** 2 + v[..., 2] ** 2
     dy = -np.sqrt(np.maximum(reach * reach - h2, 0.0)) - v[..., 1]  # > 0: lower the hip by dy
     far = (v * v).sum(-1) > reach * reach
@@ -489,7 +562,7 @@ def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root
     return r, p, c
 
 
-__all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_motion",
+__all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_frames_ref", "ground_motion",
            "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "leg_fk", "torso_tilt", "LIMITS_PATH"]
 
 

@@ -1,0 +1,303 @@
+"""The grounding stage's fast path: model/motion/ground.py's `ground_frames_ref`, frame by frame
+in plain Python floats.
+
+Why scalars: a live call carries one or two frames. On arrays that small every NumPy call
+costs a microsecond or more whatever its size, and the batched twin is about 300 of them per
+call; the same arithmetic on Python floats, only the legs' nine joints (Hips, then hip, knee,
+ankle and toe of each leg), is a few hundred float operations and no array at all until the
+output is written. A whole clip (the offline paths) costs the same per frame as a live call.
+
+Same stage, same order of operations per frame, float64 throughout: it matches the twin to
+rounding (tests/test_motion_ground_fast.py, on real walks, runs and turns). Body limits
+(strength > 1) stay the twin's NumPy `apply_limits`, batched over the call, before the legs.
+
+Quaternions are (w, x, y, z) tuples, vectors (x, y, z) tuples. Glossary as in ground.py:
+N frames, J joints, K = 4 foot joints (Foot_L, Toes_L, Foot_R, Toes_R), L = 2 legs.
+"""
+from __future__ import annotations
+
+import math
+import numpy as np
+
+from .ground import (ANKLE_REST, LEGS, REST_L, SOFT, TOE_REST, BodyLimits, GroundSettings, GroundState,
+                     _LEG_OFFS, _L1, _L2, apply_limits)
+from .skeleton import LEFT_HIP, OFFSETS, RIGHT_HIP
+
+_J9 = [0] + [j for leg in LEGS for j in leg]  # Hips, then each leg's hip, knee, ankle, toe
+_OUT = [j for leg in LEGS for j in leg[:3]]  # the joints the stage writes: hip, knee, ankle per leg
+_OFF = [[tuple(float(x) for x in _LEG_OFFS[L, i]) for i in range(4)] for L in range(2)]  # (L, 4) offsets
+_L1S, _L2S = [float(x) for x in _L1], [float(x) for x in _L2]
+_LF = [math.sqrt(sum(x * x for x in _OFF[L][3])) for L in range(2)]  # foot length, ankle -> toe
+_REACH_SOFT = [SOFT * (a + b) + 0.2 for a, b in zip(_L1S, _L2S)]
+_DEFAULT = GroundSettings()
+_ACROSS = tuple(float(x) for x in OFFSETS[LEFT_HIP] - OFFSETS[RIGHT_HIP])  # quat_np.heading_angle's axis
+
+
+def _mul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _conj_mul(a, b):
+    """conj(a) * b."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw + ax * bx + ay * by + az * bz, aw * bx - ax * bw - ay * bz + az * by,
+            aw * by + ax * bz - ay * bw - az * bx, aw * bz - ax * by + ay * bx - az * bw)
+
+
+def _rot(q, v):
+    """v + 2 (w (u x v) + u x (u x v)), as quat_np.rotate."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    return (vx + 2.0 * (w * cx + (y * cz - z * cy)), vy + 2.0 * (w * cy + (z * cx - x * cz)),
+            vz + 2.0 * (w * cz + (x * cy - y * cx)))
+
+
+def _unit(v, eps=1e-12):
+    x, y, z = v
+    n = math.sqrt(x * x + y * y + z * z)
+    if n < eps:  # not max(): a builtin call costs more than the arithmetic here
+        n = eps
+    return (x / n, y / n, z / n)
+
+
+def _rot_between(a, b):
+    """ground.rot_between for one pair of directions."""
+    ax, ay, az = a
+    n = math.sqrt(ax * ax + ay * ay + az * az)
+    n = n if n > 1e-12 else 1e-12
+    ax, ay, az = ax / n, ay / n, az / n
+    bx, by, bz = b
+    n = math.sqrt(bx * bx + by * by + bz * bz)
+    n = n if n > 1e-12 else 1e-12
+    bx, by, bz = bx / n, by / n, bz / n
+    w = 1.0 + (ax * bx + ay * by + az * bz)
+    if w < 1e-9:  # opposite directions: half a turn about any axis normal to a
+        q = (0.0, 0.0, az, -ay)  # a x (1, 0, 0)
+        if math.sqrt(az * az + ay * ay) < 1e-6:
+            q = (0.0, -az, 0.0, ax)  # a x (0, 1, 0)
+    else:
+        q = (w, ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+    q0, q1, q2, q3 = q
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    n = n if n > 1e-12 else 1e-12
+    return (q0 / n, q1 / n, q2 / n, q3 / n)
+
+
+def _slerp(a, b, t):
+    """quat_np.slerp for one pair."""
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+    if d < 0:
+        b, d = (-b[0], -b[1], -b[2], -b[3]), -d
+    d = min(d, 1.0)
+    th = math.acos(d)
+    s = math.sin(th)
+    if s < 1e-6:
+        wa, wb = 1.0 - t, t
+    else:
+        wa, wb = math.sin((1.0 - t) * th) / s, math.sin(t * th) / s
+    q0, q1, q2, q3 = wa * a[0] + wb * b[0], wa * a[1] + wb * b[1], wa * a[2] + wb * b[2], wa * a[3] + wb * b[3]
+    n = max(math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3), 1e-12)
+    return (q0 / n, q1 / n, q2 / n, q3 / n)
+
+
+def _leg_fk(q9, root):
+    """Local rotations of the nine joints (_J9 order) and the Hips' position -> per leg the world
+    positions of hip, knee, ankle, toe and world rotations of hip, knee, ankle (ground.leg_fk)."""
+    g0 = q9[0]
+    legs = []
+    for L in range(2):
+        p, g, P, R = root, g0, [], []
+        for i in range(4):
+            o = _rot(g, _OFF[L][i])
+            p = (p[0] + o[0], p[1] + o[1], p[2] + o[2])
+            P.append(p)
+            if i < 3:
+                g = _mul(g, q9[1 + 4 * L + i])
+                R.append(g)
+        legs.append((P, R))
+    return legs
+
+
+def _soft_reach(d, L):
+    a = SOFT * L
+    w = L - a
+    return a + w * (1.0 - math.exp(-(d - a) / w)) if d > a else d
+
+
+def _pole(hip, knee, ankle, toe):
+    """ground.knee_pole."""
+    return ((knee[0] - 0.5 * (hip[0] + ankle[0])) + 0.2 * (toe[0] - ankle[0]),
+            (knee[1] - 0.5 * (hip[1] + ankle[1])) + 0.2 * (toe[1] - ankle[1]),
+            (knee[2] - 0.5 * (hip[2] + ankle[2])) + 0.2 * (toe[2] - ankle[2]))
+
+
+def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
+                       st: GroundState, settings: GroundSettings | None = None, limits: BodyLimits | None = None,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, GroundState]:
+    """ground.ground_frames: the same arguments and results as `ground_frames_ref`."""
+    s = settings or _DEFAULT
+    N = len(t)
+    if N == 0 or not s.enabled:
+        return rot, root, np.zeros((N, 4), bool), st
+    rot = np.asarray(rot, np.float64)
+    if limits is not None:
+        rot = apply_limits(rot, np.asarray(in_rot, np.float64), limits)
+    Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
+    Q = rot[:, _J9].tolist()
+    P_in = np.asarray(in_root).tolist()  # (N, 3)
+    P = np.asarray(root).tolist()
+    T = np.asarray(t, np.float64).tolist()
+    floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
+    speed, contact, lock, ramp = list(st.speed), list(st.contact), st.lock.tolist(), list(st.ramp)
+    stance = None if st.stance is None else st.stance.tolist()
+    drop = st.drop
+    fixed_floor = s.floor_y is not None
+    keep, leg_style, foot_style = s.stance_style, s.leg_style, s.foot_style
+    swing = max(s.swing_height, 1e-6)
+    reach = _REACH_SOFT if s.drop_reach <= 0 else [s.drop_reach * (a + b) for a, b in zip(_L1S, _L2S)]
+    a_sp, share = s.speed_smooth_s, s.pole_style
+    out9 = []  # (N, 6, 4) the written joints
+    drops, C = [], []
+    for i in range(N):
+        qi, qs = Q_in[i], Q[i]
+        fk_in = _leg_fk(qi, P_in[i])
+        fk = _leg_fk(qs, P[i])
+        f = [fk_in[0][0][2], fk_in[0][0][3], fk_in[1][0][2], fk_in[1][0][3]]  # (K, 3) input feet
+        sf = [fk[0][0][2], fk[0][0][3], fk[1][0][2], fk[1][0][3]]  # (K, 3) styled feet
+        # 1. contacts, locks, the stance (as the twin's per-frame loop)
+        dt = 1.0 / 60.0 if prev_t is None else max(T[i] - prev_t, 1e-4)
+        if not fixed_floor:
+            sole = min(f[k][1] - REST_L[k] for k in range(4))
+            if floor is None or sole < floor:
+                floor = sole if floor is None else floor + 0.5 * (sole - floor)
+            else:
+                floor += (sole - floor) * min(1.0, dt / s.floor_rise_s)
+        a = 1.0 if a_sp <= 0 else 1.0 - math.exp(-dt / a_sp)
+        rate_in = 1.0 if s.blend_in_s <= 0 else dt / s.blend_in_s
+        rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
+        a_st = 1.0 if stance is None or s.stance_smooth_s <= 0 else 1.0 - math.exp(-dt / s.stance_smooth_s)
+        stance = [[0.0, 0.0] for _ in range(4)] if stance is None else stance
+        ac = _rot(qi[0], _ACROSS)
+        yaw = math.atan2(-ac[2], ac[0])
+        c_, s_ = math.cos(yaw), math.sin(yaw)
+        off = []
+        for k in range(4):
+            dx, dz = sf[k][0] - f[k][0], sf[k][2] - f[k][2]
+            sx, sz = stance[k]
+            sx += a_st * ((c_ * dx - s_ * dz) - sx)
+            sz += a_st * ((s_ * dx + c_ * dz) - sz)
+            stance[k] = [sx, sz]
+            ox, oz = keep * (c_ * sx + s_ * sz), keep * (c_ * sz - s_ * sx)
+            off.append((ox, oz))
+            if prev_in is not None:
+                v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
+                speed[k] += a * (v - speed[k])
+            height = f[k][1] - (floor + REST_L[k])
+            on = height < s.contact_height and speed[k] < s.contact_speed
+            if on and not contact[k]:
+                lock[k] = [f[k][0] + ox, floor + REST_L[k], f[k][2] + oz]
+            contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
+            ramp[k] = min(ramp[k] + rate_in, 1.0) if contact[k] else max(ramp[k] - rate_out, 0.0)
+        C.append(list(contact))
+        W = [r * r * (3.0 - 2.0 * r) for r in ramp]
+        prev_t, prev_in = T[i], f
+        # 2. the ankle targets (ground._ankle_targets) and the hips' need (ground._hips_drop)
+        tgts, feet_w, need = [], [], 0.0
+        for L in range(2):
+            ka, kt = 2 * L, 2 * L + 1
+            above = min(f[ka][1] - (floor + ANKLE_REST), f[kt][1] - (floor + TOE_REST))
+            u = min(max(above / swing, 0.0), 1.0)
+            air = u * u * (3.0 - 2.0 * u)
+            b = leg_style * air
+            fa, sa = f[ka], sf[ka]
+            A0, A1, A2 = fa[0] + off[ka][0], fa[1], fa[2] + off[ka][1]
+            if b:
+                A0, A1, A2 = A0 + b * (sa[0] - A0), A1 + b * (sa[1] - A1), A2 + b * (sa[2] - A2)
+            in_w = fk_in[L][1][2]
+            feet_w.append(_slerp(in_w, fk[L][1][2], foot_style * air) if foot_style > 0 else in_w)
+            wa, wt = W[ka], W[kt]
+            la, lt = lock[ka], lock[kt]
+            # held at a locked ankle, then a locked toe wins: the foot rolls about it with the performer's roll
+            g0, g1, g2 = A0 + wa * (la[0] - A0), A1, A2 + wa * (la[2] - A2)
+            ft = f[kt]
+            g0 += wt * ((lt[0] + (fa[0] - ft[0])) - g0)
+            g1 += wt * (fa[1] - g1)
+            g2 += wt * ((lt[2] + (fa[2] - ft[2])) - g2)
+            tgt = (g0, max(g1, floor + ANKLE_REST), g2)
+            tgts.append(tgt)
+            w = max(wa, wt)
+            hip = fk[L][0][0]
+            vx, vy, vz = tgt[0] - hip[0], tgt[1] - hip[1], tgt[2] - hip[2]
+            r = reach[L]
+            if vx * vx + vy * vy + vz * vz > r * r and w > 0:
+                need = max(need, w * (-math.sqrt(max(r * r - (vx * vx + vz * vz), 0.0)) - vy))
+        if i == 0 and st.prev_t is None:
+            drop = need  # a stream starts where reach needs it
+        tau = s.hips_attack_s if need > drop else s.hips_release_s
+        drop = min(drop + (need - drop) * (1.0 if tau <= 0 else 1.0 - math.exp(-dt / tau)), s.max_hips_drop)
+        drops.append(drop)
+        # 3. the legs: two-bone IK (ground.two_bone_ik), then the foot
+        hips_w = qs[0]
+        res = []
+        for L in range(2):
+            (sp, sr), (ip, _) = fk[L], fk_in[L]
+            hip, knee, ankle = (sp[0][0], sp[0][1] - drop, sp[0][2]), (sp[1][0], sp[1][1] - drop, sp[1][2]), \
+                (sp[2][0], sp[2][1] - drop, sp[2][2])
+            pole = _pole(*ip)
+            if share > 0:
+                u_in, u_s = _unit(pole, 1e-9), _unit(_pole(*sp), 1e-9)  # the drop moves all four alike
+                pole = ((1.0 - share) * u_in[0] + share * u_s[0], (1.0 - share) * u_in[1] + share * u_s[1],
+                        (1.0 - share) * u_in[2] + share * u_s[2])
+            tgt = tgts[L]
+            l1, l2 = _L1S[L], _L2S[L]
+            D = (tgt[0] - hip[0], tgt[1] - hip[1], tgt[2] - hip[2])
+            d = math.sqrt(D[0] * D[0] + D[1] * D[1] + D[2] * D[2])
+            dd = max(d, 1e-9)
+            u = (D[0] / dd, D[1] / dd, D[2] / dd)
+            d = _soft_reach(max(d, abs(l1 - l2) + 1e-3), l1 + l2)
+            pu = pole[0] * u[0] + pole[1] * u[1] + pole[2] * u[2]
+            n = _unit((pole[0] - pu * u[0], pole[1] - pu * u[1], pole[2] - pu * u[2]), 1e-9)
+            a_ = (l1 * l1 - l2 * l2 + d * d) / (2 * d)
+            h = math.sqrt(max(l1 * l1 - a_ * a_, 0.0))
+            kx, ky, kz = hip[0] + a_ * u[0] + h * n[0], hip[1] + a_ * u[1] + h * n[1], hip[2] + a_ * u[2] + h * n[2]
+            r1 = _rot_between((knee[0] - hip[0], knee[1] - hip[1], knee[2] - hip[2]), (kx - hip[0], ky - hip[1], kz - hip[2]))
+            shin_v = _rot(r1, (ankle[0] - knee[0], ankle[1] - knee[1], ankle[2] - knee[2]))
+            r2 = _rot_between(shin_v, (hip[0] + d * u[0] - kx, hip[1] + d * u[1] - ky, hip[2] + d * u[2] - kz))
+            thigh = _mul(r1, sr[0])
+            shin = _mul(r2, _mul(r1, sr[1]))
+            foot = feet_w[L]
+            o = _rot(thigh, _OFF[L][1])
+            knee_p = (hip[0] + o[0], hip[1] + o[1], hip[2] + o[2])
+            o = _rot(shin, _OFF[L][2])
+            ankle_p = (knee_p[0] + o[0], knee_p[1] + o[1], knee_p[2] + o[2])
+            toe_v = _rot(foot, _OFF[L][3])  # toe_now - ankle_p
+            wt = W[2 * L + 1]
+            lt, ft = lock[2 * L + 1], f[2 * L + 1]
+            tx, ty, tz = ankle_p[0] + toe_v[0], ankle_p[1] + toe_v[1], ankle_p[2] + toe_v[2]  # toe_now
+            dv = _unit((tx + wt * (lt[0] - tx) - ankle_p[0], ty + wt * (ft[1] - ty) - ankle_p[1],
+                        tz + wt * (lt[2] - tz) - ankle_p[2]), 1e-9)
+            y_min = min(max((floor + TOE_REST - ankle_p[1]) / _LF[L], -1.0), 1.0)
+            if dv[1] < y_min:  # a toe under its level pitches up (the horizontal part keeps its heading)
+                hx, hz = _unit((dv[0], 0.0, dv[2]), 1e-9)[::2]
+                k = math.sqrt(1.0 - y_min * y_min)
+                dv = (hx * k, y_min, hz * k)
+            foot = _mul(_rot_between(toe_v, dv), foot)
+            res += [_conj_mul(hips_w, thigh), _conj_mul(thigh, shin), _conj_mul(shin, foot)]
+        out9.append(res)
+    out = rot.copy()
+    out[:, _OUT] = out9
+    root = np.array(root, np.float64)
+    root[:, 1] -= drops
+    # every field given: dataclasses.replace costs more than the whole stage's arithmetic here
+    new = GroundState(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
+                      contact=np.array(contact, bool), lock=np.array(lock, np.float64), ramp=np.array(ramp),
+                      drop=drop, stance=np.array(stance))
+    return out, root, np.array(C, bool).reshape(N, 4), new
+
+
+__all__ = ["ground_frames_fast"]

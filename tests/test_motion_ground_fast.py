@@ -1,0 +1,95 @@
+"""The grounding stage's fast path (model/motion/ground_fast.py, scalar per frame) against its
+NumPy reference twin (ground.ground_frames_ref) on real clips: the same poses, contacts and
+state, to rounding (float64 both: 1e-9 on unit quaternions and on cm is far below anything a
+frame shows, and far above the 1e-13 the two orders of operations differ by)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from umsd_live.model.motion import ground as G
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.ground_fast import ground_frames_fast
+
+FPS = 30.0
+TOL = 1e-9
+CLIPS = ["dataset-2_walk_normal_008.bvh", "dataset-2_run_feminine_002.bvh", "dataset-2_walk-turn-left_elderly_003.bvh"]
+
+
+def _styled(m, shift: int = 5, up: float = 3.0):
+    """A styled stand-in the stage has work on: legs out of step with the body (a glide), the
+    spine bent, the Hips `up` cm higher (reach: the hips must come down)."""
+    from umsd_live.model.motion.skeleton import JOINTS
+
+    rot = m.rot.astype(np.float64).copy()
+    rot[:, 13:] = qn.slerp(rot[:, 13:], np.roll(rot[:, 13:], shift, axis=0), 0.5)
+    bend = qn.normalize(np.array([1.0, 0.25, 0.0, 0.1]))
+    sp = JOINTS.index("Spine")
+    rot[:, sp] = qn.mul(np.broadcast_to(bend, rot[:, sp].shape), rot[:, sp])
+    return rot, m.root_pos + np.array([0.0, up, 0.0])
+
+
+def _same(a, b):
+    ra, pa, ca, sa = a
+    rb, pb, cb, sb = b
+    assert np.abs(ra - rb).max() < TOL and np.abs(pa - pb).max() < TOL
+    assert (ca == cb).all()
+    for k in ("speed", "lock", "ramp", "stance"):
+        assert np.abs(getattr(sa, k) - getattr(sb, k)).max() < TOL, k
+    assert (sa.contact == sb.contact).all()
+    assert abs(sa.drop - sb.drop) < TOL and abs(sa.floor - sb.floor) < TOL and sa.prev_t == sb.prev_t
+
+
+@pytest.mark.parametrize("name", CLIPS)
+@pytest.mark.parametrize("settings", [None, G.GroundSettings(leg_style=0.5, foot_style=0.5, drop_reach=0.0,
+                                                             pole_style=0.3, stance_style=0.5, floor_y=-0.5)],
+                         ids=["default", "other"])
+def test_fast_path_matches_the_reference_on_a_whole_clip(bandai_d2, name, settings):
+    from umsd_live.model.motion.reader import read_canonical
+
+    m = read_canonical(bandai_d2 / name)
+    rot, root = _styled(m)
+    t = np.arange(m.num_frames) / FPS
+    st = G.init_state(settings)
+    ref = G.ground_frames_ref(t, m.rot, m.root_pos, rot, root, st, settings)
+    fast = ground_frames_fast(t, m.rot, m.root_pos, rot, root, st, settings)
+    _same(ref, fast)
+    # the stage did work here (so the match is not of two copies of the input): plants were
+    # locked, the legs moved, the hips came down
+    assert ref[2].any(0).all()
+    assert np.abs(ref[0][:, 13:] - rot[:, 13:]).max() > 0.05 and (ref[1][:, 1] < root[:, 1] - 0.5).any()
+
+
+@pytest.mark.parametrize("name", CLIPS[:2])
+def test_fast_path_matches_the_reference_one_frame_per_call_with_body_limits(bandai_d2, name):
+    """As `umsd live` calls it (one frame, the state carried) and with the body limits on
+    (strength > 1); the reference fed the same way from its own state."""
+    from umsd_live.model.motion.reader import read_canonical
+
+    m = read_canonical(bandai_d2 / name)
+    rot, root = _styled(m, shift=9, up=5.0)
+    lim = G.load_limits()
+    assert lim is not None
+    t = np.arange(m.num_frames) / FPS
+    st_r = st_f = G.init_state()
+    for i in range(0, m.num_frames):
+        sl = slice(i, i + 1)
+        ref = G.ground_frames_ref(t[sl], m.rot[sl], m.root_pos[sl], rot[sl], root[sl], st_r, None, lim)
+        fast = ground_frames_fast(t[sl], m.rot[sl], m.root_pos[sl], rot[sl], root[sl], st_f, None, lim)
+        _same(ref, fast)
+        st_r, st_f = ref[3], fast[3]
+
+
+def test_ground_frames_is_the_fast_path_and_disabled_returns_the_input(bandai_d2):
+    from umsd_live.model.motion.reader import read_canonical
+
+    m = read_canonical(bandai_d2 / CLIPS[0])
+    rot, root = _styled(m)
+    t = np.arange(40) / FPS
+    a = G.ground_frames(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
+    b = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    off = G.GroundSettings(enabled=False)
+    r, p, c, st = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state(off), off)
+    assert np.array_equal(r, rot[:40])
+    assert np.array_equal(p, root[:40]) and not c.any() and st.prev_t is None
