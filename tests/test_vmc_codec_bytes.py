@@ -18,6 +18,8 @@ from umsd_live.adapters.vmc_codec import (VmcDecoder, VmcError, encode_canonical
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.skeleton import NUM_JOINTS, UNITY_NAMES
 
+from floats import assert_same_bits
+
 vrm = load_vrm()
 REST = vrm.vrm_rest_offsets()  # (J, 3) m, Unity
 
@@ -120,8 +122,8 @@ def test_bad_bytes_and_non_finite_frames_are_refused_by_reason():
 def test_wire_order_conversions_and_the_shared_product():
     g = np.random.default_rng(0)
     q = qn.normalize(g.normal(size=(5, 4)))
-    assert np.array_equal(from_wire(to_wire(q)), q)
-    np.testing.assert_array_equal(to_wire(np.array([1.0, 2.0, 3.0, 4.0])), [2.0, 3.0, 4.0, 1.0])
+    assert_same_bits(from_wire(to_wire(q)), q, "reordering copies")
+    assert_same_bits(to_wire(np.array([1.0, 2.0, 3.0, 4.0])), np.array([2.0, 3.0, 4.0, 1.0]), "wire order")
     # a 90 deg turn about Y twice is 180 deg about Y, through quat_np in (w, x, y, z)
     s = math.sqrt(0.5)
     turn = from_wire(np.array([0.0, s, 0.0, s]))
