@@ -118,7 +118,8 @@ class Source(ABC):
     kind: str = "source"
     test_signal: bool = False  # True for the procedural demo walk (labelled as such everywhere)
     # live sources stamp frames with their arrival time (= ingest); clocked ones (replay, demo)
-    # stamp the due time of a regular timeline, so their ingest is when recv() handed them over
+    # stamp the due time of a regular timeline (their ingest: when a live source would have
+    # delivered the frame, so a loop that wakes late shows as latency, not as nothing)
     clocked: bool = False
 
     def __init__(self) -> None:

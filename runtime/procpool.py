@@ -88,6 +88,14 @@ class _Worker:
             return ("ok",)
         if op == "warmup":
             return ("ok", sty.warmup(msg[1]))
+        if op == "add_style":  # a style clip loaded by the caller (runtime/admission.py StyleClips)
+            import torch
+
+            sty.add_style(msg[1], torch.from_numpy(msg[2]))
+            return ("ok",)
+        if op == "remove_style":
+            sty.remove_style(msg[1])
+            return ("ok",)
         return ("error", f"unknown request {op!r}")
 
     def _step(self, sids: list, *packed) -> tuple:
@@ -292,6 +300,20 @@ class ProcessPool:
     def set_strength(self, st: RemoteState, x: float) -> RemoteState:
         self._call(st.worker, "set_strength", st.sid, x)
         return st
+
+    def add_style(self, name: str, positions) -> None:
+        """Register a style clip's (S, 63) positions under `name` in every share."""
+        pos = np.asarray(positions, np.float32)
+        for i in range(self.workers):
+            self._call(i, "add_style", name, pos)
+        if name not in self._styles:
+            self._styles.append(name)
+
+    def remove_style(self, name: str) -> None:
+        for i in range(self.workers):
+            self._call(i, "remove_style", name)
+        if name in self._styles:
+            self._styles.remove(name)
 
     def blend(self, st: RemoteState, a: str, b: str, w: float) -> RemoteState:
         self._call(st.worker, "blend", st.sid, a, b, w)

@@ -28,12 +28,12 @@ import os
 import re
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
-from umsd_live.adapters.base import Sink, Source, SourceClosed, now
+from umsd_live.adapters.base import Counters, Sink, Source, SourceClosed, now
 from umsd_live.adapters.control import ControlCommand, MAX_SPEC
 from umsd_live.adapters.pose_schema import AVATAR_RE, MAX_ROOT_CM
 from umsd_live.model.motion.frames import PoseFrames
@@ -41,8 +41,10 @@ from umsd_live.model.motion.frames import PoseFrames
 from .recorder import PageRecorder
 from .server_stream import AvatarStream
 from .stylizer import StylizerProtocol
+from .admission import CLIP_PREFIX, MAX_AVATAR_BVH_BYTES, LoadMeter, StyleClips, admit
 
 MAX_AVATARS = 16
+MAX_HEAVY_WAITING = 4  # control commands waiting to read a file (beyond: refused, "busy")
 MIN_SOURCE_FPS, MAX_SOURCE_FPS = 1.0, 1000.0  # frames per second of a source, speed included
 DROP_LOG_EVERY_S = 2.0
 WEB_VIEWER_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "web_viewer")
@@ -73,6 +75,10 @@ class LiveConfig:
     workers: int = 1  # stylizer worker processes (runtime/procpool.py)
     compile: bool = True  # compile the warm-up's window graphs (StreamSettings.compile)
     ground: bool = True  # the grounding stage (model/motion/ground.py); per avatar: the "ground" control
+    # newest wins: a frame that waited longer than this for the stylizer is not stylised (dropped,
+    # "superseded"), so a slow or contended machine sheds frames instead of queueing latency
+    max_lag_s: float = 0.08
+    max_load: float = 0.8  # admission: refuse an avatar whose projected stylizer load passes this
 
     def __post_init__(self) -> None:
         if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:
@@ -86,6 +92,10 @@ class LiveConfig:
         if not (isinstance(self.replay_speed, (int, float)) and math.isfinite(self.replay_speed)
                 and 0.0 < self.replay_speed <= 100.0):
             raise ValueError(f"replay_speed must be in (0, 100], got {self.replay_speed!r}")
+        for key, lo, hi in (("max_lag_s", 0.0, 10.0), ("max_load", 0.0, 10.0)):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo < v <= hi):
+                raise ValueError(f"{key} must be in ({lo:g}, {hi:g}], got {v!r}")
         if self.bind_all and self.host == "127.0.0.1":
             self.host = "0.0.0.0"
 
@@ -129,6 +139,12 @@ class LiveServer:
         self.ticks = 0
         self.step_ms: list[float] = []
         self.started = False
+        self.meter = LoadMeter()  # admission control (runtime/admission.py)
+        self.clips = StyleClips(stylizer)  # style clips by path: loaded off the loop, LRU-bounded
+        self._stream_drops: dict[str, Counters] = {}  # avatar -> the server's own drops, by reason
+        self._heavy = asyncio.Semaphore(1)  # control work that loads files: one at a time
+        self._heavy_waiting = 0
+        self._ready: dict[str, Source] = {}  # add_avatar: sources loaded off the loop, not installed yet
 
     # -- lifecycle ----------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -161,6 +177,9 @@ class LiveServer:
     async def shutdown(self) -> None:
         for name in list(self.avatars):
             await self._remove(name, quiet=True)
+        for src in [x for x in self._ready.values() if x is not None]:  # prepared, never installed
+            src.stop()
+        self._ready.clear()
         self.recorder.close()
         for s in self.sinks:
             try:
@@ -179,23 +198,70 @@ class LiveServer:
 
     # -- avatars ------------------------------------------------------------------------------
     async def add_avatar(self, inp: dict) -> str:
-        if len(self.avatars) >= MAX_AVATARS:
+        """A new avatar, from start-up or over the control channel (as two halves: the source is
+        made and loaded in a worker thread, `prepare_avatar`, then installed between ticks)."""
+        name = await self.prepare_avatar(inp, admission=self.started)
+        return await self.install_avatar(name, inp)
+
+    def _pick_name(self, inp: dict) -> str:
+        if len(self.avatars) + len(self._ready) >= MAX_AVATARS:
             raise ValueError(f"at most {MAX_AVATARS} avatars")
         name = inp.get("name") or ""
         if not name:
-            while f"a{self._next_id}" in self.avatars:
+            while f"a{self._next_id}" in self.avatars or f"a{self._next_id}" in self._ready:
                 self._next_id += 1
             name = f"a{self._next_id}"
             self._next_id += 1
-        if not AVATAR_RE.match(name) or name in self.avatars:
+        if not AVATAR_RE.match(name) or name in self.avatars or name in self._ready:
             raise ValueError(f"avatar name {name!r} is taken or invalid (1-32 of A-Z a-z 0-9 _ . -)")
+        return name
+
+    def _make_source(self, inp: dict) -> Source:
+        """(worker thread) the avatar's source, its file read and checked (size, rate)."""
+        kind, _, rest = str(inp["spec"]).partition(":")
+        if kind == "bvh" and self.started and os.path.isfile(rest):  # over the control channel: bounded
+            size = os.path.getsize(rest)
+            if size > MAX_AVATAR_BVH_BYTES:
+                raise ValueError(f"bvh input {rest[:80]}: {size / 2**20:.0f} MiB, at most "
+                                 f"{MAX_AVATAR_BVH_BYTES / 2**20:.0f} MiB over the control channel")
         src = self.make_source(inp, self.cfg)
         fps = float(src.fps_hint)
         if not (math.isfinite(fps) and MIN_SOURCE_FPS <= fps <= MAX_SOURCE_FPS):
             src.stop()
             raise ValueError(f"input {str(inp['spec'])[:80]}: {fps:g} frames/s, expected "
                              f"{MIN_SOURCE_FPS:g}-{MAX_SOURCE_FPS:g} (rate x speed)")
-        await src.start()
+        return src
+
+    async def prepare_avatar(self, inp: dict, admission: bool = True) -> str:
+        """Reserve the avatar's name and make its source off the event loop (a BVH input is parsed
+        there: a 49 MB file froze every avatar for 3.8 s when it was parsed on the loop), then check
+        that the machine sustains it (`admit`). -> the name, its source waiting in self._ready."""
+        name = self._pick_name(inp)
+        self._ready[name] = None  # reserved while it loads
+        try:
+            src = await asyncio.to_thread(self._make_source, inp)
+            if admission:
+                fps_now = sum(a.fps for a in self.avatars.values() if not a.stale)
+                fps_now += sum(s.fps_hint for s in self._ready.values() if s is not None)
+                why = admit(self.meter, fps_now, float(src.fps_hint), self.cfg.max_load)
+                if why is not None:
+                    src.stop()
+                    raise ValueError(f"add_avatar {name} refused: {why}")
+        except BaseException:
+            self._ready.pop(name, None)
+            raise
+        self._ready[name] = src
+        return name
+
+    async def install_avatar(self, name: str, inp: dict) -> str:
+        """The prepared source started and its stream state made (between ticks: the state comes
+        from the stylizer, which a running step must not share)."""
+        src = self._ready.pop(name)
+        try:
+            await src.start()
+        except BaseException:
+            src.stop()
+            raise
         setup = {"style": ("set_style", (self.cfg.style, 0.0)) if self.cfg.style else None, "strength": None}
         state = self._fresh_state(setup)
         style = self.cfg.style or self.stylizer.default_style or self.stylizer.styles[0]
@@ -204,6 +270,7 @@ class LiveServer:
                          resume_s=self.cfg.resume_s)
         a.task = asyncio.get_running_loop().create_task(self._read(a), name=f"source-{name}")
         self.avatars[name] = a
+        self._stream_drops[name] = Counters()
         self.log(f"  input  [{name}] {src.describe()}")
         self._announce()
         return name
@@ -224,6 +291,7 @@ class LiveServer:
         old, n = a.state, self.resets.get(a.name, 0) + 1
         self.resets[a.name] = n
         a.stats.dropped += lost
+        self._drops(a.name).drop("nonfinite_output", lost)
         a.state = self._fresh_state(self._setup.get(a.name, {}))
         try:
             self.stylizer.close_state(old)
@@ -265,6 +333,7 @@ class LiveServer:
     async def _remove(self, name: str, quiet: bool = False) -> None:
         a = self.avatars.pop(name)
         self._setup.pop(name, None)
+        self._stream_drops.pop(name, None)
         a.closed = True
         a.source.stop()
         if a.task is not None:
@@ -306,7 +375,12 @@ class LiveServer:
 
     # -- control ------------------------------------------------------------------------------
     async def control(self, cmd: ControlCommand) -> dict:
-        """Validated command -> applied between steps; returns {"ok": bool, ...}."""
+        """Validated command -> prepared off the event loop where it reads a file (a style clip, a
+        BVH input: `_prepare`), then applied between steps; returns {"ok": bool, ...}."""
+        try:
+            cmd = await self._prepare(cmd)
+        except Exception as e:  # noqa: BLE001 - a bad file or a refusal: the reply says why
+            return {"ok": False, "op": cmd.op, "error": " ".join(str(e).split()) or type(e).__name__}
         fut = asyncio.get_running_loop().create_future()
         self._controls.append((cmd, fut))
         self._wake.set()
@@ -318,6 +392,39 @@ class LiveServer:
         if avatar not in self.avatars:
             raise ValueError(f"no avatar {avatar!r} (avatars: {', '.join(self.avatars) or 'none'})")
         return [self.avatars[avatar]]
+
+    async def _prepare(self, cmd: ControlCommand) -> ControlCommand:
+        """The file work of a command, in worker threads, one at a time (MAX_HEAVY_WAITING more
+        may wait; beyond that the command is refused): a style clip given by path is read into
+        the style cache's pending entries (its name becomes the cache key), an add_avatar's
+        source is made and admitted (its name reserved)."""
+        names = [cmd.style] if cmd.op == "style" else [cmd.a, cmd.b] if cmd.op == "blend" else []
+        if cmd.op != "add_avatar" and all(n in self.stylizer.styles for n in names):
+            return cmd
+        if cmd.op == "add_avatar" and len(cmd.spec) > MAX_SPEC:
+            raise ValueError("spec too long")
+        if self._heavy_waiting >= MAX_HEAVY_WAITING:
+            raise ValueError(f"busy: {self._heavy_waiting} control commands are loading files; try again")
+        self._heavy_waiting += 1
+        try:
+            async with self._heavy:
+                if cmd.op == "add_avatar":
+                    name = await self.prepare_avatar({"spec": cmd.spec, "name": cmd.name,
+                                                      "speed": self.cfg.replay_speed, "loop": self.cfg.loop_replay})
+                    return replace(cmd, name=name)
+                keys = [await self.clips.load(n) for n in names]
+        finally:
+            self._heavy_waiting -= 1
+        return replace(cmd, style=keys[0]) if cmd.op == "style" else replace(cmd, a=keys[0], b=keys[1])
+
+    def _styles_in_use(self) -> set[str]:
+        """Every style name an avatar's state was built from (the clip cache keeps them)."""
+        used = {self.cfg.style} if self.cfg.style else set()
+        for setup in self._setup.values():
+            fn_args = setup.get("style")
+            if fn_args is not None:
+                used.update(x for x in fn_args[1] if isinstance(x, str))
+        return used
 
     def _check_style(self, s: str) -> None:
         if s in self.stylizer.styles:
@@ -336,10 +443,13 @@ class LiveServer:
                 res = {"ok": False, "op": cmd.op, "error": str(e)}
             if not fut.done():
                 fut.set_result(res)
+        if todo and self.clips.supported:
+            self.clips.evict(self._styles_in_use())
 
     async def _apply_one(self, cmd: ControlCommand) -> dict:
         st = self.stylizer
         if cmd.op == "style":
+            self.clips.register(cmd.style)  # a clip read by _prepare (a no-op for a bank style)
             self._check_style(cmd.style)
             for a in self._targets(cmd.avatar):
                 a.state = _apply(st.set_style, a.state, cmd.style, cmd.crossfade)
@@ -359,6 +469,8 @@ class LiveServer:
                 self._setup.setdefault(a.name, {})["ground"] = ("set_ground", (cmd.on,))
             return {"on": cmd.on}
         if cmd.op == "blend":
+            self.clips.register(cmd.a)
+            self.clips.register(cmd.b)
             self._check_style(cmd.a)
             self._check_style(cmd.b)
             for a in self._targets(cmd.avatar):
@@ -369,9 +481,10 @@ class LiveServer:
         if cmd.op == "add_avatar":
             if len(cmd.spec) > MAX_SPEC:
                 raise ValueError("spec too long")
-            name = await self.add_avatar({"spec": cmd.spec, "name": cmd.name, "speed": self.cfg.replay_speed,
-                                          "loop": self.cfg.loop_replay})
-            return {"avatar": name}
+            inp = {"spec": cmd.spec, "name": cmd.name, "speed": self.cfg.replay_speed, "loop": self.cfg.loop_replay}
+            if self._ready.get(cmd.name) is not None:  # prepared by control(): made and admitted
+                return {"avatar": await self.install_avatar(cmd.name, inp)}
+            return {"avatar": await self.add_avatar(inp)}
         if cmd.op == "remove_avatar":
             self._targets(cmd.avatar)
             await self._remove(cmd.avatar)
@@ -409,7 +522,37 @@ class LiveServer:
                     fut.set_result({"ok": False, "error": "server stopping"})
             self._controls = []
 
+    def _supersede(self, a: AvatarStream, t: float) -> None:
+        """Newest wins: the frames in a's inbox that arrived more than max_lag_s ago are not
+        stylised (counted "superseded"); the newest one always is. Under CPU contention the
+        ticks come late and the inbox fills: stylising every waiting frame made each tick longer
+        and latency grew to a 2 s p99 (issue 19, defect 12); now it is bounded by max_lag_s plus
+        one tick."""
+        n = sum(len(p) for p, _ in a.inbox)
+        old = min(n - 1, sum(int((p.t < t - self.cfg.max_lag_s).sum()) for p, _ in a.inbox))
+        if old <= 0:
+            return
+        left, keep = old, []
+        for p, ti in a.inbox:
+            if left >= len(p):
+                left -= len(p)
+                continue
+            keep.append((p.slice(left, len(p)) if left else p, ti))
+            left = 0
+        a.inbox = keep
+        a.stats.dropped += old
+        self._drops(a.name).drop("superseded", old)
+
+    def _drops(self, name: str) -> Counters:
+        """The server's own drops of one avatar's frames, by reason (its source counts its own)."""
+        return self._stream_drops.setdefault(name, Counters())
+
     async def _tick(self) -> None:
+        t_tick = time.perf_counter()
+        t = now()
+        for a in self.avatars.values():
+            if a.inbox:
+                self._supersede(a, t)
         batch = [(a, a.take()) for a in list(self.avatars.values()) if a.inbox]
         batch = [(a, fr) for a, fr in batch if fr is not None]
         out = []
@@ -447,6 +590,8 @@ class LiveServer:
                     s.counters.drop("error")
                     if self._log_allowed(f"sink {s.kind}"):
                         self.log(f"  sink {s.kind} error: {type(e).__name__}: {e}")
+        if batch:  # the whole tick's cost (step and sinks), for admission control
+            self.meter.add(time.perf_counter() - t_tick, sum(len(fr) for _, fr in batch))
 
     def _step(self, pairs):
         return self.stylizer.step_many(pairs)
@@ -480,7 +625,8 @@ class LiveServer:
     # -- reporting ------------------------------------------------------------------------------
     def hello(self) -> dict:
         return {"version": 1, "stylizer": self.stylizer.name,
-                "styles": list(self.stylizer.styles), "avatars": self.avatar_list(),
+                "styles": [x for x in self.stylizer.styles if not x.startswith(CLIP_PREFIX)],
+                "avatars": self.avatar_list(),
                 "outputs": [s.describe() for s in self.sinks if s.kind != "null"],
                 "recording": self.recorder.name}
 
@@ -504,6 +650,7 @@ class LiveServer:
 
     def _counter_sets(self) -> list[tuple[str, object]]:
         sets = [(f"[{a.name}] input", a.source.counters) for a in self.avatars.values()]
+        sets += [(f"[{a.name}] stream", self._drops(a.name)) for a in self.avatars.values()]
         if self.osc_control is not None:
             sets.append(("OSC control", self.osc_control.counters))
         if self.ws is not None:
@@ -525,7 +672,13 @@ class LiveServer:
             del self._drops_seen[name]
 
     def stats(self) -> dict:
-        return {"avatars": {n: a.stats_dict() for n, a in self.avatars.items()},
+        busy, served, span = self.meter.measure()
+        return {"avatars": {n: {**a.stats_dict(), "stream_drops": dict(self._drops(n).reasons)}
+                            for n, a in self.avatars.items()},
+                "load": {"busy": round(busy, 4), "frames_per_s": round(served, 2), "window_s": round(span, 2),
+                         "budget": self.cfg.max_load},
+                "style_clips": {"cached": len(self.clips), "loads": self.clips.loads,
+                                "evictions": self.clips.evictions},
                 "sinks": {s.kind: s.counters.as_dict() for s in self.all_sinks},
                 "control": None if self.ws is None else self.ws.control.as_dict(),
                 "osc_control": None if self.osc_control is None else self.osc_control.counters.as_dict(),
@@ -539,5 +692,7 @@ def _apply(fn, state, *args):
 
 
 def _label(style: str) -> str:
+    if style.startswith(CLIP_PREFIX):  # a style clip's cache key: clip:<real path>@<mtime>:<size>
+        style = style[len(CLIP_PREFIX):].rsplit("@", 1)[0]
     base = os.path.basename(style)
     return re.sub(r"\.bvh$", "", base, flags=re.I) if style.lower().endswith(".bvh") else style

@@ -90,10 +90,10 @@ class AvatarStream:
         if not self.inbox:
             return None
         fr = PoseFrames.concat([p for p, _ in self.inbox])
-        if self.source.clocked:  # ingest = when the frames were handed over (see Source.clocked)
-            ingest = np.concatenate([np.full(len(p), ti) for p, ti in self.inbox])
-        else:
-            ingest = fr.t
+        # ingest = the frame's arrival (live sources) or due time (clocked ones: when a live source
+        # would have delivered it), so a late loop shows as latency (issue 19, 12: stamping the
+        # hand-over instead hid the time a frame waited for a late tick)
+        ingest = fr.t
         self.inbox = []
         if len(fr) == 0:
             return None

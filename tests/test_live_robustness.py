@@ -192,7 +192,9 @@ def test_far_root_positions_never_reach_the_real_model():
                 root = np.array([1e6, 1e6, -1e6], np.float32)
             pub.send_multipart(valid("z", k + 1, rot, root))
             await asyncio.sleep(1 / 60)
-        await until(lambda: z.stats.frames_out >= 60, 10.0, "styled frames")
+        # every frame accepted is published or, when it waited past max_lag_s (the first windows
+        # trace the model's graphs), counted as superseded
+        await until(lambda: z.stats.frames_out + z.stats.dropped >= 87, 10.0, "styled frames")
         await asyncio.sleep(0.3)
         wire = []
         while True:
@@ -200,7 +202,8 @@ def test_far_root_positions_never_reach_the_real_model():
                 wire.append(sub.recv_multipart(zmq.NOBLOCK))
             except zmq.Again:
                 break
-        res = {"reasons": dict(z.source.counters.reasons), "out": z.stats.frames_out,
+        res = {"reasons": dict(z.source.counters.reasons), "out": z.stats.frames_out, "dropped": z.stats.dropped,
+               "stream_drops": server.stats()["avatars"]["z"]["stream_drops"],
                "finite": all(np.isfinite(f.rot).all() and np.isfinite(f.root_pos).all() for f in keep.frames),
                "wire": len(wire), "resets": dict(server.resets)}
         from umsd_live.adapters.pose_schema import decode_pose
@@ -213,7 +216,8 @@ def test_far_root_positions_never_reach_the_real_model():
     sub.close()
     print(json.dumps(res))
     assert res["reasons"] == {"range": 3}
-    assert res["finite"] and res["wire_finite"] and res["wire"] >= 60 and res["out"] >= 60
+    assert res["finite"] and res["wire_finite"] and res["wire"] >= res["out"] >= 20
+    assert res["out"] + res["stream_drops"].get("superseded", 0) == 87  # no frame unaccounted for
 
 
 def test_vmc_root_far_away_is_dropped_as_range():
