@@ -161,7 +161,8 @@ def fused_step(x0: torch.Tensor, x: torch.Tensor, coef: tuple[float, float]) -> 
 
 def sample_loop(denoise: Callable[[int, int, torch.Tensor, Any], tuple[torch.Tensor, Any]],
                 update: Callable[[torch.Tensor, int, torch.Tensor], torch.Tensor], x: torch.Tensor,
-                timesteps: Sequence[int], states: Sequence[Any] | None = None) -> tuple[torch.Tensor, torch.Tensor, list]:
+                timesteps: Sequence[int],
+                states: Sequence[Any] | None = None) -> tuple[torch.Tensor, torch.Tensor, list]:
     """The K-step sampling loop (the one of the package; module doc):
 
         for k, t in enumerate(timesteps):
@@ -201,7 +202,8 @@ class StudentConfig:
             raise ValueError(f"StudentConfig: one non-empty timestep list per K expected, got {ts}")
         for r in ts:
             if any(not 0 <= t < self.diffusion_steps for t in r) or any(a <= b for a, b in zip(r, r[1:])):
-                raise ValueError(f"StudentConfig: timesteps must be strictly decreasing in [0, {self.diffusion_steps}), got {r}")
+                raise ValueError(f"StudentConfig: timesteps must be strictly decreasing in "
+                                 f"[0, {self.diffusion_steps}), got {r}")
         if self.schedule not in ("cosine", "linear"):
             raise ValueError(f"StudentConfig: schedule must be 'cosine' or 'linear', got {self.schedule!r}")
 

@@ -127,7 +127,8 @@ def teacher_sample(model, content, style, style_mask, z, steps: int, guidance: f
     sched.set_timesteps(steps)
     cache = model.encode_style(style, style_mask)
     x, _, _ = sample_loop(lambda i, t, x, _: (guided_x0(model, x, t, content, cache, guidance), None),
-                          lambda x0, i, x: sched.step(model.to_diffused(x0, content), i, x).prev_sample,  # z0 if residual
+                          # the scheduler steps z0 for a residual network
+                          lambda x0, i, x: sched.step(model.to_diffused(x0, content), i, x).prev_sample,
                           z, sched.timesteps.tolist())
     return model.from_diffused(x, content)
 

@@ -410,7 +410,8 @@ class FastDenoiser:
         if plan is None:
             tb_flat = tuple(v for t in timesteps for v in self._time_bias(int(t)))
             co = tuple((float(a), float(b)) for a, b in coefs)
-            plan = self._plans[key] = (tb_flat, self._window_fn(B, h, W, tuple(int(t) for t in timesteps), co, self._pos_bias(W, B)))
+            ts = tuple(int(t) for t in timesteps)
+            plan = self._plans[key] = (tb_flat, self._window_fn(B, h, W, ts, co, self._pos_bias(W, B)))
         tb_flat, run = plan
         args = (x_t.to(self.dtype), cw.to(self.dtype), *tb_flat, fs.k1, fs.v1, fs.q1t, fs.zb, fs.yb, fs.bias,
                 *[a for st in states for s in st.ssm for a in (s.h, s.conv)])
