@@ -25,8 +25,22 @@ window.addEventListener('unhandledrejection', (e) => ui.errors.push(String(e.rea
 // ---- scene ------------------------------------------------------------------------------
 const canvas = $('view');
 let renderer = null;
+// Software WebGL (SwiftShader, llvmpipe: no GPU) draws every pixel on the CPU, where 4x MSAA
+// about doubles a frame's cost (benchmarks/bench_viewer_cpu.py): off there. ?aa=1 / ?aa=0 forces it.
+function softwareGl() {
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2');
+    const ext = gl && gl.getExtension('WEBGL_debug_renderer_info');
+    const name = ext ? String(gl.getParameter(ext.UNMASKED_RENDERER_WEBGL)) : '';
+    if (gl) { const lose = gl.getExtension('WEBGL_lose_context'); if (lose) lose.loseContext(); }
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (e) { return false; }
+}
+const aaParam = new URLSearchParams(location.search).get('aa');
+ui.softwareGl = softwareGl();
+ui.antialias = aaParam === null ? !ui.softwareGl : aaParam === '1';
 try {
-  renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+  renderer = new THREE.WebGLRenderer({ canvas, antialias: ui.antialias, preserveDrawingBuffer: true });
   renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
 } catch (e) {
   ui.errors.push('WebGL unavailable: ' + e.message);

@@ -51,6 +51,8 @@ export async function parseVrm(buffer, name) {
   return { vrm, version: vrm.meta && vrm.meta.metaVersion === '0' ? '0' : '1' };
 }
 
+const GHOST_TINT = new THREE.Color(0x8fb8e8); // the input's copy: bluish, like the input skeleton
+
 // one avatar on screen: a VRM in a group scaled to the scene's centimetres, at x (cm)
 export class AvatarView {
   constructor(scene, x) {
@@ -68,7 +70,7 @@ export class AvatarView {
       vrm.scene.traverse((o) => {
         if (!o.isMesh) return;
         const mats = Array.isArray(o.material) ? o.material : [o.material];
-        for (const m of mats) { m.transparent = true; m.opacity = 0.45; m.depthWrite = false; }
+        for (const m of mats) { m.transparent = true; m.opacity = 0.55; if (m.color) m.color.multiply(GHOST_TINT); }
       });
     }
     this.group.add(vrm.scene);
