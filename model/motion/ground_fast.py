@@ -107,18 +107,27 @@ def _slerp(a, b, t):
 
 def _leg_fk(q9, root):
     """Local rotations of the nine joints (_J9 order) and the Hips' position -> per leg the world
-    positions of hip, knee, ankle, toe and world rotations of hip, knee, ankle (ground.leg_fk)."""
-    g0 = q9[0]
+    positions of hip, knee, ankle, toe and world rotations of hip, knee, ankle (ground.leg_fk).
+    _rot and _mul written out: this is a third of the stage's arithmetic, and a Python call and
+    its tuples cost as much as the 30 float operations inside."""
     legs = []
     for L in range(2):
-        p, g, P, R = root, g0, [], []
+        px, py, pz = root
+        w, x, y, z = q9[0]
+        P, R = [], []
+        offs = _OFF[L]
         for i in range(4):
-            o = _rot(g, _OFF[L][i])
-            p = (p[0] + o[0], p[1] + o[1], p[2] + o[2])
-            P.append(p)
+            vx, vy, vz = offs[i]
+            cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+            px += vx + 2.0 * (w * cx + (y * cz - z * cy))
+            py += vy + 2.0 * (w * cy + (z * cx - x * cz))
+            pz += vz + 2.0 * (w * cz + (x * cy - y * cx))
+            P.append((px, py, pz))
             if i < 3:
-                g = _mul(g, q9[1 + 4 * L + i])
-                R.append(g)
+                bw, bx, by, bz = q9[1 + 4 * L + i]
+                w, x, y, z = (w * bw - x * bx - y * by - z * bz, w * bx + x * bw + y * bz - z * by,
+                              w * by - x * bz + y * bw + z * bx, w * bz + x * by - y * bx + z * bw)
+                R.append((w, x, y, z))
         legs.append((P, R))
     return legs
 
@@ -153,7 +162,8 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     P = np.asarray(root).tolist()
     T = np.asarray(t, np.float64).tolist()
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
-    speed, contact, lock, ramp = list(st.speed), list(st.contact), st.lock.tolist(), list(st.ramp)
+    # .tolist(): Python floats and bools (list() would give NumPy scalars, ~5x slower to add)
+    speed, contact, lock, ramp = st.speed.tolist(), st.contact.tolist(), st.lock.tolist(), st.ramp.tolist()
     stance = None if st.stance is None else st.stance.tolist()
     drop = st.drop
     fixed_floor = s.floor_y is not None
@@ -172,7 +182,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         # 1. contacts, locks, the stance (as the twin's per-frame loop)
         dt = 1.0 / 60.0 if prev_t is None else max(T[i] - prev_t, 1e-4)
         if not fixed_floor:
-            sole = min(f[k][1] - REST_L[k] for k in range(4))
+            sole = min(f[0][1] - REST_L[0], f[1][1] - REST_L[1], f[2][1] - REST_L[2], f[3][1] - REST_L[3])
             if floor is None or sole < floor:
                 floor = sole if floor is None else floor + 0.5 * (sole - floor)
             else:
@@ -182,9 +192,9 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
         a_st = 1.0 if stance is None or s.stance_smooth_s <= 0 else 1.0 - math.exp(-dt / s.stance_smooth_s)
         stance = [[0.0, 0.0] for _ in range(4)] if stance is None else stance
-        ac = _rot(qi[0], _ACROSS)
-        yaw = math.atan2(-ac[2], ac[0])
-        c_, s_ = math.cos(yaw), math.sin(yaw)
+        ac = _rot(qi[0], _ACROSS)  # the heading (quat_np.heading_angle: atan2(-z, x)) as its cos and sin
+        r_ = math.sqrt(ac[0] * ac[0] + ac[2] * ac[2])
+        c_, s_ = (ac[0] / r_, -ac[2] / r_) if r_ > 1e-12 else (1.0, 0.0)
         off = []
         for k in range(4):
             dx, dz = sf[k][0] - f[k][0], sf[k][2] - f[k][2]
@@ -248,11 +258,14 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             (sp, sr), (ip, _) = fk[L], fk_in[L]
             hip, knee, ankle = (sp[0][0], sp[0][1] - drop, sp[0][2]), (sp[1][0], sp[1][1] - drop, sp[1][2]), \
                 (sp[2][0], sp[2][1] - drop, sp[2][2])
-            pole = _pole(*ip)
-            if share > 0:
-                u_in, u_s = _unit(pole, 1e-9), _unit(_pole(*sp), 1e-9)  # the drop moves all four alike
+            if share >= 1.0:  # the twin's 0 * u_in + u_s, exactly
+                pole = _unit(_pole(*sp), 1e-9)  # the drop moves all four joints alike: the pole keeps
+            elif share > 0:
+                u_in, u_s = _unit(_pole(*ip), 1e-9), _unit(_pole(*sp), 1e-9)
                 pole = ((1.0 - share) * u_in[0] + share * u_s[0], (1.0 - share) * u_in[1] + share * u_s[1],
                         (1.0 - share) * u_in[2] + share * u_s[2])
+            else:
+                pole = _pole(*ip)
             tgt = tgts[L]
             l1, l2 = _L1S[L], _L2S[L]
             D = (tgt[0] - hip[0], tgt[1] - hip[1], tgt[2] - hip[2])
@@ -282,11 +295,13 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             dv = _unit((tx + wt * (lt[0] - tx) - ankle_p[0], ty + wt * (ft[1] - ty) - ankle_p[1],
                         tz + wt * (lt[2] - tz) - ankle_p[2]), 1e-9)
             y_min = min(max((floor + TOE_REST - ankle_p[1]) / _LF[L], -1.0), 1.0)
-            if dv[1] < y_min:  # a toe under its level pitches up (the horizontal part keeps its heading)
+            under = dv[1] < y_min
+            if under:  # a toe under its level pitches up (the horizontal part keeps its heading)
                 hx, hz = _unit((dv[0], 0.0, dv[2]), 1e-9)[::2]
                 k = math.sqrt(1.0 - y_min * y_min)
                 dv = (hx * k, y_min, hz * k)
-            foot = _mul(_rot_between(toe_v, dv), foot)
+            if under or wt > 0:  # else dv is toe_v's own direction: the twin turns the foot by identity
+                foot = _mul(_rot_between(toe_v, dv), foot)
             res += [_conj_mul(hips_w, thigh), _conj_mul(thigh, shin), _conj_mul(shin, foot)]
         out9.append(res)
     out = rot.copy()
