@@ -89,9 +89,12 @@ class BvhReplaySource(ClockedSource):
 
     kind = "bvh"
 
-    def __init__(self, path: str, speed: float = 1.0, loop: bool = True) -> None:
+    def __init__(self, path: str, speed: float = 1.0, loop: bool = True, motion: Motion | None = None) -> None:
+        """`motion`: the file already read (the live server reads a large one in another
+        process, where its parse cannot hold this process's GIL)."""
         self.path = path
-        self.motion = read_canonical(path)  # MotionReadError when missing, malformed or empty
+        # MotionReadError when missing, malformed or empty
+        self.motion = motion if motion is not None else read_canonical(path)
         super().__init__(self.motion.fps, speed)
         self.loop = loop
         r = self.motion.root_pos

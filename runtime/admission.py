@@ -29,6 +29,9 @@ from umsd_live.adapters.base import now
 MAX_STYLE_BYTES = 8 << 20  # a style example is seconds of motion: a few hundred KiB of BVH
 MAX_STYLE_FRAMES = 3600  # at the model's rate: 2 minutes at 30 fps
 MAX_AVATAR_BVH_BYTES = 64 << 20  # a BVH input added over the control channel
+# a BVH input over this is parsed in a spawned process: the parse's NumPy calls hold the GIL for
+# long stretches, so in a thread of this process a 23 MB file still stalled the loop for 1.4 s
+BVH_IN_PROCESS_BYTES = 4 << 20
 CLIP_PREFIX = "clip:"  # the stylizer-side names of clips loaded from files (hidden from style lists)
 WINDOW_S = 5.0
 MIN_WINDOW_S = 1.0  # less history than this measures nothing: admit
@@ -52,8 +55,9 @@ def clip_key(path: str, max_bytes: int = MAX_STYLE_BYTES) -> str:
     return f"{CLIP_PREFIX}{real}@{st.st_mtime_ns}:{st.st_size}"
 
 
-def _clip_positions(key: str):
-    """(worker thread) the clip's (S, 63) style positions, bounded in frames."""
+def _clip_positions(key: str, length: int | None = None):
+    """(worker thread) the clip's (S, 63) style positions, bounded in frames; with `length`, its
+    middle `length` frames when it is longer (see StyleClips)."""
     import torch
 
     from umsd_live.runtime.stream import style_clip_positions
@@ -62,7 +66,22 @@ def _clip_positions(key: str):
     pos = style_clip_positions(path)
     if pos.shape[0] > MAX_STYLE_FRAMES:
         raise ValueError(f"style clip {path}: {pos.shape[0]} frames at the model's rate, at most {MAX_STYLE_FRAMES}")
+    if length is not None and pos.shape[0] > length:
+        a = (pos.shape[0] - length) // 2
+        pos = pos[a:a + length]
     return torch.from_numpy(pos)
+
+
+def read_in_process(path: str, timeout_s: float = 120.0):
+    """(a worker thread) read_canonical(path) in a spawned process -> the canonical Motion; its
+    error (MotionReadError: one line naming the file) re-raised here."""
+    import concurrent.futures
+    import multiprocessing as mp
+
+    from umsd_live.model.motion.reader import read_canonical
+
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
+        return ex.submit(read_canonical, path).result(timeout_s)
 
 
 class StyleClips:
@@ -71,7 +90,12 @@ class StyleClips:
     `load` (any time, from a control handler) reads the file in a worker thread and keeps its
     positions pending; `register` (between ticks, where the server applies controls: a
     ProcessPool's pipes and the Stylizer's style bank are not shared with a running step) hands
-    them to the stylizer, whose encoding of a clip costs ~1-2 ms (measured, 210 frames)."""
+    them to the stylizer, whose encoding of a clip costs ~1-2 ms (measured, 210 frames).
+
+    A clip longer than the style bank's examples (90 frames for the committed checkpoint) keeps
+    its middle that many frames: the window graphs are compiled for the bank's style length,
+    and a clip of another length made a new graph shape, traced mid-stream (measured in the soak
+    at load 9 on 2 cores: an 11 s stall of every avatar, then ~1 fps while it re-optimised)."""
 
     def __init__(self, stylizer, capacity: int = 8) -> None:
         self.stylizer, self.capacity = stylizer, capacity
@@ -80,6 +104,9 @@ class StyleClips:
         self._lock = asyncio.Lock()  # one clip is read at a time (each costs a core for a while)
         self.loads = 0
         self.evictions = 0
+        bank = getattr(stylizer, "style_bank", None) or {}
+        lengths = {int(v.shape[0]) for v in bank.values() if hasattr(v, "shape") and len(v.shape) == 2}
+        self.length = min(lengths) if lengths else None  # the bank's style length, when it has one
 
     @property
     def supported(self) -> bool:
@@ -95,7 +122,7 @@ class StyleClips:
             return key
         async with self._lock:
             if key not in self._lru and key not in self._pending:
-                self._pending[key] = await asyncio.to_thread(_clip_positions, key)
+                self._pending[key] = await asyncio.to_thread(_clip_positions, key, self.length)
         return key
 
     def register(self, key: str) -> None:

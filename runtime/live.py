@@ -99,7 +99,7 @@ def make_source(inp: dict, cfg: LiveConfig) -> Source:
         if not os.path.isfile(rest):
             raise FileNotFoundError(f"bvh input {rest}: no such file")
         return BvhReplaySource(rest, speed=float(inp.get("speed", cfg.replay_speed)),
-                               loop=bool(inp.get("loop", cfg.loop_replay)))
+                               loop=bool(inp.get("loop", cfg.loop_replay)), motion=inp.get("motion"))
     if kind == "vmc":
         host, port = parse_hostport(rest, "vmc input")
         if cfg.vmc_out:

@@ -41,7 +41,8 @@ from umsd_live.model.motion.frames import PoseFrames
 from .recorder import PageRecorder
 from .server_stream import AvatarStream
 from .stylizer import StylizerProtocol
-from .admission import CLIP_PREFIX, MAX_AVATAR_BVH_BYTES, LoadMeter, StyleClips, admit
+from .admission import (BVH_IN_PROCESS_BYTES, CLIP_PREFIX, MAX_AVATAR_BVH_BYTES, LoadMeter, StyleClips, admit,
+                        read_in_process)
 
 MAX_AVATARS = 16
 MAX_HEAVY_WAITING = 4  # control commands waiting to read a file (beyond: refused, "busy")
@@ -224,6 +225,8 @@ class LiveServer:
             if size > MAX_AVATAR_BVH_BYTES:
                 raise ValueError(f"bvh input {rest[:80]}: {size / 2**20:.0f} MiB, at most "
                                  f"{MAX_AVATAR_BVH_BYTES / 2**20:.0f} MiB over the control channel")
+            if size > BVH_IN_PROCESS_BYTES and "motion" not in inp:
+                inp = {**inp, "motion": read_in_process(rest)}
         src = self.make_source(inp, self.cfg)
         fps = float(src.fps_hint)
         if not (math.isfinite(fps) and MIN_SOURCE_FPS <= fps <= MAX_SOURCE_FPS):
