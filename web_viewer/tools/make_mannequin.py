@@ -32,9 +32,10 @@ OUT = HERE.parent / "avatars"
 LICENSE = "CC0-1.0"
 RINGS, SEGS = 7, 12  # ellipsoid tessellation
 
-# per bone: (to: "child" index or a fixed offset in metres (VRM 1.0 frame), width, depth radii m, colour)
+# colours: the body, its left side (bluish), its right side (orange), the nose
 SKIN = (0.80, 0.78, 0.74)
 LEFT, RIGHT = (0.55, 0.68, 0.86), (0.90, 0.66, 0.45)
+NOSE = (0.85, 0.45, 0.40)
 
 
 def vrm_name(unity: str) -> str:
@@ -66,6 +67,7 @@ def parts(world: np.ndarray) -> list[tuple[int, np.ndarray, np.ndarray, float, f
     seg("Chest", w[J["Chest"]], w[J["Neck"]], 0.16, 0.10, SKIN)
     seg("Neck", w[J["Neck"]], w[J["Head"]], 0.045, 0.045, SKIN)
     seg("Head", w[J["Head"]] + [0, -0.02, 0.01], w[J["Head"]] + [0, 0.20, 0.01], 0.085, 0.095, SKIN)
+    seg("Head", w[J["Head"]] + [0, 0.085, 0.07], w[J["Head"]] + [0, 0.085, 0.125], 0.018, 0.022, NOSE)  # shows the facing
     for side, col, sx in (("Left", LEFT, 1.0), ("Right", RIGHT, -1.0)):
         n = lambda b: J[side + b]  # noqa: E731
         seg(side + "Shoulder", w[n("Shoulder")], w[n("UpperArm")], 0.045, 0.045, col)
