@@ -150,8 +150,15 @@ def test_bones_match_the_stream_for_both_vrm_versions_and_the_file_input(run):
             qi, _ = page_to_unity(rb["input"])
             qi_exp, _ = expected(rb["frame"]["in_rot"], rb["frame"]["in_root"])
             assert quat_err(qi, qi_exp) < 1e-3
-    assert {("1", "mannequin.vrm"), ("0", "mannequin_vrm0.vrm"), ("1", "my_avatar.vrm")} <= seen
+    assert {("1", "mannequin.vrm"), ("0", "mannequin_vrm0.vrm"), ("1", "my_avatar.vrm"), ("0", "dropped.vrm")} <= seen
     assert run["phases"]["vrm_file"][0]["vrm"] == {"name": "my_avatar.vrm", "version": "1", "bones": 21, "error": None}
+
+
+def test_sticks_remain_a_view(run):
+    v = run["phases"]["views"][0]["views"]
+    assert v["sticks"] == {"inputSticks": True, "styledSticks": True, "styledAvatar": False, "inputAvatar": False}
+    assert v["avatar"] == {"inputSticks": True, "styledSticks": False, "styledAvatar": True, "inputAvatar": False}
+    assert v["avatars"] == {"inputSticks": False, "styledSticks": False, "styledAvatar": True, "inputAvatar": True}
 
 
 def test_renders_no_faster_than_frames_arrive(run):

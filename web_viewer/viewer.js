@@ -467,5 +467,7 @@ window.__umsd = {
   webgl: !!renderer,
   loadVrmUrl, loadVrmBuffer,
   vrmBones: () => ({ styled: styledAvatar.readBack(), input: inputAvatar.readBack() }),
+  views: () => ({ inputSticks: inputView.group.visible, styledSticks: styledView.group.visible,
+    styledAvatar: styledAvatar.group.visible, inputAvatar: inputAvatar.group.visible }),
   send,
 };

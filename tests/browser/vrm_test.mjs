@@ -63,6 +63,22 @@ try {
   await page.selectOption('#mode', 'avatars');
   await readback('file input, two avatars');
   emit({ phase: 'vrm_file', vrm: await page.evaluate(() => window.__umsd.ui.vrm) });
+  // drag and drop a .vrm (a real drop event carrying the file) onto the page
+  await page.evaluate(async () => {
+    const buf = await (await fetch('avatars/mannequin_vrm0.vrm')).arrayBuffer();
+    const dt = new DataTransfer();
+    dt.items.add(new File([buf], 'dropped.vrm'));
+    document.getElementById('view').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+  });
+  await page.waitForFunction(() => window.__umsd.ui.vrm && window.__umsd.ui.vrm.name === 'dropped.vrm', null, { timeout: 20000 });
+  await readback('dropped, two avatars');
+  // every view: which of the four figures each one shows
+  const views = {};
+  for (const m of ['sticks', 'avatar', 'avatars']) {
+    await page.selectOption('#mode', m);
+    views[m] = await page.evaluate(() => window.__umsd.views());
+  }
+  emit({ phase: 'views', views });
 
   // 3. renders no faster than frames arrive (no BVH is playing yet)
   step = '3.';
