@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import re
 import socket
 import subprocess
@@ -164,7 +165,8 @@ class Subscriber(threading.Thread):
 
     def close(self) -> None:
         self.stop_ev.set()
-        self.join(5)
+        if self.is_alive():
+            self.join(5)
         self.sock.close()
 
 
@@ -237,7 +239,8 @@ class Traffic(threading.Thread):
 
     def close(self) -> None:
         self.stop_ev.set()
-        self.join(5)
+        if self.is_alive():
+            self.join(5)
         self.pub.close()
         self.udp.close()
 
@@ -327,7 +330,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "docs" / "bench" / "soak.json"))
     ap.add_argument("--png", default=str(REPO / "docs" / "bench" / "soak.png"))
     ap.add_argument("--log", default=str(REPO / "runs" / "soak_server.log"))
-    ap.add_argument("--extra", nargs="*", default=[], help="more umsd live flags (e.g. --no-compile)")
+    ap.add_argument("--extra", default="", help="more umsd live flags, one string: --extra='--no-compile'")
     args = ap.parse_args()
     out, log = Path(args.out), Path(args.log)
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -337,7 +340,7 @@ def main() -> None:
     server_args = ["--input", "demo", "--input", f"bvh:{CLIP}", "--input", f"zmq:{zmq_in}#z",
                    "--input", f"vmc:127.0.0.1:{vmc_port}", "--zmq-pub", zmq_pub, "--vmc-out", "off",
                    "--http-port", "0", "--osc-control-port", str(ctl_port), "--stats-every", "10",
-                   "--duration", f"{duration + 30:.0f}", *args.extra]
+                   "--duration", f"{duration + 30:.0f}", *shlex.split(args.extra)]
     traffic = Traffic(zmq_in, vmc_port, ctl_port)  # binds the ZeroMQ input before the server connects
     server = Server(server_args, log)
     result = {"what": "umsd live soak (issue 19): 4 avatars, malformed traffic mixed in",

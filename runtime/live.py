@@ -30,7 +30,8 @@ from .stylizer import StylizerProtocol
 
 TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all", "allowed_hosts",
              "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
-             "replay_speed", "loop_replay", "checkpoint", "passthrough", "ground"}
+             "replay_speed", "loop_replay", "checkpoint", "passthrough", "ground", "max_lag_s", "max_load",
+             "step_inline"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -80,12 +80,17 @@ class LiveConfig:
     # "superseded"), so a slow or contended machine sheds frames instead of queueing latency
     max_lag_s: float = 0.08
     max_load: float = 0.8  # admission: refuse an avatar whose projected stylizer load passes this
+    # step the stylizer on the event loop's own thread instead of a worker thread: no GIL handoffs
+    # between the two (benchmarks/bench_hog.py measures both under a CPU hog)
+    step_inline: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.workers, int) or isinstance(self.workers, bool) or not 1 <= self.workers <= 8:
             raise ValueError(f"workers must be an integer in [1, 8], got {self.workers!r}")
         if not isinstance(self.compile, bool):  # a TOML string such as "no" would read as true
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
+        if not isinstance(self.step_inline, bool):
+            raise ValueError(f"step_inline must be true or false, got {self.step_inline!r}")
         if not isinstance(self.ground, bool):
             raise ValueError(f"ground must be true or false, got {self.ground!r}")
         if not (isinstance(self.allowed_hosts, (list, tuple)) and all(isinstance(h, str) for h in self.allowed_hosts)):
@@ -129,7 +134,7 @@ class LiveServer:
         self._wake = asyncio.Event()
         self._stop = asyncio.Event()
         self._controls: list[tuple[ControlCommand, asyncio.Future]] = []
-        self._executor = None if stylizer.runs_inline else \
+        self._executor = None if stylizer.runs_inline or cfg.step_inline else \
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="stylizer", initializer=_same_threads,
                                                   initargs=(_torch_threads(),))
         self._next_id = 0
@@ -545,6 +550,13 @@ class LiveServer:
         a.inbox = keep
         a.stats.dropped += old
         self._drops(a.name).drop("superseded", old)
+        # the stylizer's timeline skips the superseded span (as after a dropout): it denoises model
+        # frames for the time it is given, so a gap kept in it cost the same windows as the frames
+        # it replaced and a starved machine never caught up (measured: 1-4 fps out, 0.6-3 s latency)
+        if a.last_in_t is not None and not a.stale:
+            gap = float(keep[0][0].t[0]) - a.last_in_t - 1.0 / max(a.fps, 1.0)
+            if gap > 0:
+                a.shift += gap
 
     def _drops(self, name: str) -> Counters:
         """The server's own drops of one avatar's frames, by reason (its source counts its own)."""

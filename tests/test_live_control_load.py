@@ -205,6 +205,8 @@ def test_a_stylizer_slower_than_the_input_sheds_old_frames_and_latency_stays_bou
         server = server_with(sty, [{"spec": "demo", "name": "d"}])
         task = await running(server)
         d = server.avatars["d"]
+        await until(lambda: d.last_in_t is not None, 5.0, "first frame")
+        t_first = d.last_in_t
         await asyncio.sleep(3.0)
         server.request_stop()
         await task  # the tick in flight finishes: no frame is between inbox and publish below
@@ -213,7 +215,8 @@ def test_a_stylizer_slower_than_the_input_sheds_old_frames_and_latency_stays_bou
         waiting = sum(len(p) for p, _ in d.inbox)
         res = {"p50": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "in": s["frames_in"],
                "out": s["frames_out"], "dropped": s["dropped_inbox"], "drops": s["stream_drops"],
-               "waiting": waiting, "late": d.source.counters.reasons.get("late", 0)}
+               "waiting": waiting, "late": d.source.counters.reasons.get("late", 0),
+               "timeline_s": d.last_in_shifted, "wall_s": d.last_in_t - t_first}
         await server.shutdown()
         return res
 
@@ -225,3 +228,6 @@ def test_a_stylizer_slower_than_the_input_sheds_old_frames_and_latency_stays_bou
     assert res["dropped"] == res["drops"]["superseded"]
     # waited at most max_lag_s (80 ms) + one step of ~5 frames (125 ms), with room for a loaded machine
     assert res["p99"] < 500.0, res
+    # the stylizer's timeline skipped the superseded frames: it covers about the frames it was
+    # given (1/60 s each), not the wall time, so its work per tick stays bounded
+    assert res["timeline_s"] <= (res["out"] + res["waiting"] + 10) / 60.0 < 0.9 * res["wall_s"], res
