@@ -153,14 +153,14 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     N = len(t)
     if N == 0 or not s.enabled:
         return rot, root, np.zeros((N, 4), bool), st
-    rot = np.asarray(rot, np.float64)
-    if limits is not None:
-        rot = apply_limits(rot, np.asarray(in_rot, np.float64), limits)
+    # out: a float64 copy of the styled pose (apply_limits returns one); only the legs are written
+    out = np.array(rot, np.float64) if limits is None else apply_limits(np.asarray(rot, np.float64),
+                                                                         np.asarray(in_rot, np.float64), limits)
     Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
-    Q = rot[:, _J9].tolist()
+    Q = out[:, _J9].tolist()
     P_in = np.asarray(in_root).tolist()  # (N, 3)
     P = np.asarray(root).tolist()
-    T = np.asarray(t, np.float64).tolist()
+    T = np.asarray(t).tolist()
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
     # .tolist(): Python floats and bools (list() would give NumPy scalars, ~5x slower to add)
     speed, contact, lock, ramp = st.speed.tolist(), st.contact.tolist(), st.lock.tolist(), st.ramp.tolist()
@@ -284,10 +284,9 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             thigh = _mul(r1, sr[0])
             shin = _mul(r2, _mul(r1, sr[1]))
             foot = feet_w[L]
-            o = _rot(thigh, _OFF[L][1])
-            knee_p = (hip[0] + o[0], hip[1] + o[1], hip[2] + o[2])
-            o = _rot(shin, _OFF[L][2])
-            ankle_p = (knee_p[0] + o[0], knee_p[1] + o[1], knee_p[2] + o[2])
+            # where FK of the solved thigh and shin puts the ankle (the twin runs that FK): on the
+            # hip-target line at the solved reach, as the law of cosines above made it, to rounding
+            ankle_p = (hip[0] + d * u[0], hip[1] + d * u[1], hip[2] + d * u[2])
             toe_v = _rot(foot, _OFF[L][3])  # toe_now - ankle_p
             wt = W[2 * L + 1]
             lt, ft = lock[2 * L + 1], f[2 * L + 1]
@@ -304,7 +303,6 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
                 foot = _mul(_rot_between(toe_v, dv), foot)
             res += [_conj_mul(hips_w, thigh), _conj_mul(thigh, shin), _conj_mul(shin, foot)]
         out9.append(res)
-    out = rot.copy()
     out[:, _OUT] = out9
     root = np.array(root, np.float64)
     root[:, 1] -= drops
