@@ -129,31 +129,17 @@ def phase(sub: SendTimes, log: Path, offset: int, seconds: float, frames0: dict,
             "p99_target_met": {a: v["p99_ms"] <= TARGET_P99_MS for a, v in lat.items()}}, len(text)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--baseline-s", type=float, default=30.0)
-    ap.add_argument("--hog-s", type=float, default=60.0)
-    ap.add_argument("--hogs", type=int, default=2)
-    ap.add_argument("--out", default=str(REPO / "docs" / "bench" / "hog.json"))
-    ap.add_argument("--log", default=str(REPO / "runs" / "hog_server.log"))
-    ap.add_argument("--extra", default="", help="more umsd live flags, one string: --extra='--config F.toml'")
-    args = ap.parse_args()
-    log = Path(args.log)
-    log.parent.mkdir(parents=True, exist_ok=True)
+def run_mode(args, extra: list[str], log: Path) -> dict:
+    """One server, its no-hog phase, then its hog phase."""
     zmq_in, zmq_pub = f"tcp://127.0.0.1:{free_port()}", f"tcp://127.0.0.1:{free_port()}"
     total = args.baseline_s + args.hog_s
     server_args = ["--input", "demo", "--input", f"bvh:{CLIP}", "--input", f"zmq:{zmq_in}#z", "--zmq-pub", zmq_pub,
                    "--vmc-out", "off", "--http-port", "0", "--osc-control-port", "0", "--stats-every", "5",
-                   "--duration", f"{total + 30:.0f}", *shlex.split(args.extra)]
+                   "--duration", f"{total + 30:.0f}", *extra]
     feed = Feed(zmq_in)
     server = Server(server_args, log)
     hogs: list[subprocess.Popen] = []
-    res = {"what": "umsd live under a CPU hog (issue 19, defect 12)", "command": " ".join(["umsd live", *server_args]),
-           "hog": f"{args.hogs} x python -c 'while True: pass' (normal priority)", "target_p99_ms": TARGET_P99_MS,
-           "machine": {"cpus": os.cpu_count(), "note": "2 cores shared with four other engineers' work during the "
-                       "run (their load is in loadavg, on top of the hog)"},
-           "latency_def": "subscriber decode wall clock - t_src (server ingest: due time for the clocked a0, a1; "
-                          "arrival for a2); a2_from_send: from this script's send time"}
+    res = {"command": " ".join(["umsd live", *server_args])}
     try:
         server.wait_for("running")
         feed.start()
@@ -180,8 +166,40 @@ def main() -> None:
             h.wait()
         feed.close()
         res["server_exit"] = server.stop()
-    write_json(Path(args.out), res)
-    print(json.dumps({k: res.get(k) for k in ("baseline", "hog")}, indent=1))
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--baseline-s", type=float, default=30.0)
+    ap.add_argument("--hog-s", type=float, default=60.0)
+    ap.add_argument("--hogs", type=int, default=2)
+    ap.add_argument("--modes", default="threaded,inline",
+                    help="threaded: the default (the stylizer on its own thread); inline: TOML step_inline = true")
+    ap.add_argument("--out", default=str(REPO / "docs" / "bench" / "hog.json"))
+    ap.add_argument("--log", default=str(REPO / "runs" / "hog_server.log"))
+    ap.add_argument("--extra", default="", help="more umsd live flags, one string: --extra='--no-ground'")
+    args = ap.parse_args()
+    log = Path(args.log)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    res = {"what": "umsd live under a CPU hog (issue 19, defect 12)",
+           "hog": f"{args.hogs} x python -c 'while True: pass' (normal priority)", "target_p99_ms": TARGET_P99_MS,
+           "machine": {"cpus": os.cpu_count(), "note": "2 cores shared with four other engineers' work during the "
+                       "run (their load is in loadavg, on top of the hog)"},
+           "latency_def": "subscriber decode wall clock - t_src (server ingest: due time for the clocked a0, a1; "
+                          "arrival for a2); a2_from_send: from this script's send time", "modes": {}}
+    for mode in args.modes.split(","):
+        extra = shlex.split(args.extra)
+        if mode == "inline":
+            cfg = log.with_name("hog_inline.toml")
+            cfg.write_text("step_inline = true\n")
+            extra += ["--config", str(cfg)]
+        elif mode != "threaded":
+            raise SystemExit(f"--modes: unknown mode {mode!r} (threaded, inline)")
+        res["modes"][mode] = run_mode(args, extra, log.with_name(f"{log.stem}_{mode}{log.suffix}"))
+        write_json(Path(args.out), res)
+    print(json.dumps({m: {ph: {a: v["p99_ms"] for a, v in r[ph]["latency_ms"].items()} for ph in ("baseline", "hog")}
+                      for m, r in res["modes"].items()}, indent=1))
 
 
 if __name__ == "__main__":

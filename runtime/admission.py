@@ -187,5 +187,5 @@ def admit(meter: LoadMeter, fps_now: float, fps_new: float, budget: float) -> st
     projected = per_fps * (fps_now + fps_new)
     if projected <= budget:
         return None
-    return (f"the machine is busy: the stylizer used {busy:.0%} of the last {span:.0f} s for {served:.0f} frames/s; "
+    return (f"the machine is busy: the stylizer used {busy:.0%} of the last {span:.1f} s for {served:.0f} frames/s; "
             f"{fps_new:.0f} fps more projects {projected:.0%}, over the {budget:.0%} budget")
