@@ -49,7 +49,11 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
 
 def start_server(port: int, log: Path) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1")
-    p = subprocess.Popen([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--http-port", str(port),
+    # admission control would refuse the page's second avatar on a machine busy with other work
+    # (the test adds one demo walk); this test is about the page, not about the load budget
+    cfg = log.with_suffix(".toml")
+    cfg.write_text("max_load = 10.0\n")
+    p = subprocess.Popen([sys.executable, "-m", "umsd_live.runtime.cli", "live", "--config", str(cfg), "--http-port", str(port),
                           "--zmq-pub", f"tcp://127.0.0.1:{free_port()}", "--vmc-out", f"127.0.0.1:{free_port(socket.SOCK_DGRAM)}",
                           "--osc-control-port", "0", "--stats-every", "0", "--duration", "120"],
                          cwd=REPO, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
@@ -161,6 +165,14 @@ def test_sticks_remain_a_view(run):
     assert v["avatars"] == {"inputSticks": False, "styledSticks": False, "styledAvatar": True, "inputAvatar": True}
 
 
+def test_contact_dots_lie_under_the_avatars_feet(run):
+    c = run["phases"]["contacts"][0]
+    feet = np.array([c["world"][b] for b in ("leftFoot", "leftToes", "rightFoot", "rightToes")])  # cm
+    for dot in c["dots"]:
+        d = np.hypot(feet[:, 0] - dot[0], feet[:, 2] - dot[2]).min()  # on the floor plane
+        assert d < 1.0, (dot, feet)
+
+
 def test_renders_no_faster_than_frames_arrive(run):
     rc = run["phases"]["render_cap"][0]
     print(rc)
@@ -173,15 +185,16 @@ def test_recording_from_the_page_loads_in_bvhio_the_project_reader_and_threejs(r
     r = run["phases"]["recording"][0]
     assert r["shown"].startswith("recording ") and r["name"] in r["shown"]
     assert r["rec"]["file"] == r["name"] == r["suggested"] and r["link_text"] == "download"
-    assert r["rec"]["frames"] >= 60  # about 2 s at 60 fps
+    assert r["rec"]["frames"] >= 30  # about 2 s at up to 60 fps
     saved = Path(r["saved"])
     text = saved.read_text()
     mo = read_bvh(saved)
-    assert mo.num_frames == r["rec"]["frames"] and mo.fps == pytest.approx(60.0, rel=0.02)
+    # written at the avatar's frame rate as the server measures it (the demo's 60 fps, less on a busy machine)
+    assert mo.num_frames == r["rec"]["frames"] and 30.0 < mo.fps < 61.0
     root = bvhio.readAsHierarchy(str(saved))
     assert len(root.layout()) == 21 and len(root.Keyframes) == r["rec"]["frames"]
     assert r["bvh"]["error"] is None and r["bvh"]["bones"] >= 21
-    assert r["bvh"]["duration"] == pytest.approx((r["rec"]["frames"] - 1) / 60.0, abs=0.05)
+    assert r["bvh"]["duration"] == pytest.approx((r["rec"]["frames"] - 1) / mo.fps, abs=0.01)
     assert run["http"]["ok"][0] == 200 and run["http"]["ok"][2].decode() == text
     assert run["http"]["ok"][1] == f'attachment; filename="{r["name"]}"'
 

@@ -61,6 +61,8 @@ class SkeletonView {
     this.color = color;
     this.group = new THREE.Group();
     scene.add(this.group);
+    this.dotGroup = new THREE.Group(); // outside the group: the dots stay under an avatar too
+    scene.add(this.dotGroup);
     this.positions = null; // (J, 3) world, cm, after the display offset
   }
   build(parents) {
@@ -72,6 +74,7 @@ class SkeletonView {
     this.joints = new THREE.InstancedMesh(new THREE.SphereGeometry(2.4, 10, 8),
       new THREE.MeshBasicMaterial({ color: this.color }), J);
     this.group.clear();
+    this.dotGroup.clear();
     this.group.add(this.lines, this.joints);
     // a flat dot on the floor under each planted foot joint (the grounding stage's contacts)
     this.dots = CONTACT_JOINTS.map(() => {
@@ -79,7 +82,7 @@ class SkeletonView {
         new THREE.MeshBasicMaterial({ color: 0x3ddc84, transparent: true, opacity: 0.85 }));
       d.rotation.x = -Math.PI / 2;
       d.visible = false;
-      this.group.add(d);
+      this.dotGroup.add(d);
       return d;
     });
   }

@@ -79,6 +79,11 @@ try {
     views[m] = await page.evaluate(() => window.__umsd.views());
   }
   emit({ phase: 'views', views });
+  // foot contacts: the dots lie under the styled avatar's planted feet
+  await page.selectOption('#mode', 'avatar');
+  await page.waitForFunction(() => window.__umsd.contactDots().length > 0, null, { timeout: 20000 });
+  emit({ phase: 'contacts', ...await page.evaluate(() => ({
+    dots: window.__umsd.contactDots(), world: window.__umsd.vrmBones().styled.world })) });
 
   // 3. renders no faster than frames arrive (no BVH is playing yet)
   step = '3.';
