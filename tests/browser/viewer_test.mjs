@@ -81,7 +81,7 @@ try {
     const before = await page.evaluate(() => window.__umsd.ui.connects);
     emit({ phase: 'ready_for_restart', connects: before });
     await page.waitForFunction((n) => window.__umsd.ui.connects > n && window.__umsd.ui.connected,
-      before, { timeout: 30000 });
+      before, { timeout: 120000 }); // the restarted server loads and warms up first (~18 s idle, longer on a busy machine)
     const r0 = await page.evaluate(() => window.__umsd.ui.received);
     await page.waitForFunction((n) => window.__umsd.ui.received > n + 10, r0, { timeout: 15000 });
     emit({ phase: 'reconnected', connects: await page.evaluate(() => window.__umsd.ui.connects) });
