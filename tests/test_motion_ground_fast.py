@@ -93,3 +93,51 @@ def test_ground_frames_is_the_fast_path_and_disabled_returns_the_input(bandai_d2
     r, p, c, st = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state(off), off)
     assert np.array_equal(r, rot[:40])
     assert np.array_equal(p, root[:40]) and not c.any() and st.prev_t is None
+
+
+def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2):
+    """Poses far past the data, so that each of apply_limits' three corrections acts, and the
+    scalar limits (ground_fast._limits) agree with it: every joint's offset from the mean
+    doubled and the whole body tipped 70 deg forward (joints clipped, the Hips turned back to the
+    torso tilt); then, in a box open to any rotation, the neck bent 100 deg, the head below it (lifted)."""
+    from umsd_live.model.motion.ground_fast import _limits
+    from umsd_live.model.motion.reader import read_canonical
+    from umsd_live.model.motion.skeleton import JOINTS
+
+    lim = G.load_limits()
+    m = read_canonical(bandai_d2 / "dataset-2_wave-both-hands_exhausted_001.bvh")
+    rot = m.rot[::4].astype(np.float64)
+
+    def about(deg, axis):
+        h = np.radians(deg) / 2
+        return np.broadcast_to(np.r_[np.cos(h), np.sin(h) * np.asarray(axis, np.float64)], (len(rot), 4))
+
+    def both(pose, limits):
+        ref = G.apply_limits(pose, rot, limits)
+        fast = np.array([_limits(a, b, limits) for a, b in zip(rot.tolist(), pose.tolist())])
+        assert np.abs(ref - fast).max() < TOL
+        return ref
+
+    wild = qn.mul(rot, qn.mul(qn.conj(lim.mean), rot))
+    wild[:, 0] = qn.mul(about(70.0, (1, 0, 0)), rot[:, 0])
+    ref = both(wild, lim)
+    turned = np.abs(ref[:, 0] - wild[:, 0]).max(-1) > 1e-6
+    clipped = np.abs(ref[:, 1:] - wild[:, 1:]).max(-1) > 1e-6
+    assert turned.all() and clipped.sum() > len(rot)
+    assert (G.torso_tilt(ref, None) <= lim.tilt_max + 1e-6).all()
+
+    neck = JOINTS.index("Neck")
+    open_box = G.BodyLimits(lim.mean, np.full_like(lim.lo, -4.0), np.full_like(lim.hi, 4.0), 180.0)
+    bent = rot.copy()
+    bent[:, neck] = qn.mul(about(100.0, (0, 0, 1)), rot[:, neck])  # the head below the neck
+    ref = both(bent, open_box)
+    lifted = np.abs(ref[:, neck] - bent[:, neck]).max(-1) > 1e-6
+    assert lifted.all() and np.array_equal(ref[:, :neck], bent[:, :neck])
+    P = _world(ref)
+    assert (P[:, JOINTS.index("Head"), 1] > P[:, neck, 1]).all()
+
+
+def _world(rot):
+    from umsd_live.model.motion.skeleton import Motion
+
+    return Motion(rot, np.zeros((len(rot), 3)), FPS).positions()

@@ -8,8 +8,8 @@ ankle and toe of each leg), is a few hundred float operations and no array at al
 output is written. A whole clip (the offline paths) costs the same per frame as a live call.
 
 Same stage, same order of operations per frame, float64 throughout: it matches the twin to
-rounding (tests/test_motion_ground_fast.py, on real walks, runs and turns). Body limits
-(strength > 1) stay the twin's NumPy `apply_limits`, batched over the call, before the legs.
+rounding (tests/test_motion_ground_fast.py, on real walks, runs and turns), body limits
+(strength > 1, `_limits`) included.
 
 Quaternions are (w, x, y, z) tuples, vectors (x, y, z) tuples. Glossary as in ground.py:
 N frames, J joints, K = 4 foot joints (Foot_L, Toes_L, Foot_R, Toes_R), L = 2 legs.
@@ -17,10 +17,11 @@ N frames, J joints, K = 4 foot joints (Foot_L, Toes_L, Foot_R, Toes_R), L = 2 le
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
-from .ground import (ANKLE_REST, LEGS, REST_L, SOFT, TOE_REST, BodyLimits, GroundSettings, GroundState,
-                     _LEG_OFFS, _L1, _L2, apply_limits)
+from .ground import (ANKLE_REST, HEAD, LEGS, NECK, REST_L, SOFT, TOE_REST, BodyLimits, GroundSettings,
+                     GroundState, _LEG_OFFS, _L1, _L2)
 from .skeleton import LEFT_HIP, OFFSETS, RIGHT_HIP
 
 _J9 = [0] + [j for leg in LEGS for j in leg]  # Hips, then each leg's hip, knee, ankle, toe
@@ -145,6 +146,83 @@ def _pole(hip, knee, ankle, toe):
             (knee[2] - 0.5 * (hip[2] + ankle[2])) + 0.2 * (toe[2] - ankle[2]))
 
 
+# ---------------------------------------------------------------------------------------
+# body limits (ground.apply_limits), one frame of all J joints as nested floats
+
+_LIM_CACHE: list = [None, None]  # [the BodyLimits last seen, its constants as floats]
+_SPINE_OFFS = [tuple(float(x) for x in OFFSETS[j]) for j in (1, 2, 3)]
+_HEAD_OFF = tuple(float(x) for x in OFFSETS[HEAD])
+
+
+def _lim_consts(lim: BodyLimits):
+    if _LIM_CACHE[0] is not lim:  # identity, not equality: the limits are loaded once per stylizer
+        _LIM_CACHE[0], _LIM_CACHE[1] = lim, (lim.mean.tolist(), lim.lo.tolist(), lim.hi.tolist(),
+                                             math.radians(float(lim.tilt_max)))
+    return _LIM_CACHE[1]
+
+
+def _qlog(q):
+    w, x, y, z = q
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0
+    return (x * k, y * k, z * k)
+
+
+def _qexp(r):
+    x, y, z = r
+    a = math.sqrt(x * x + y * y + z * z)
+    k = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    return (math.cos(0.5 * a), x * k, y * k, z * k)
+
+
+def _spine(q):
+    """ground._spine_dir: the unit Hips -> Neck direction of one frame's local rotations."""
+    g, px, py, pz = q[0], 0.0, 0.0, 0.0
+    for j in (1, 2, 3):
+        o = _rot(g, _SPINE_OFFS[j - 1])
+        px, py, pz = px + o[0], py + o[1], pz + o[2]
+        g = _mul(g, q[j])
+    return _unit((px, py, pz), 1e-9), g  # and the Neck's world rotation
+
+
+def _limits(q_in, q, lim: BodyLimits):
+    """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list."""
+    mean, lo, hi, tilt_max = _lim_consts(lim)
+    out = list(q)
+    for j in range(1, len(q)):
+        m = mean[j]
+        r = _qlog(_conj_mul(m, q[j]))
+        ri = _qlog(_conj_mul(m, q_in[j]))
+        lj, hj = lo[j], hi[j]
+        c = [r[k] if r[k] >= (lj[k] if lj[k] < ri[k] else ri[k]) else (lj[k] if lj[k] < ri[k] else ri[k])
+             for k in range(3)]
+        c = [c[k] if c[k] <= (hj[k] if hj[k] > ri[k] else ri[k]) else (hj[k] if hj[k] > ri[k] else ri[k])
+             for k in range(3)]
+        if c[0] != r[0] or c[1] != r[1] or c[2] != r[2]:  # untouched joints stay bit for bit
+            out[j] = _mul(m, _qexp(c))
+    # torso tilt: turn the Hips about the horizontal axis until Hips -> Neck is within range
+    d_in, _ = _spine(q_in)
+    allowed = max(tilt_max, math.acos(min(max(d_in[1], -1.0), 1.0)))
+    d, g = _spine(out)
+    if math.acos(min(max(d[1], -1.0), 1.0)) > allowed + 1e-9:
+        hx, _, hz = _unit((d[0], 0.0, d[2]), 1e-9)
+        sa = math.sin(allowed)
+        out[0] = _mul(_rot_between(d, (hx * sa, math.cos(allowed), hz * sa)), out[0])
+        _, g = _spine(out)
+    # head above neck: the Neck -> Head bone may not point below 0.2 of its length up
+    hd = _rot(g, _HEAD_OFF)
+    n = math.sqrt(hd[0] * hd[0] + hd[1] * hd[1] + hd[2] * hd[2])
+    if hd[1] < 0.2 * n:
+        hx, _, hz = _unit((hd[0], 0.0, hd[2]), 1e-9)
+        k = math.sqrt(1 - 0.2 ** 2)
+        fix = _rot_between((hd[0] / n, hd[1] / n, hd[2] / n), (hx * k, 0.2, hz * k))
+        gp = _mul(g, (out[NECK][0], -out[NECK][1], -out[NECK][2], -out[NECK][3]))  # the Neck's parent, world
+        out[NECK] = _mul(_conj_mul(gp, _mul(fix, gp)), out[NECK])
+    return out
+
+
 def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
                        st: GroundState, settings: GroundSettings | None = None, limits: BodyLimits | None = None,
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, GroundState]:
@@ -153,9 +231,10 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     N = len(t)
     if N == 0 or not s.enabled:
         return rot, root, np.zeros((N, 4), bool), st
-    # out: a float64 copy of the styled pose (apply_limits returns one); only the legs are written
-    out = np.array(rot, np.float64) if limits is None else apply_limits(np.asarray(rot, np.float64),
-                                                                         np.asarray(in_rot, np.float64), limits)
+    out = np.array(rot, np.float64)  # a float64 copy of the styled pose: the stage writes into it
+    if limits is not None:
+        q_in, q = np.asarray(in_rot).tolist(), out.tolist()
+        out[:] = [_limits(q_in[i], q[i], limits) for i in range(N)]
     Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
     Q = out[:, _J9].tolist()
     P_in = np.asarray(in_root).tolist()  # (N, 3)
