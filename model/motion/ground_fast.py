@@ -29,7 +29,8 @@ _OUT = [j for leg in LEGS for j in leg[:3]]  # the joints the stage writes: hip,
 _OFF = [[tuple(float(x) for x in _LEG_OFFS[L, i]) for i in range(4)] for L in range(2)]  # (L, 4) offsets
 _L1S, _L2S = [float(x) for x in _L1], [float(x) for x in _L2]
 _LF = [math.sqrt(sum(x * x for x in _OFF[L][3])) for L in range(2)]  # foot length, ankle -> toe
-_REACH_SOFT = [SOFT * (a + b) + 0.2 for a, b in zip(_L1S, _L2S)]
+_LL = [a + b for a, b in zip(_L1S, _L2S)]  # (L,) leg length
+_REACH_SOFT = [SOFT * x + 0.2 for x in _LL]
 _DEFAULT = GroundSettings()
 _ACROSS = tuple(float(x) for x in OFFSETS[LEFT_HIP] - OFFSETS[RIGHT_HIP])  # quat_np.heading_angle's axis
 
@@ -248,9 +249,9 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     fixed_floor = s.floor_y is not None
     keep, leg_style, foot_style = s.stance_style, s.leg_style, s.foot_style
     swing = max(s.swing_height, 1e-6)
-    reach = _REACH_SOFT if s.drop_reach <= 0 else [s.drop_reach * (a + b) for a, b in zip(_L1S, _L2S)]
+    reach = _REACH_SOFT if s.drop_reach <= 0 else (s.drop_reach * _LL[0], s.drop_reach * _LL[1])
     a_sp, share = s.speed_smooth_s, s.pole_style
-    out9 = []  # (N, 6, 4) the written joints
+    out9 = []  # (N * 6 * 4,) the written joints, flat
     drops, C = [], []
     for i in range(N):
         qi, qs = Q_in[i], Q[i]
@@ -380,11 +381,14 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
                 dv = (hx * k, y_min, hz * k)
             if under or wt > 0:  # else dv is toe_v's own direction: the twin turns the foot by identity
                 foot = _mul(_rot_between(toe_v, dv), foot)
-            res += [_conj_mul(hips_w, thigh), _conj_mul(thigh, shin), _conj_mul(shin, foot)]
-        out9.append(res)
-    out[:, _OUT] = out9
+            res += (*_conj_mul(hips_w, thigh), *_conj_mul(thigh, shin), *_conj_mul(shin, foot))
+        out9 += res
+    out[:, _OUT] = np.array(out9).reshape(N, 6, 4)  # a flat list converts fastest
     root = np.array(root, np.float64)
-    root[:, 1] -= drops
+    if N == 1:
+        root[0, 1] -= drop
+    else:
+        root[:, 1] -= drops
     # every field given: dataclasses.replace costs more than the whole stage's arithmetic here
     new = GroundState(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
                       contact=np.array(contact, bool), lock=np.array(lock, np.float64), ramp=np.array(ramp),
