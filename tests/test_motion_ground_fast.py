@@ -1,7 +1,7 @@
 """The grounding stage's fast path (model/motion/ground_fast.py, scalar per frame) against its
 NumPy reference twin (ground.ground_frames_ref) on real clips: the same poses, contacts and
 state, to rounding (float64 both: 1e-9 on unit quaternions and on cm is far below anything a
-frame shows, and far above the 1e-13 the two orders of operations differ by)."""
+frame shows, and far above the 1e-12 the two orders of operations differ by)."""
 from __future__ import annotations
 
 import numpy as np

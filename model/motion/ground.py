@@ -33,7 +33,9 @@ made them; the root path is the input's.
 Why the stance, the styled knee and the 0.995 reach (docs/grounding.md): with the legs on the
 performer's plants, the performer's knee side and the hips lowered whenever the IK entered its
 soft zone, the style classifier read the performer's style in the legs and hips (teacher SRA
-46.9 -> 18.8 % on 32 validation pairs); each of the three gives some back, together all of it.
+46.9 % raw -> 18.8 % grounded on 32 validation pairs); each of the three gives some back,
+together 46.9 % there; on the 64 pairs of `umsd eval`, 39.1 % against the raw 43.8 %, and CRA
+falls from 56.2 to 50.0 % (the stance moves it).
 
 Cost: `ground_frames` is the fast path (model/motion/ground_fast.py, plain Python floats per
 frame: a live call carries one or two frames, where every NumPy call costs a microsecond
