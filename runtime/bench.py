@@ -136,9 +136,8 @@ def measure(sty, frames, n_streams: int) -> dict:
                 k += 1
             del waiting[:k]
             done_before = states[0].frames_done
-    if hasattr(sty, "close_state"):  # a ProcessPool keeps its streams until told
-        for st in states:
-            sty.close_state(st)
+    for st in states:  # a ProcessPool keeps its streams until told
+        sty.close_state(st)
     w0 = int(WARMUP_S * FPS_IN)
     total = tick_cost[w0:].sum()
     # robust twin of the mean: per window cycle (a window tick up to the next one) the cost per
@@ -352,9 +351,9 @@ def machine_noise(seconds: float = 5.0) -> dict:
 
 
 def _graphs(sty) -> dict:
-    """Stylizer.graphs(); a ProcessPool's shares compile for themselves, so for a pool only the
-    setting is known here."""
-    return sty.graphs() if hasattr(sty, "graphs") else {"compile": bool(sty.settings.compile)}
+    """Stylizer.graphs(); a ProcessPool's shares compile for themselves (its graphs() is {}), so
+    for a pool only the setting is known here."""
+    return sty.graphs() or {"compile": bool(sty.settings.compile)}
 
 
 def traced_twin(sty, checkpoint, frames, rounds: int = 2) -> dict:
