@@ -194,8 +194,8 @@ class Assembler:
         if isinstance(size, bool) or not isinstance(size, int) or size < 0:
             raise UploadError("header", f"upload {uid}: 'size' (the file's bytes) must be an integer >= 0")
         if size > self.max_bytes:
-            raise UploadError("size", f"upload {uid}: {name} is {size / 2**20:.1f} MiB, at most "
-                                      f"{self.max_bytes / 2**20:.0f} MiB")
+            raise UploadError("size", f"upload {uid}: {name} is {size} bytes, at most {self.max_bytes} "
+                                      f"({self.max_bytes / 2**20:.0f} MiB)")
         if not isinstance(avatar, str) or (avatar and not AVATAR_RE.match(avatar)):
             raise UploadError("name", f"upload {uid}: avatar names are 1-32 of A-Z a-z 0-9 _ . -")
         if not self.budget.take(size):

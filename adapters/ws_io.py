@@ -16,6 +16,9 @@ host name, plus the names of `allowed_hosts`; a browser connection must moreover
 same-origin (Origin host:port = Host), so another web page cannot drive the controls.
 Control messages over MAX_JSON_BYTES get an error reply (frames up to MAX_WS_FRAME are read;
 a larger frame closes that connection, 1009); all are validated by adapters/control.py.
+Binary messages are BVH upload chunks (adapters/upload.py): a finished file is written to a
+private folder of this server's, added as a `bvh:` avatar through on_control, then deleted
+(the replay source has read it); the reply is an `upload` ack naming the avatar, or an error.
 """
 from __future__ import annotations
 
@@ -26,7 +29,11 @@ import json
 import logging
 import mimetypes
 import os
+import shutil
 import socket
+import tempfile
+import time
+import weakref
 from collections import deque
 from typing import Awaitable, Callable
 from urllib.parse import urlsplit
@@ -42,6 +49,7 @@ from umsd_live.model.retarget.vrm import viewer_rig
 
 from .base import Counters, OutFrame, Sink, check_bind_host
 from .control import MAX_JSON_BYTES, ControlCommand, ControlError, message_bytes, parse_json_command
+from .upload import Assembler, UploadBudget, UploadDone, UploadFailed
 
 logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
 SNDBUF = 64 * 1024
@@ -84,8 +92,10 @@ def skeleton_json() -> str:
 
 
 class _Client:
-    def __init__(self, ws: ServerConnection) -> None:
+    def __init__(self, ws: ServerConnection, uploads: UploadBudget) -> None:
         self.ws = ws
+        self.upload = Assembler(uploads)  # BVH upload chunks (binary messages)
+        self.upload_watch: asyncio.Task | None = None
         self.latest: dict[str, str] = {}  # slot key (avatar or info kind) -> newest message
         self.replies: deque[str] = deque(maxlen=32)  # acks/errors/hello: never overwritten
         self.event = asyncio.Event()
@@ -127,6 +137,8 @@ class WebSocketServer(Sink):
         self.server = None
         self.http_requests = 0
         self.downloads: Callable[[str], str | None] | None = None  # recording name -> path (runtime/recorder.py)
+        self.uploads = UploadBudget()  # bytes of BVH uploads in progress, every client together
+        self.upload_dir: str | None = None  # made (mode 0700) at the first finished upload
 
     # -- HTTP ---------------------------------------------------------------------------
     def _file_response(self, path: str) -> Response:
@@ -205,7 +217,7 @@ class WebSocketServer(Sink):
         sock = ws.transport.get_extra_info("socket")
         if sock is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF)
-        c = _Client(ws)
+        c = _Client(ws, self.uploads)
         self.clients.add(c)
         c.reply(json.dumps({"type": "hello", **self.hello()}))
         c.reply(skeleton_json())
@@ -221,10 +233,16 @@ class WebSocketServer(Sink):
                 self.control.drop("oversize_frame")
             self.clients.discard(c)
             sender.cancel()
+            c.upload.close()
+            if c.upload_watch is not None:
+                c.upload_watch.cancel()
             self.counters.drop("slow_client", c.dropped)
 
     async def _on_message(self, c: _Client, message: str | bytes) -> None:
         self.control.received += 1
+        if isinstance(message, bytes):
+            await self._on_upload_chunk(c, message)
+            return
         req_id = None
         try:
             try:
@@ -244,6 +262,62 @@ class WebSocketServer(Sink):
             self.control.drop("rejected")
         c.reply(json.dumps({"type": "ack" if res.get("ok") else "error",
                             "id": req_id if isinstance(req_id, (int, str)) else None, **res}))
+
+    # -- BVH uploads (adapters/upload.py) ------------------------------------------------------
+    def _upload_failed(self, c: _Client, ev: UploadFailed) -> None:
+        self.control.drop("upload_" + ev.kind)  # logged by the server's drop report, rate-limited
+        c.reply(json.dumps({"type": "error", "op": "upload", "upload": ev.upload, "error": ev.reason}))
+
+    async def _on_upload_chunk(self, c: _Client, message: bytes) -> None:
+        ev = c.upload.feed(message, time.monotonic())
+        if c.upload.active is not None and (c.upload_watch is None or c.upload_watch.done()):
+            c.upload_watch = asyncio.create_task(self._watch_upload(c))
+        if isinstance(ev, UploadFailed):
+            self._upload_failed(c, ev)
+        elif isinstance(ev, UploadDone):
+            await self._finish_upload(c, ev)
+
+    async def _watch_upload(self, c: _Client) -> None:
+        """Drops the client's upload once it stalls (no chunk for upload.STALL_S)."""
+        while c.upload.active is not None:
+            await asyncio.sleep(1.0)
+            ev = c.upload.expire(time.monotonic())
+            if ev is not None:
+                self._upload_failed(c, ev)
+
+    def _write_upload(self, ev: UploadDone) -> str:
+        """(worker thread) the file under a fresh folder of the server's private upload folder."""
+        if self.upload_dir is None or not os.path.isdir(self.upload_dir):
+            self.upload_dir = tempfile.mkdtemp(prefix="umsd-uploads-")  # mode 0700: this user only
+            weakref.finalize(self, shutil.rmtree, self.upload_dir, True)  # at exit too (or aclose, below)
+        path = os.path.join(tempfile.mkdtemp(dir=self.upload_dir), ev.name)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(ev.data)
+        return path
+
+    async def _finish_upload(self, c: _Client, ev: UploadDone) -> None:
+        """A whole file: written off the loop, added as a `bvh:` avatar (parsed off the loop by the
+        server's add_avatar), then deleted: the replay source holds the motion in memory."""
+        path = None
+        try:
+            path = await asyncio.to_thread(self._write_upload, ev)
+            res = await self.on_control(ControlCommand("add_avatar", spec="bvh:" + path, name=ev.avatar))
+        except Exception as e:  # noqa: BLE001 - a full disk, a refusal: the reply says why
+            res = {"ok": False, "error": f"{type(e).__name__}: {e}"}
+        finally:
+            if path is not None:
+                await asyncio.to_thread(shutil.rmtree, os.path.dirname(path), True)
+        out = {"type": "ack" if res.get("ok") else "error", "op": "upload", "upload": ev.upload, "file": ev.name,
+               "bytes": len(ev.data)}
+        if res.get("ok"):
+            self.control.frames += 1
+            out["avatar"] = res.get("avatar")
+        else:
+            self.control.drop("upload_rejected")
+            err = " ".join(str(res.get("error", "refused")).split())
+            out["error"] = f"{ev.name}: " + (err.replace(path, ev.name) if path else err)
+        c.reply(json.dumps(out))
 
     async def _sender(self, c: _Client) -> None:
         try:
@@ -285,6 +359,9 @@ class WebSocketServer(Sink):
             self.server.close()  # closes every connection (close_timeout bounds the wait)
             await self.server.wait_closed()
             self.server = None
+        if self.upload_dir is not None:
+            shutil.rmtree(self.upload_dir, ignore_errors=True)
+            self.upload_dir = None
 
     def close(self) -> None:
         if self.server is not None:

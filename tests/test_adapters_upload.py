@@ -60,7 +60,7 @@ def test_oversize_is_refused_before_the_data_and_sizes_must_add_up():
     budget = UploadBudget()
     asm = Assembler(budget, max_bytes=100_000)
     big = asm.feed(chunks("u", "big.bvh", DATA)[0], 0)
-    assert big.kind == "size" and "big.bvh is 0.1 MiB, at most 0 MiB" in big.reason and budget.held == 0
+    assert big.kind == "size" and "big.bvh is 128000 bytes, at most 100000 (0 MiB)" in big.reason and budget.held == 0
     asm = Assembler(budget)
     over = asm.feed(encode_chunk({"upload": "v", "seq": 0, "last": False, "name": "a.bvh", "size": 10}, b"x" * 11), 0)
     assert over.kind == "size" and "more than the declared 10 bytes" in over.reason and budget.held == 0

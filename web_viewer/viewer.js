@@ -17,7 +17,7 @@ const ui = {
   skeleton: null, avatar: null, avatars: [], styles: [], stylizer: '', latest: {}, drawnSeq: -1,
   arrivals: [], received: 0, lastLatency: null, errors: [], bvh: null, connected: false, connects: 0,
   contactFrames: 0, renders: 0, mode: 'avatar', vrm: null, outputs: [], recording: null, recordings: [],
-  acks: [], serverErrors: [],
+  acks: [], serverErrors: [], uploads: [],
 };
 window.addEventListener('error', (e) => ui.errors.push(String(e.message || e)));
 window.addEventListener('unhandledrejection', (e) => ui.errors.push(String(e.reason)));
@@ -249,10 +249,11 @@ function handle(msg) {
       break;
     case 'error':
       ui.serverErrors.push(msg.error);
+      if (msg.op === 'upload') ui.uploads.push(msg);
       $('msg').textContent = 'server: ' + msg.error;
       if (msg.op === 'record') setRecording(null);
       break;
-    case 'ack': ui.acks.push(msg); $('msg').textContent = ''; onAck(msg); break;
+    case 'ack': ui.acks.push(msg); if (msg.op === 'upload') ui.uploads.push(msg); $('msg').textContent = ''; onAck(msg); break;
     default: break;
   }
 }
@@ -413,9 +414,10 @@ function onAck(msg) {
       $('rec-link').href = msg.url; $('rec-link').download = msg.file;
       $('rec-link').textContent = 'download'; $('rec-link').hidden = false;
     }
-  } else if (msg.op === 'add_avatar' && msg.avatar) {
+  } else if ((msg.op === 'add_avatar' || msg.op === 'upload') && msg.avatar) {
     ui.avatar = msg.avatar; ui.arrivals = [];
     fillSelect($('avatar'), ui.avatars.map((a) => a.avatar), ui.avatar);
+    if (msg.op === 'upload') $('msg').textContent = `added ${msg.avatar} from ${msg.file}`;
   }
 }
 $('rec').addEventListener('click', () => {
@@ -434,9 +436,45 @@ $('blend-w').addEventListener('input', (e) => {
 });
 $('blend-apply').addEventListener('click', sendBlend);
 const ADD_HINT = { demo: '(nothing needed)', bvh: '/path/to/clip.bvh', vmc: 'port, e.g. 39541' };
-$('add-kind').addEventListener('change', (e) => { $('add-arg').placeholder = ADD_HINT[e.target.value]; });
+$('add-kind').addEventListener('change', (e) => {
+  const file = e.target.value === 'file';
+  $('add-arg').hidden = file; $('add-file').hidden = !file;
+  if (!file) $('add-arg').placeholder = ADD_HINT[e.target.value];
+});
+// A BVH file from this computer becomes an avatar: sent over the socket as binary chunks (the
+// server's HTTP side answers only GET), each [2-byte header length][JSON header][<= 48 KiB],
+// reassembled and checked by adapters/upload.py; the reply is an 'upload' ack or error.
+const UPLOAD_CHUNK = 48 * 1024, UPLOAD_MAX = 32 * 1024 * 1024;
+let uploads = 0;
+async function uploadBvh(file) {
+  const sock = ws;
+  if (!sock || sock.readyState !== 1) { $('msg').textContent = 'add: not connected'; return; }
+  if (file.size > UPLOAD_MAX) { $('msg').textContent = `add: ${file.name} is over 32 MiB`; return; }
+  const id = `p${Date.now().toString(36)}${(uploads++).toString(36)}`;
+  const data = new Uint8Array(await file.arrayBuffer());
+  const n = Math.max(1, Math.ceil(data.length / UPLOAD_CHUNK));
+  for (let k = 0; k < n; k++) {
+    const h = { upload: id, seq: k, last: k === n - 1 };
+    if (k === 0) { h.name = file.name; h.size = data.length; }
+    const head = new TextEncoder().encode(JSON.stringify(h));
+    const part = data.subarray(k * UPLOAD_CHUNK, (k + 1) * UPLOAD_CHUNK);
+    const m = new Uint8Array(2 + head.length + part.length);
+    m[0] = head.length >> 8; m[1] = head.length & 255;
+    m.set(head, 2); m.set(part, 2 + head.length);
+    while (sock.readyState === 1 && sock.bufferedAmount > (1 << 20)) await new Promise((r) => setTimeout(r, 20));
+    if (sock.readyState !== 1) { $('msg').textContent = `add: the connection closed while sending ${file.name}`; return; }
+    sock.send(m);
+    $('msg').textContent = `sending ${file.name}: ${Math.round((100 * (k + 1)) / n)} %`;
+  }
+}
 $('add').addEventListener('click', () => {
   const kind = $('add-kind').value, arg = $('add-arg').value.trim();
+  if (kind === 'file') {
+    const f = $('add-file').files[0];
+    if (!f) { $('msg').textContent = 'add: choose a .bvh file'; return; }
+    uploadBvh(f).catch((e) => { $('msg').textContent = `add: ${e.message || e}`; });
+    return;
+  }
   let spec = 'demo';
   if (kind === 'bvh') {
     if (!arg) { $('msg').textContent = 'add: give the BVH file\'s path on the server'; return; }
