@@ -49,7 +49,7 @@ from umsd_live.model.retarget.vrm import viewer_rig
 
 from .base import Counters, OutFrame, Sink, check_bind_host
 from .control import MAX_JSON_BYTES, ControlCommand, ControlError, message_bytes, parse_json_command
-from .upload import Assembler, UploadBudget, UploadDone, UploadFailed
+from .upload import STALL_S, Assembler, UploadBudget, UploadDone, UploadFailed
 
 logging.getLogger("websockets").setLevel(logging.ERROR)  # HTTP file responses log as "rejected"
 SNDBUF = 64 * 1024
@@ -92,9 +92,9 @@ def skeleton_json() -> str:
 
 
 class _Client:
-    def __init__(self, ws: ServerConnection, uploads: UploadBudget) -> None:
+    def __init__(self, ws: ServerConnection, uploads: UploadBudget, stall_s: float = STALL_S) -> None:
         self.ws = ws
-        self.upload = Assembler(uploads)  # BVH upload chunks (binary messages)
+        self.upload = Assembler(uploads, stall_s=stall_s)  # BVH upload chunks (binary messages)
         self.upload_watch: asyncio.Task | None = None
         self.latest: dict[str, str] = {}  # slot key (avatar or info kind) -> newest message
         self.replies: deque[str] = deque(maxlen=32)  # acks/errors/hello: never overwritten
@@ -139,6 +139,7 @@ class WebSocketServer(Sink):
         self.downloads: Callable[[str], str | None] | None = None  # recording name -> path (runtime/recorder.py)
         self.uploads = UploadBudget()  # bytes of BVH uploads in progress, every client together
         self.upload_dir: str | None = None  # made (mode 0700) at the first finished upload
+        self.upload_stall_s = STALL_S  # an upload with no chunk for this long is dropped
 
     # -- HTTP ---------------------------------------------------------------------------
     def _file_response(self, path: str) -> Response:
@@ -217,7 +218,7 @@ class WebSocketServer(Sink):
         sock = ws.transport.get_extra_info("socket")
         if sock is not None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF)
-        c = _Client(ws, self.uploads)
+        c = _Client(ws, self.uploads, self.upload_stall_s)
         self.clients.add(c)
         c.reply(json.dumps({"type": "hello", **self.hello()}))
         c.reply(skeleton_json())
@@ -280,7 +281,7 @@ class WebSocketServer(Sink):
     async def _watch_upload(self, c: _Client) -> None:
         """Drops the client's upload once it stalls (no chunk for upload.STALL_S)."""
         while c.upload.active is not None:
-            await asyncio.sleep(1.0)
+            await asyncio.sleep(min(1.0, self.upload_stall_s / 4))
             ev = c.upload.expire(time.monotonic())
             if ev is not None:
                 self._upload_failed(c, ev)

@@ -220,3 +220,63 @@ def test_the_server_logged_upload_drops_rate_limited_and_removed_its_folder(live
     assert drop_lines and all("upload_" in ln for ln in drop_lines if "upload" in ln)
     assert len(drop_lines) <= 5  # one line per 2 s report, never one per chunk
     assert list(live["server_tmp"].glob("umsd-uploads-*")) == []
+
+
+def test_stalled_and_abandoned_uploads_give_their_bytes_back_in_process():
+    """The driver's side on a real loopback socket (the server in this process, so its budget can be
+    read): a stalled upload gets its error after upload_stall_s, a second one at a time is refused,
+    and a viewer that disconnects mid-upload releases what it reserved."""
+    from umsd_live.runtime.live import build_server
+    from umsd_live.runtime.passthrough import PassThroughStylizer
+    from umsd_live.runtime.server import LiveConfig
+
+    good = Path(WALKS[0]).read_bytes()
+
+    async def scenario():
+        cfg = LiveConfig(inputs=[{"spec": "demo:60", "name": "a0"}], zmq_pub=None, vmc_out=None, http_port=0,
+                         osc_control_port=None, stats_every_s=0, max_load=10.0)
+        server = build_server(cfg, PassThroughStylizer(), log=lambda s: None)
+        await server.start()
+        server.ws.upload_stall_s = 1.0
+        task = asyncio.get_running_loop().create_task(server.serve())
+        url, out = f"ws://127.0.0.1:{server.ws.port}/ws", {}
+        async with connect(url) as ws:
+            await ws.recv()
+            f = chunks("s1", "walk.bvh", good)
+            await ws.send(f[0])
+            t0 = time.monotonic()
+            await asyncio.sleep(0.2)
+            out["held_during"] = server.ws.uploads.held
+            out["busy"], _ = await _upload(ws, [chunks("s2", "b.bvh", good)[0]])
+            out["stalled"], _ = await _upload(ws, [])
+            out["stall_s"] = time.monotonic() - t0
+            out["held_after"] = server.ws.uploads.held
+            out["late"], _ = await _upload(ws, f[1:] + chunks("s3", "walk.bvh", good))  # s1's rest: ignored
+        async with connect(url) as ws:
+            await ws.recv()
+            await ws.send(chunks("s4", "walk.bvh", good)[0])
+            await asyncio.sleep(0.2)
+            out["held_open"] = server.ws.uploads.held
+        await asyncio.sleep(0.5)
+        out["held_closed"] = server.ws.uploads.held
+        out["avatars"] = sorted(server.avatars)
+        out["reasons"] = dict(server.ws.control.reasons)
+        upload_dir = server.ws.upload_dir
+        server.request_stop()
+        await task
+        await server.shutdown()
+        await server.ws.aclose()
+        out["dir_left"] = upload_dir is not None and os.path.exists(upload_dir)
+        return out
+
+    out = asyncio.run(scenario())
+    print(out)
+    assert out["held_during"] == len(good) and out["held_after"] == 0
+    assert out["busy"]["type"] == "error" and "upload s1 is still in progress" in out["busy"]["error"]
+    assert out["stalled"]["upload"] == "s1" and "no chunk for 1 s" in out["stalled"]["error"]
+    assert 0.9 < out["stall_s"] < 5.0
+    assert out["late"]["type"] == "ack" and out["late"]["upload"] == "s3"  # one reply: s1's late chunks got none
+    assert out["held_open"] == len(good) and out["held_closed"] == 0
+    assert out["avatars"] == ["a0", out["late"]["avatar"]]
+    assert out["reasons"] == {"upload_busy": 1, "upload_stalled": 1}
+    assert out["dir_left"] is False
