@@ -252,12 +252,15 @@ def test_stalled_and_abandoned_uploads_give_their_bytes_back_in_process():
             out["stall_s"] = time.monotonic() - t0
             out["held_after"] = server.ws.uploads.held
             out["late"], _ = await _upload(ws, f[1:] + chunks("s3", "walk.bvh", good))  # s1's rest: ignored
+        server.ws.upload_stall_s = 60.0  # the next viewer's upload is released by its disconnect alone
         async with connect(url) as ws:
             await ws.recv()
             await ws.send(chunks("s4", "walk.bvh", good)[0])
             await asyncio.sleep(0.2)
             out["held_open"] = server.ws.uploads.held
-        await asyncio.sleep(0.5)
+        t_end = time.monotonic() + 10
+        while server.ws.uploads.held and time.monotonic() < t_end:
+            await asyncio.sleep(0.05)
         out["held_closed"] = server.ws.uploads.held
         out["avatars"] = sorted(server.avatars)
         out["reasons"] = dict(server.ws.control.reasons)
