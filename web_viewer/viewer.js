@@ -455,7 +455,7 @@ async function uploadBvh(file) {
   const n = Math.max(1, Math.ceil(data.length / UPLOAD_CHUNK));
   for (let k = 0; k < n; k++) {
     const h = { upload: id, seq: k, last: k === n - 1 };
-    if (k === 0) { h.name = file.name; h.size = data.length; }
+    if (k === 0) { h.name = file.name.slice(-100); h.size = data.length; } // the server takes at most 128 characters
     const head = new TextEncoder().encode(JSON.stringify(h));
     const part = data.subarray(k * UPLOAD_CHUNK, (k + 1) * UPLOAD_CHUNK);
     const m = new Uint8Array(2 + head.length + part.length);
