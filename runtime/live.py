@@ -23,55 +23,19 @@ from umsd_live.adapters.replay import BvhRecorderSink, BvhReplaySource, record_f
 from umsd_live.adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
 from umsd_live.adapters.ws_io import WebSocketServer
 from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
+from umsd_live.model.settings import add_flags, check_toml, given_flags, renamed_flag
 
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
 from .stylizer import StylizerProtocol
 
-TOML_KEYS = {"inputs", "workers", "compile", "style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "bind_all", "allowed_hosts",
-             "no_bundle", "duration", "stale_after_s", "resume_s", "hold_hz", "stats_every_s", "record_dir",
-             "replay_speed", "loop_replay", "checkpoint", "passthrough", "ground", "max_lag_s", "max_load",
-             "step_inline"}
-
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--input", action="append", metavar="SPEC",
-                   help="demo[:FPS] | bvh:PATH | vmc:HOST:PORT | zmq:ENDPOINT[#AVATAR]; repeat for more avatars "
-                        "(default: demo)")
-    p.add_argument("--style", metavar="NAME|PATH", help="style name from the model's style bank, or a .bvh example clip")
-    p.add_argument("--zmq-pub", metavar="ENDPOINT", help="ZeroMQ PUB endpoint (default tcp://127.0.0.1:5557; 'off')")
-    p.add_argument("--vmc-out", metavar="HOST:PORT", help="VMC/OSC Marionette to drive (default 127.0.0.1:39539; 'off')")
-    p.add_argument("--vmc-avatar", metavar="NAME", help="which avatar drives the VMC output (default: the first)")
-    p.add_argument("--http-port", type=int, metavar="N",
-                   help="viewer port: page over HTTP and WebSocket at /ws (default 8765; 0 = off)")
-    p.add_argument("--osc-control-port", type=int, metavar="N", help="OSC control port (default 39570; 0 = off)")
-    p.add_argument("--duration", type=float, metavar="SECONDS", help="run this long, then shut down cleanly")
-    p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
-    p.add_argument("--bind-all", action="store_true", default=None,
-                   help="allow binding beyond 127.0.0.1 (viewer, control, VMC input, ZeroMQ)")
-    p.add_argument("--allow-host", action="append", dest="allowed_hosts", metavar="NAME",
-                   help="another Host name the viewer's WebSocket accepts (repeatable; loopback names always, "
-                        "with --bind-all also IP addresses and this machine's name)")
-    p.add_argument("--no-bundle", action="store_true", default=None, help="VMC: one OSC message per datagram")
-    p.add_argument("--checkpoint", metavar="PATH", help="model checkpoint (default: the packaged one)")
-    p.add_argument("--passthrough", action="store_true", default=None,
-                   help="no model: output = input (measures the plumbing alone)")
-    p.add_argument("--record", metavar="PATH", dest="record_dir",
-                   help="on exit write the styled motion to PATH.bvh (several avatars: PATH_<avatar>.bvh), or, "
-                        "for a folder, <avatar>_styled.bvh and <avatar>_input.bvh per avatar into it")
-    p.add_argument("--replay-speed", type=float, metavar="X", help="BVH replay speed factor (default 1)")
-    p.add_argument("--workers", type=int, metavar="N",
-                   help="shares of the avatars, one per core: this process serves one, N - 1 worker "
-                        "processes the others (default 1; 2 on a 2-core machine for many avatars: "
-                        "runtime/procpool.py)")
-    p.add_argument("--no-compile", action="store_false", dest="compile", default=None,
-                   help="trace the window graphs instead of compiling them: starts in ~1 s instead of ~30 s "
-                        "(seconds once cached), at 1.3-1.7x the compute per window (umsd bench's traced twin)")
-    p.add_argument("--no-ground", action="store_false", dest="ground", default=None,
-                   help="publish the model's motion without the grounding stage (the performer's foot plants "
-                        "locked, leg IK, the floor, body limits); per avatar: the 'ground' control message")
-    p.add_argument("--stats-every", type=float, dest="stats_every_s", metavar="SECONDS",
-                   help="print per-stream stats this often (default 2; 0 = never)")
+    """LiveConfig's fields, one flag each (model/settings.py), and --config."""
+    add_flags(p, LiveConfig)
+    p.add_argument("--config", metavar="FILE.toml", help="settings file: LiveConfig's field names as keys "
+                                                          "(flags override it)")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="sampling_steps", type=int, metavar="K")
 
 
 class StartupError(RuntimeError):
@@ -128,19 +92,11 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
             raise ValueError(f"--config {args.config}: {e.strerror}") from None
         except tomllib.TOMLDecodeError as e:
             raise ValueError(f"--config {args.config}: {e}") from None
-        unknown = set(d) - TOML_KEYS
-        if unknown:
-            raise ValueError(f"--config {args.config}: unknown key(s) {', '.join(sorted(unknown))}; "
-                             f"known: {', '.join(sorted(TOML_KEYS))}")
-    for key in ("style", "zmq_pub", "vmc_out", "vmc_avatar", "http_port", "osc_control_port", "duration",
-                "bind_all", "no_bundle", "checkpoint", "passthrough", "record_dir", "replay_speed", "stats_every_s", "workers",
-                "compile", "allowed_hosts", "ground"):
-        v = getattr(args, key, None)
-        if v is not None:
-            d[key] = v
-    if args.input:
-        d["inputs"] = args.input
+        d = check_toml(LiveConfig, d, f"--config {args.config}")
+    d.update(given_flags(LiveConfig, args))
     inputs = d.pop("inputs", None) or ["demo"]
+    if not isinstance(inputs, list):
+        raise ValueError(f"inputs must be a list of specs or {{spec, name?, speed?, loop?}} tables, got {inputs!r}")
     d["inputs"] = [x if isinstance(x, dict) else {"spec": str(x)} for x in inputs]
     for x in d["inputs"]:
         if "spec" not in x:
@@ -151,12 +107,12 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
     for key in ("http_port", "osc_control_port"):
         if d.get(key) == 0:
             d[key] = None
-    extra = {"checkpoint": d.pop("checkpoint", None), "passthrough": bool(d.pop("passthrough", False))}
-    return LiveConfig(**d), extra
+    cfg = LiveConfig(**d)
+    return cfg, {"checkpoint": cfg.checkpoint, "passthrough": cfg.passthrough}
 
 
 def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False,
-                    ground: bool = True):
+                    ground: bool = True, sampling_steps: int = 2, hop: int = 1, lookahead: int = 0):
     """The real streaming Stylizer when it is importable and a checkpoint exists, else the
     pass-through. -> (stylizer, one-line reason)."""
     if passthrough:
@@ -175,7 +131,8 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
         from umsd_live.model.motion.ground import GroundSettings
 
         st = Stylizer.from_checkpoint(path=checkpoint, style=style,
-                                      settings=StreamSettings(compile=compile, ground=GroundSettings(enabled=ground)))
+                                      settings=StreamSettings(compile=compile, ground=GroundSettings(enabled=ground),
+                                                              steps=sampling_steps, hop=hop, lookahead=lookahead))
     except (FileNotFoundError, CheckpointError) as e:
         # only a missing *default* checkpoint falls back; a named or corrupt one is an error
         if checkpoint or "not found" not in str(e):
@@ -241,7 +198,8 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     if cfg.record_dir:  # an unwritable --record fails now, not after the warm-up or at exit
         record_folder(cfg.record_dir)
-    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile, cfg.ground)
+    stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile, cfg.ground,
+                                    cfg.sampling_steps, cfg.hop, cfg.lookahead)
     if cfg.workers > 1 and stylizer.checkpoint_path is not None:  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 

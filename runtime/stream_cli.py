@@ -1,7 +1,7 @@
 """`umsd stream`: run a BVH file through exactly the live streaming path, as fast as possible.
 
     umsd stream --input C.bvh (--style S.bvh | --style-name NAME) --out O.bvh
-                [--steps K] [--lookahead L] [--hop H] [--chunk N] [--checkpoint P] [--strength X]
+                [--sampling-steps K] [--lookahead L] [--hop H] [--chunk N] [--checkpoint P] [--strength X]
 
 The file is fed to `Stylizer.step` `--chunk` frames at a time with its own timestamps
 (so a 60 or 120 Hz file goes through the resampler like a live feed), then flushed; the
@@ -16,12 +16,16 @@ import numpy as np
 
 
 def add_arguments(p) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     p.add_argument("--input", required=True, help="content BVH (canonical skeleton or a rig umsd retarget knows)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--style", help="style example clip (BVH)")
     g.add_argument("--style-name", help="a style from the checkpoint's style bank")
     p.add_argument("--out", required=True, help="output BVH")
-    p.add_argument("--steps", type=int, default=2, choices=(1, 2, 4), help="sampling steps K (default 2)")
+    p.add_argument("--sampling-steps", dest="steps", type=int, default=2, choices=(1, 2, 4),
+                   help="sampling steps K (default 2)")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, choices=(1, 2, 4))
     p.add_argument("--hop", type=int, default=None, help="model frames per window (default: runtime default)")
     p.add_argument("--lookahead", type=int, default=None, help="look-ahead model frames (0 = causal)")
     p.add_argument("--chunk", type=int, default=1, help="input frames per step call (1 = frame by frame)")

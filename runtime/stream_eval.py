@@ -1,7 +1,7 @@
 """`umsd eval-stream`: the evaluation of `umsd eval`, run on the output of the real streaming
 path (Stylizer: resampler, encoder, windows with carried state, K-step student, offsets).
 
-    umsd eval-stream [--checkpoint P] [--steps K] [--hop H] [--lookahead L] [--pairs N] [--json OUT]
+    umsd eval-stream [--checkpoint P] [--sampling-steps K] [--hop H] [--lookahead L] [--pairs N] [--json OUT]
 
 Each validation content clip is decoded to poses, streamed through `Stylizer.step` one frame
 at a time at 30 fps with the pair's style example as the style, flushed, and the output
@@ -56,8 +56,12 @@ class StreamTransfer:
 
 
 def add_arguments(p) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     p.add_argument("--checkpoint", help="student checkpoint (default: the committed student)")
-    p.add_argument("--steps", type=int, default=2, choices=(1, 2, 4))
+    p.add_argument("--sampling-steps", dest="steps", type=int, default=2, choices=(1, 2, 4),
+                   help="sampling steps K of the student (default 2)")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, choices=(1, 2, 4))
     p.add_argument("--hop", type=int, default=None)
     p.add_argument("--lookahead", type=int, default=None)
     p.add_argument("--strength", type=float, default=1.0, help="style strength (0 = input, 1 = full)")

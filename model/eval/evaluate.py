@@ -444,11 +444,15 @@ def score_files(models: EvalModels, paths: list[str], json_out: str | None = Non
 # --------------------------------------------------------------------------------------- CLI
 
 def add_arguments(p) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     from .transfer import DEFAULT_STEPS, ROOT_MODES
 
     p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
     p.add_argument("--json", help="write the full result (rows, pairs, classifier report) here")
-    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"DDIM steps (default {DEFAULT_STEPS})")
+    p.add_argument("--sampling-steps", dest="steps", type=int, default=DEFAULT_STEPS, metavar="K",
+                   help=f"DDIM sampling steps (default {DEFAULT_STEPS})")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, metavar="K")
     p.add_argument("--pairs", type=int, default=64, help="validation transfer pairs (default 64)")
     p.add_argument("--seed", type=int, default=0, help="pair selection and sampler noise seed")
     p.add_argument("--guidance", type=float, default=None,

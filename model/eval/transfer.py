@@ -1,6 +1,6 @@
 """Offline style transfer of BVH files with a trained UMSD checkpoint: `umsd transfer`.
 
-    umsd transfer --content C.bvh --style S.bvh --out O.bvh [--steps N] [--checkpoint P] [--png F]
+    umsd transfer --content C.bvh --style S.bvh --out O.bvh [--sampling-steps K] [--checkpoint P] [--png F]
 
 Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
 through model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
@@ -105,7 +105,7 @@ def sample_features(model, stats, content: np.ndarray, style_pos: np.ndarray, st
     if not (np.isfinite(content).all() and np.isfinite(style_pos).all()):
         raise TransferError("content or style features hold NaN/inf")
     if steps < 1:
-        raise TransferError(f"--steps must be >= 1, got {steps}")
+        raise TransferError(f"--sampling-steps must be >= 1, got {steps}")
     T = content.shape[0]
     window = int(getattr(model.config, "window", 1))
     c = pad_frames(content, window)
@@ -177,11 +177,14 @@ def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = D
 # --------------------------------------------------------------------------------------- CLI
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     p.add_argument("--content", required=True, help="content BVH (what to do)")
     p.add_argument("--style", required=True, help="style example BVH (how to do it)")
     p.add_argument("--out", required=True, help="output BVH (canonical 21-joint rig)")
-    p.add_argument("--steps", type=int, default=DEFAULT_STEPS,
-                   help=f"DDIM steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
+    p.add_argument("--sampling-steps", dest="steps", type=int, default=DEFAULT_STEPS, metavar="K",
+                   help=f"DDIM sampling steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, metavar="K")
     p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
     p.add_argument("--png", help="also draw content, style example and result side by side into this PNG")
     p.add_argument("--root", choices=ROOT_MODES, default="content",

@@ -1,6 +1,6 @@
 """`umsd distill`: the few-step streaming student, distilled from the many-step offline teacher.
 
-    umsd distill [--teacher P] [--out DIR] [--steps N] [--pool N] [--teacher-steps M]
+    umsd distill [--teacher P] [--out DIR] [--train-steps N] [--pool N] [--teacher-steps M]
                  [--resume] [--threads N] [--export PATH]
 
 Method (decision): trajectory distillation of the teacher's deterministic DDIM sampler
@@ -87,9 +87,13 @@ def student_plan(T: int = 1000, schedule: str = "cosine") -> StudentConfig:
 
 
 def add_arguments(p) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     p.add_argument("--teacher", help="teacher checkpoint (default: the default checkpoint)")
     p.add_argument("--out", default="runs/student")
-    p.add_argument("--steps", type=int, default=1500, help="student optimiser steps")
+    p.add_argument("--train-steps", dest="steps", type=int, default=1500, metavar="N",
+                   help="student optimiser steps (default 1500)")
+    renamed_flag(p, "--steps", "--train-steps", dest="steps", type=int, metavar="N")
     p.add_argument("--pool", type=int, default=1024, help="teacher samples (windows) in the pool")
     p.add_argument("--teacher-steps", type=int, default=20, help="DDIM steps of the teacher")
     p.add_argument("--guidance", type=float, default=0.0,

@@ -1,6 +1,6 @@
 """`umsd train`: train the UMSD network on the shared data (AdamW, eq. 12), with resume.
 
-    umsd train [--config F] [--steps N] [--out DIR] [--resume] [--seed S] [--threads N]
+    umsd train [--config F] [--train-steps N] [--out DIR] [--resume] [--seed S] [--threads N]
                [--device cpu|cuda] [--batch-size B] [--data ROOT] [--export PATH] [--init CKPT]
 
 Writes into --out (default runs/default): last.pt (training checkpoint: weights, AdamW state,
@@ -53,8 +53,12 @@ TERMS = ("total", "dcc", "dsc", "xfer", "pos", "vel", "foot")
 
 
 def add_arguments(p) -> None:
+    from umsd_live.model.settings import renamed_flag
+
     p.add_argument("--config", help="TOML or JSON file of UMSDConfig fields (configs/default.toml)")
-    p.add_argument("--steps", type=int, help="total optimiser steps (overrides the config)")
+    p.add_argument("--train-steps", dest="steps", type=int, metavar="N",
+                   help="total optimiser steps (overrides the config)")
+    renamed_flag(p, "--steps", "--train-steps", dest="steps", type=int, metavar="N")
     p.add_argument("--batch-size", type=int, help="windows per batch (overrides the config)")
     p.add_argument("--out", default="runs/default", help="run folder (default runs/default)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
