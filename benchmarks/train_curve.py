@@ -1,7 +1,7 @@
 """Metric against training time: a small `umsd eval` of every snapshot of a training run.
 
     python benchmarks/train_curve.py --run runs/residual [--baseline model/checkpoints/default.pt]
-        [--pairs 16] [--paired 14] [--steps 20] [--json F] [--png docs/eval/residual_curve.png]
+        [--pairs 16] [--paired 14] [--sampling-steps 20] [--json F] [--png docs/eval/residual_curve.png]
 
 Snapshots are copies of the run's last.pt (each holds its step and elapsed_s), under RUN/snaps/.
 Each is scored by model.eval.evaluate.evaluate on the same validation pairs and paired cases
@@ -74,12 +74,15 @@ def plot(result: dict, png: Path, title: str) -> None:
 
 
 def main() -> int:
+    from umsd_live.model.settings import renamed_flag
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run", required=True)
     p.add_argument("--baseline", help="also score this checkpoint (once) as a reference line")
     p.add_argument("--pairs", type=int, default=16)
     p.add_argument("--paired", type=int, default=14)
-    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--sampling-steps", dest="steps", type=int, default=20, help="DDIM sampling steps")
+    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int)
     p.add_argument("--json", help="default RUN/curve_eval.json")
     p.add_argument("--png", help="default RUN/curve_eval.png")
     p.add_argument("--threads", type=int, default=1)

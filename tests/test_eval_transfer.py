@@ -48,7 +48,7 @@ def _bvhio_frames(path):
 def test_transfer_cli_bvh_opens_in_bvhio_and_keeps_the_path(tiny_ckpt, bandai_d1, bandai_d2, tmp_path, capsys):
     out, png = tmp_path / "o.bvh", tmp_path / "o.png"
     rc = main(["transfer", "--content", str(bandai_d2 / WALK), "--style", str(bandai_d1 / OLD), "--out", str(out),
-               "--steps", "2", "--checkpoint", str(tiny_ckpt), "--png", str(png)])
+               "--sampling-steps", "2", "--checkpoint", str(tiny_ckpt), "--png", str(png)])
     assert rc == 0, capsys.readouterr().err
     assert "255 frames at 30 fps" in capsys.readouterr().out
     names, n, hips = _bvhio_frames(out)
@@ -97,7 +97,7 @@ def test_other_rig_and_rate_round_trip(tiny_ckpt, other_skeletons, bandai_d1, tm
     src = other_skeletons / "mt19_walk_angry.bvh"
     out = tmp_path / "mt.bvh"
     rc = main(["transfer", "--content", str(src), "--style", str(bandai_d1 / OLD), "--out", str(out),
-               "--steps", "1", "--checkpoint", str(tiny_ckpt)])
+               "--sampling-steps", "1", "--checkpoint", str(tiny_ckpt)])
     assert rc == 0, capsys.readouterr().err
     n_src = read_bvh(src).num_frames
     m = read_bvh(out)
@@ -115,7 +115,7 @@ def test_cli_short_content_and_one_frame_style(tiny_ckpt, bandai_d1, bandai_d2, 
     c, s, out = tmp_path / "c.bvh", tmp_path / "s.bvh", tmp_path / "o.bvh"
     _write_clip(c, bandai_d2 / WALK, slice(0, 10))
     _write_clip(s, bandai_d1 / OLD, slice(40, 41))
-    assert main(["transfer", "--content", str(c), "--style", str(s), "--out", str(out), "--steps", "2",
+    assert main(["transfer", "--content", str(c), "--style", str(s), "--out", str(out), "--sampling-steps", "2",
                  "--checkpoint", str(tiny_ckpt)]) == 0, capsys.readouterr().err
     assert read_bvh(out).num_frames == 10
 

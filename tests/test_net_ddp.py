@@ -71,14 +71,14 @@ def test_train_and_distill_under_torchrun_two_cpu_processes(tmp_path):
     cfg.write_text(TINY)
     out = tmp_path / "run"
     common = ["--config", str(cfg), "--out", str(out), "--data", str(root), "--threads", "1", "--no-progress"]
-    r = _torchrun(tmp_path, "-m", "umsd_live.runtime.cli", "train", *common, "--steps", "2")
+    r = _torchrun(tmp_path, "-m", "umsd_live.runtime.cli", "train", *common, "--train-steps", "2")
     assert r.returncode == 0, r.stderr[-3000:]
     assert "2 x 2 per process" in r.stderr
     assert torch.load(out / "last.pt", weights_only=True)["step"] == 2
     (tmp_path / "driver.py").write_text(DRIVER)
     d_out = tmp_path / "distill"
     t_args = [*common, "--resume", "--export", str(tmp_path / "m.pt")]
-    d_args = ["--teacher", str(tmp_path / "m.pt"), "--out", str(d_out), "--data", str(root), "--steps", "3",
+    d_args = ["--teacher", str(tmp_path / "m.pt"), "--out", str(d_out), "--data", str(root), "--train-steps", "3",
               "--pool", "8", "--teacher-steps", "2", "--window", "30", "--batch-size", "4", "--threads", "1",
               "--export", str(tmp_path / "s.pt")]
     r = _torchrun(tmp_path, str(tmp_path / "driver.py"), "|".join(t_args), "|".join(d_args))

@@ -57,10 +57,10 @@ def _distill(root, out, *extra):
 
 def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path, monkeypatch):
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
-    assert _distill(teacher, tmp_path / "a", "--steps", "3", "--student-msm", "2") == 0
-    assert _distill(teacher, tmp_path / "b", "--steps", "3", "--stop-at", "2", "--student-msm", "2") == 0
+    assert _distill(teacher, tmp_path / "a", "--train-steps", "3", "--student-msm", "2") == 0
+    assert _distill(teacher, tmp_path / "b", "--train-steps", "3", "--stop-at", "2", "--student-msm", "2") == 0
     assert torch.load(tmp_path / "b" / "last.pt", weights_only=True)["step"] == 2
-    assert _distill(teacher, tmp_path / "b", "--steps", "3", "--student-msm", "2", "--resume",
+    assert _distill(teacher, tmp_path / "b", "--train-steps", "3", "--student-msm", "2", "--resume",
                     "--export", str(tmp_path / "student.pt")) == 0
     a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)

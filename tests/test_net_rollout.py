@@ -86,10 +86,10 @@ def test_velocity_and_acceleration_units():
 
 def test_rollout_finetune_resumes_exactly_and_exports(teacher, tmp_path, monkeypatch):  # noqa: F811
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
-    assert _distill(teacher, tmp_path / "base", "--steps", "2") == 0
+    assert _distill(teacher, tmp_path / "base", "--train-steps", "2") == 0
     init = str(tmp_path / "base" / "last.pt")
     pool = str(tmp_path / "base" / "pool.pt")
-    common = ("--init", init, "--pool-from", pool, "--rollout", "--acc-weight", "0.05", "--steps", "3")
+    common = ("--init", init, "--pool-from", pool, "--rollout", "--acc-weight", "0.05", "--train-steps", "3")
     assert _distill(teacher, tmp_path / "a", *common) == 0
     assert _distill(teacher, tmp_path / "b", *common, "--stop-at", "2") == 0
     assert _distill(teacher, tmp_path / "b", *common, "--resume", "--export", str(tmp_path / "s.pt")) == 0

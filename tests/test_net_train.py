@@ -49,7 +49,7 @@ def test_train_resume_is_exact_and_exports(data, tmp_path, monkeypatch):
     root, cfg = data
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
     assert _run(tmp_path / "a", root, cfg) == 0
-    assert _run(tmp_path / "b", root, cfg, "--steps", "2") == 0
+    assert _run(tmp_path / "b", root, cfg, "--train-steps", "2") == 0
     assert _run(tmp_path / "b", root, cfg, "--resume", "--export", str(tmp_path / "exp" / "m.pt")) == 0
     a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)
     b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)
@@ -79,8 +79,8 @@ def test_train_resume_is_exact_and_exports(data, tmp_path, monkeypatch):
 def test_refuses_existing_run_and_other_config(data, tmp_path, monkeypatch):
     root, cfg = data
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
-    assert _run(tmp_path / "r", root, cfg, "--steps", "1") == 0
-    assert _run(tmp_path / "r", root, cfg, "--steps", "1") == 2  # exists, no --resume
+    assert _run(tmp_path / "r", root, cfg, "--train-steps", "1") == 0
+    assert _run(tmp_path / "r", root, cfg, "--train-steps", "1") == 2  # exists, no --resume
     other = tmp_path / "other.toml"
     other.write_text(TINY.replace("d_model = 16", "d_model = 32"))
     with pytest.raises(CheckpointError, match="d_model: 16 != 32"):
