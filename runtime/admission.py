@@ -106,7 +106,8 @@ class StyleClips:
         self.evictions = 0
         bank = getattr(stylizer, "style_bank", None) or {}
         lengths = {int(v.shape[0]) for v in bank.values() if hasattr(v, "shape") and len(v.shape) == 2}
-        self.length = min(lengths) if lengths else None  # the bank's style length, when it has one
+        # the bank's style length, when it has one (a ProcessPool says it as style_length)
+        self.length = min(lengths) if lengths else getattr(stylizer, "style_length", None)
 
     @property
     def supported(self) -> bool:

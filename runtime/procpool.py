@@ -208,6 +208,7 @@ class ProcessPool:
             raise ValueError(f"workers must be an integer in [1, {MAX_PROCESSES}], got {workers!r}")
         self.settings = settings or StreamSettings()
         self.workers = workers
+        self.style_length = None  # known when share 0 runs here
         self.timeout_s = timeout_s
         ctx = mp.get_context("spawn")  # a fresh interpreter: no forked torch / OpenMP state
         self._conns, self._procs = [], []
@@ -231,6 +232,8 @@ class ProcessPool:
                     raise ValueError(f"the local Stylizer's settings {sty.settings} differ from the pool's {self.settings}")
                 self._conns.insert(0, _LocalConn(_Worker(sty)))
                 self._procs.insert(0, None)
+                # the bank's style length (StyleClips crops clips to it: the compiled graphs' shape)
+                self.style_length = min((int(v.shape[0]) for v in sty.style_bank.values()), default=None)
                 ready = [("ready", sty.styles, sty.default_style, sty.checkpoint_path, sty.distilled)]
             else:
                 ready = [self._reply(0)]

@@ -9,18 +9,21 @@ import asyncio
 import json
 import os
 import shutil
+import socket
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from websockets.asyncio.client import connect
 
 from umsd_live.adapters.base import now
 from umsd_live.adapters.control import ControlCommand
 from umsd_live.runtime.passthrough import PassThroughStylizer
 from umsd_live.runtime.live import build_server
 from umsd_live.runtime.server import LiveConfig
+
+from test_adapters_osc import osc
 
 from test_live_server import STYLES, running, stop, until
 
@@ -60,8 +63,8 @@ class SlowStylizer(PassThroughStylizer):
 
 
 def server_with(stylizer, inputs, **kw):
-    cfg = LiveConfig(inputs=inputs, zmq_pub=None, vmc_out=None, http_port=None, osc_control_port=None,
-                     stats_every_s=0, **kw)
+    cfg = LiveConfig(**{"inputs": inputs, "zmq_pub": None, "vmc_out": None, "http_port": None,
+                        "osc_control_port": None, "stats_every_s": 0, **kw})
     return build_server(cfg, stylizer, log=lambda s: None)
 
 
@@ -90,7 +93,8 @@ def test_add_avatar_of_a_large_bvh_does_not_freeze_the_other_avatars(tmp_path):
         f.truncate(65 << 20)
 
     async def scenario():
-        server = server_with(PassThroughStylizer(styles=STYLES), [{"spec": "demo", "name": "d"}])
+        server = server_with(PassThroughStylizer(styles=STYLES), [{"spec": "demo", "name": "d"}],
+                             http_port=0, osc_control_port=0)
         task = await running(server)
         d = server.avatars["d"]
         await until(lambda: d.stats.frames_out > 10, 5.0, "demo frames")
@@ -103,9 +107,16 @@ def test_add_avatar_of_a_large_bvh_does_not_freeze_the_other_avatars(tmp_path):
 
         d.finish = finish
         t0 = now()
-        res = await server.control(ControlCommand("add_avatar", spec=f"bvh:{big}", name="b"))
+        async with connect(f"ws://127.0.0.1:{server.ws.port}/ws") as ws:  # the viewer's control channel
+            await ws.send(json.dumps({"op": "add_avatar", "spec": f"bvh:{big}", "name": "b"}))
+            while (res := json.loads(await ws.recv()))["type"] not in ("ack", "error"):
+                pass
         took = now() - t0
-        refused = await server.control(ControlCommand("add_avatar", spec=f"bvh:{huge}", name="h"))
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # and over OSC
+        tx.sendto(osc("/umsd/avatar/add", (f"bvh:{huge}", "s"), ("h", "s")), ("127.0.0.1", server.osc_control.port))
+        tx.close()
+        await until(lambda: server.osc_control.counters.reasons.get("rejected", 0) == 1, 10.0, "OSC refusal")
+        refused = {"ok": False, "error": server.osc_control.last_error}
         await asyncio.sleep(0.2)
         gap = float(np.max(np.diff(pubs))) if len(pubs) > 1 else None
         out = {"reply": res, "took_s": round(took, 2), "d_published_during": len(pubs), "max_gap_s": gap,
@@ -115,7 +126,7 @@ def test_add_avatar_of_a_large_bvh_does_not_freeze_the_other_avatars(tmp_path):
 
     res = asyncio.run(asyncio.wait_for(scenario(), 120))
     print(json.dumps(res))
-    assert res["reply"]["ok"] and res["avatars"] == ["b", "d"]
+    assert res["reply"]["type"] == "ack" and res["avatars"] == ["b", "d"]
     assert not res["refused"]["ok"] and "64 MiB" in res["refused"]["error"]
     # on the loop the parse froze every avatar for its whole length (3.8 s for 49 MB); off it,
     # the demo kept publishing while the file loaded (the GIL is shared: it slows, never stops)
