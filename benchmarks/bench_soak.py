@@ -128,6 +128,7 @@ class Subscriber(threading.Thread):
         self.held = defaultdict(int)
         self.gaps = defaultdict(int)
         self.bad = 0
+        self.refused: dict[str, int] = {}  # "avatar reason" -> output messages decode_pose refused
         self._seq = {}
 
     def run(self) -> None:
@@ -142,8 +143,10 @@ class Subscriber(threading.Thread):
                 t = time.time()
                 try:
                     m = decode_pose(parts)
-                except SchemaError:  # a non-finite or malformed output frame: must never happen
+                except SchemaError as e:  # an output frame the schema refuses: must never happen
                     self.bad += 1
+                    who = f"{parts[0][len(b'pose.v1.'):].decode(errors='replace')} {e.reason}" if parts else e.reason
+                    self.refused[who] = self.refused.get(who, 0) + 1
                     continue
                 with self.lock:
                     last = self._seq.get(m.avatar)
@@ -407,7 +410,7 @@ def snapshot(elapsed, sub, traffic, rss, loads, timeline, log: Path, minutes: fl
             "latency_ms": summary(lat),
             "frames": {a: {"out": frames.get(a, 0), "rate_fps": round(frames.get(a, 0) / max(elapsed, 1e-9), 2),
                            "held": held.get(a, 0), "subscriber_seq_gaps": gaps.get(a, 0)} for a in sorted(frames)},
-            "nonfinite_or_malformed_out": sub.bad,
+            "nonfinite_or_malformed_out": sub.bad, "refused_out_by_avatar_reason": dict(sub.refused),
             "sent": dict(traffic.sent), "traffic_error": traffic.error,
             "drops": {"server_reports": parsed["by_reason"], "server_report_totals": parsed["totals"],
                       "last_stats_lines": parsed["last_stats"],
