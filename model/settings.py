@@ -1,16 +1,17 @@
 """One settings dataclass per command: argparse flags and TOML keys generated from its fields.
 
 A field declares itself once, with `setting(default, help=...)`; `add_flags` gives it a flag
-(`--name-with-dashes` unless `flag=` names another), `toml_keys` / `from_toml` give it a TOML key
-(its own name), and `merge` lays the flags over the TOML file (flags win). A field marked
-`internal=True` has neither (derived or test-only fields).
+(`--name-with-dashes` unless `flag=` names another), `toml_keys` / `check_toml` give it a TOML key
+(its own name), and `given_flags` returns the flags that were given, for the caller to lay over
+the TOML table (flags win). A field marked `internal=True` has neither (derived or test-only fields).
 
     @dataclass(frozen=True)
     class LiveConfig:
-        hop: int = setting(1, help="model frames per window", bounds=(1, 8))
+        hop: int = setting(1, help="model frames per window", bounds=(1, 16))
 
-Values are checked against the field's annotation (TOML has no schema of its own: a string
-where a number belongs is a one-line error naming the key), its `choices` and its `bounds`.
+`validate(self)` in `__post_init__` checks each value against the field's annotation (TOML has no
+schema of its own: a string where a number belongs is a one-line error naming the key), its
+`choices` and its `bounds`.
 `renamed_flag` keeps an old flag name working, with a one-line warning naming the new one.
 
 Here in model/ (not runtime/) because the model's commands (train, distill, transfer, eval) use
