@@ -18,6 +18,8 @@ import numpy as np
 from umsd_live.model.motion.bvh import write_bvh
 from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.reader import read_canonical
+
+from .pose_schema import MAX_ROOT_CM
 from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
 
 from .base import OutFrame, Sink, Source, SourceClosed, now
@@ -84,8 +86,12 @@ class ClockedSource(Source):
         self._wake.set()
 
 
+WRAP_CM = MAX_ROOT_CM / 2  # a looping replay's travel from its start stays under this
+
+
 class BvhReplaySource(ClockedSource):
-    """A BVH file replayed at real time (x speed), looping with continuous root travel."""
+    """A BVH file replayed at real time (x speed), looping with continuous root travel (wrapped
+    back to the start at a loop seam before it leaves WRAP_CM)."""
 
     kind = "bvh"
 
@@ -102,13 +108,18 @@ class BvhReplaySource(ClockedSource):
         self._loop_shift = np.array([r[-1, 0] - r[0, 0], 0.0, r[-1, 2] - r[0, 2]], np.float32)
         if self.motion.num_frames > 1:  # plus one frame's step so the seam is not a stop
             self._loop_shift += np.array([r[-1, 0] - r[-2, 0], 0.0, r[-1, 2] - r[-2, 2]], np.float32)
+        # the travel wraps back after this many loops: a walk looped for 13 min passed the wire
+        # schema's 1 km limit and every later frame was refused by the subscribers (the soak);
+        # one jump back at a loop seam, within half that limit, keeps the stream readable forever
+        step = float(np.linalg.norm(self._loop_shift))
+        self._wrap = max(1, int(WRAP_CM // step)) if step > 0 else 1
 
     def frame(self, k: int):
         T = self.motion.num_frames
         if k >= T and not self.loop:
             return None
         n, i = divmod(k, T)
-        return self.motion.rot[i], self.motion.root_pos[i] + n * self._loop_shift
+        return self.motion.rot[i], self.motion.root_pos[i] + (n % self._wrap) * self._loop_shift
 
     def describe(self) -> str:
         return f"bvh {os.path.basename(self.path)} ({self.motion.num_frames} frames at " \
