@@ -210,6 +210,10 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
         why += f", {cfg.workers} shares of the avatars (this process and {cfg.workers - 1} worker processes)"
     print(f"umsd live: stylizer = {why}")
     print(f"  styles: {', '.join(stylizer.styles)}")
+    if stylizer.settings is not None:
+        s = stylizer.settings
+        print(f"  K = {s.steps} sampling steps, hop {s.hop}, lookahead {s.lookahead} "
+              "(--sampling-steps, --hop, --lookahead)")
     if not isinstance(stylizer, PassThroughStylizer):
         print("  grounding " + ("on: the performer's foot plants locked, leg IK, toes above the floor, body limits "
                                 "(--no-ground turns it off)" if cfg.ground else "off (--no-ground)"))

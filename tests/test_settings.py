@@ -123,6 +123,7 @@ def test_live_runs_with_the_stream_settings_it_was_given(tmp_path, monkeypatch, 
     assert len(st.timesteps) == 1 and st.engine.hop == 2
     printed = capsys.readouterr().out
     assert "UMSD streaming model" in printed and f"recorded {out}" in printed
+    assert "  K = 1 sampling steps, hop 2, lookahead 0 (--sampling-steps, --hop, --lookahead)\n" in printed
     n = int(printed.split(f"recorded {out} (")[1].split(" frames")[0])
     assert n > 20  # two seconds of a 30 fps demo, less the warm-up's start
 
