@@ -228,7 +228,9 @@ class LiveServer:
             src.stop()
         self._ready.clear()
         self.recorder.close()
-        for s in self.sinks:
+        # the viewer's server too: it is not in self.sinks (it also takes controls and uploads),
+        # and left open it kept its port and its upload folder until the process exited
+        for s in self.sinks + ([self.ws] if self.ws is not None else []):
             try:
                 await s.aclose()
             except Exception as e:  # keep closing the others

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import socket
 
 import msgpack
@@ -520,3 +521,23 @@ def test_the_stylizer_thread_keeps_the_main_threads_openmp_team():
             print("OpenMP threads in a plain new thread:", plain.submit(omp.omp_get_max_threads).result())
     finally:
         torch.set_num_threads(prev)
+
+
+def test_shutdown_closes_the_viewer_port_and_its_upload_folder():
+    """The viewer's server is not one of the output sinks (it also takes controls and uploads);
+    shutdown closed only those, so its port stayed open and its upload folder stayed behind."""
+    async def main():
+        server, _ = make_server([{"spec": "demo", "name": "d"}], osc=False)
+        task = await running(server)
+        await until(lambda: server.ws is not None and server.ws.port, what="the viewer's port")
+        port = server.ws.port
+        with socket.create_connection(("127.0.0.1", port), timeout=2.0):
+            pass  # it listens
+        up = server.ws.upload_dir
+        await stop(server, task)
+        return port, up
+
+    port, up = asyncio.run(main())
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=2.0).close()
+    assert up is None or not os.path.exists(up)
