@@ -32,7 +32,11 @@ def measured(sty, tau, stages, f, n=600, amp=np.radians(4.0)):
     q = np.zeros((n, NUM_JOINTS, 4))
     q[..., 0], q[..., 1] = np.cos(ang / 2)[:, None], np.sin(ang / 2)[:, None]
     st = StreamState(engine=None)
-    out = np.concatenate([sty._smooth(st, q[i:i + 1], np.zeros(1))[0] for i in range(n)])
+    outs = []
+    for i in range(n):
+        o, _, st = sty._smooth(st, q[i:i + 1], np.zeros(1))
+        outs.append(o)
+    out = np.concatenate(outs)
     got = 2 * np.arctan2(out[120:, 0, 1], out[120:, 0, 0])
     basis = np.stack([np.sin(2 * np.pi * f * t[120:]), np.cos(2 * np.pi * f * t[120:])], 1)
     return float(np.hypot(*np.linalg.lstsq(basis, got, rcond=None)[0])) / amp

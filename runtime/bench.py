@@ -107,6 +107,7 @@ def measure(sty, frames, n_streams: int) -> dict:
         f = frames.slice(i, i + 1)
         t0 = time.perf_counter()
         res = sty.step_many([(f, s) for s in states])
+        states = [r[1] for r in res]  # each call returns the streams' new states
         c = time.perf_counter() - t0
         tick_cost[i] = c
         arrival = i * dt

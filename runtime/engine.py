@@ -17,7 +17,7 @@ D = 88 feature width, K steps.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 
@@ -43,36 +43,41 @@ def frame_noise(seed: int, f0: int, n: int, d: int) -> torch.Tensor:
     return out
 
 
-@dataclass
+@dataclass(frozen=True)
 class StyleSlot:
+    """One style conditioning of a stream (frozen: a window returns new slots)."""
+
     name: str
     cache: StyleCache  # (1, S, D)
-    den: list[DenoiserState]  # per step index k, batch 1
+    den: tuple[DenoiserState, ...]  # per step index k, batch 1
     weight: float = 1.0  # current weight
     target: float = 1.0  # weight it ramps to
     rate: float = 0.0  # weight change per model frame (0 = fixed)
 
-    def weights(self, h: int) -> torch.Tensor:
-        """(h,) per-frame weights of the next h frames, then advance the ramp."""
+    def weights(self, h: int) -> tuple[torch.Tensor, "StyleSlot"]:
+        """(h,) per-frame weights of the next h frames, and the slot with its ramp advanced
+        past them (this slot is not changed)."""
         if self.rate == 0.0:
-            return torch.full((h,), self.weight)
+            return torch.full((h,), self.weight), self
         sign = 1.0 if self.target > self.weight else -1.0
         w = self.weight + sign * self.rate * torch.arange(1, h + 1, dtype=torch.float32)
         w = w.clamp(max=self.target) if sign > 0 else w.clamp(min=self.target)
-        self.weight = float(w[-1])
-        if self.weight == self.target:
-            self.rate = 0.0
-        return w
+        weight = float(w[-1])
+        return w, replace(self, weight=weight, rate=0.0 if weight == self.target else self.rate)
 
 
-@dataclass
+@dataclass(frozen=True)
 class EngineState:
-    """Per-stream state of the window engine (explicit; passed in and returned)."""
+    """Per-stream state of the window engine (frozen; every engine call returns a new one)."""
 
     seed: int
-    slots: list[StyleSlot]
+    slots: tuple[StyleSlot, ...]
     buf: torch.Tensor = field(default_factory=lambda: torch.zeros(0, 88))  # (n, D) not yet output
     frames_done: int = 0  # model frames already output
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.slots, tuple):  # callers may pass a list; the state holds a tuple
+            object.__setattr__(self, "slots", tuple(self.slots))
 
 
 def _cat_states(states: list[DenoiserState]) -> DenoiserState:
@@ -134,11 +139,11 @@ class WindowEngine:
         return self._batch[1]
 
     def new_slot(self, name: str, cache: StyleCache, weight: float = 1.0) -> StyleSlot:
-        return StyleSlot(name, cache, [self.model.zero_state(1) for _ in range(self.K)], weight, weight)
+        return StyleSlot(name, cache, tuple(self.model.zero_state(1) for _ in range(self.K)), weight, weight)
 
     def push(self, st: EngineState, feats: torch.Tensor) -> EngineState:
-        st.buf = torch.cat((st.buf, feats.to(st.buf.dtype)))
-        return st
+        """The state with feats (n, D) appended to its buffer (a new tensor; st is not changed)."""
+        return replace(st, buf=torch.cat((st.buf, feats.to(st.buf.dtype))))
 
     def ready(self, st: EngineState, final: bool = False) -> tuple[int, int] | None:
         """(h, l) of the next window, or None when not enough frames have arrived."""
@@ -150,15 +155,16 @@ class WindowEngine:
             return h, min(self.lookahead, n - h)
         return None
 
-    def run(self, states: list[EngineState], final: bool = False) -> list[torch.Tensor]:
+    def run(self, states: list[EngineState], final: bool = False) -> tuple[list[torch.Tensor], list[EngineState]]:
         """Denoise every ready window of every stream, batching streams whose windows have the
-        same shape. Returns per stream the x0 of all frames completed now, (n_i, D) normalised."""
+        same shape. Returns per stream the x0 of all frames completed now, (n_i, D) normalised,
+        and the streams' new states (the given states are not changed)."""
         if not any(self.ready(st, final) for st in states):  # most 60 fps ticks: no window, no torch
-            return [_NO_FRAMES] * len(states)
+            return [_NO_FRAMES] * len(states), list(states)
         with torch.no_grad():
-            return self._run(states, final)
+            return self._run(list(states), final)
 
-    def _run(self, states: list[EngineState], final: bool) -> list[torch.Tensor]:
+    def _run(self, states: list[EngineState], final: bool) -> tuple[list[torch.Tensor], list[EngineState]]:
         outs: list[list[torch.Tensor]] = [[] for _ in states]
         while True:
             groups: dict[tuple[int, int], list[int]] = {}
@@ -169,11 +175,13 @@ class WindowEngine:
             if not groups:
                 break
             for (h, l), idx in groups.items():
-                for i, x0 in zip(idx, self._window([states[i] for i in idx], h, l)):
+                x0s, news = self._window([states[i] for i in idx], h, l)
+                for i, x0, new in zip(idx, x0s, news):
                     outs[i].append(x0)
-        return [(o[0] if len(o) == 1 else torch.cat(o)) if o else _NO_FRAMES for o in outs]
+                    states[i] = new
+        return [(o[0] if len(o) == 1 else torch.cat(o)) if o else _NO_FRAMES for o in outs], states
 
-    def _window(self, sts: list[EngineState], h: int, l: int) -> list[torch.Tensor]:
+    def _window(self, sts: list[EngineState], h: int, l: int) -> tuple[tuple[torch.Tensor, ...], list[EngineState]]:
         rows = [(si, slot) for si, st in enumerate(sts) for slot in st.slots]
         if len(rows) == 1:  # one stream, one style: views, no copies
             cw = sts[0].buf[: h + l][None]  # (1, h+l, D)
@@ -184,33 +192,38 @@ class WindowEngine:
         # one slot per stream at full weight (the common case): no per-frame mixing of slots
         plain = len(rows) == len(sts) and all(slot.rate == 0.0 and slot.weight == 1.0 for _, slot in rows)
         if plain and self.fast is not None:
-            x0 = self._sample_fused(rows, x, cw)
+            x0, new_rows = self._sample_fused(rows, x, cw)
         else:
-            x0 = self._sample_steps(rows, len(sts), h, x, cw, plain)
-        for st in sts:
-            st.buf = st.buf[h:]
-            st.frames_done += h
-            st.slots = [s for s in st.slots if not (s.rate == 0.0 and s.weight == 0.0)] or st.slots[:1]
-        return x0.unbind(0)
+            x0, new_rows = self._sample_steps(rows, len(sts), h, x, cw, plain)
+        slots: list[list[StyleSlot]] = [[] for _ in sts]
+        for (si, _), slot in zip(rows, new_rows):
+            slots[si].append(slot)
+        news = []
+        for st, ss in zip(sts, slots):
+            kept = tuple(s for s in ss if not (s.rate == 0.0 and s.weight == 0.0)) or tuple(ss[:1])
+            news.append(replace(st, buf=st.buf[h:], frames_done=st.frames_done + h, slots=kept))
+        return x0.unbind(0), news
 
-    def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> torch.Tensor:
-        """All K steps in one graph call (FastDenoiser.sample_window); one row per stream."""
+    def _sample_fused(self, rows, x: torch.Tensor, cw: torch.Tensor) -> tuple[torch.Tensor, list[StyleSlot]]:
+        """All K steps in one graph call (FastDenoiser.sample_window); one row per stream.
+        -> x0 (B, h, D) and the rows' slots with their new per-step states."""
         style = self._batch_style(rows)
         ts = self.ts
         if len(rows) == 1:  # no state cat/split for a single stream
-            x0, rows[0][1].den = self.fast.sample_window(x, cw, style, rows[0][1].den, ts, self.coefs)
-            return x0
+            slot = rows[0][1]
+            x0, den = self.fast.sample_window(x, cw, style, list(slot.den), ts, self.coefs)
+            return x0, [replace(slot, den=tuple(den))]
         dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
         x0, news = self.fast.sample_window(x, cw, style, dens, ts, self.coefs)
-        for k, dn in enumerate(news):
-            for (_, slot), s in zip(rows, _split_state(dn, len(rows))):
-                slot.den[k] = s
-        return x0
+        return x0, _with_dens([slot for _, slot in rows], news)
 
-    def _sample_steps(self, rows, B: int, h: int, x: torch.Tensor, cw: torch.Tensor, plain: bool) -> torch.Tensor:
+    def _sample_steps(self, rows, B: int, h: int, x: torch.Tensor, cw: torch.Tensor,
+                      plain: bool) -> tuple[torch.Tensor, list[StyleSlot]]:
         """K single-step calls; the slots' x0 predictions are mixed per frame by their weights
-        (crossfades, blends) before each DDIM step. x (B, h, D) -> x0 (B, h, D)."""
+        (crossfades, blends) before each DDIM step. x (B, h, D) -> x0 (B, h, D), and the rows'
+        slots with their new per-step states and ramps."""
         R = len(rows)
+        slots = [slot for _, slot in rows]
         if self.fast is not None:
             style = self._batch_style(rows)
             denoise = self.fast.step_window
@@ -218,7 +231,9 @@ class WindowEngine:
             style = _cat_caches([slot.cache for _, slot in rows])
             denoise = self.model.step_window
         if not plain:
-            w = torch.stack([slot.weights(h) for _, slot in rows])  # (R, h), advances the ramps
+            ramps = [slot.weights(h) for slot in slots]  # the ramps advanced in the new slots
+            w = torch.stack([wt for wt, _ in ramps])  # (R, h)
+            slots = [s for _, s in ramps]
             row_stream = torch.tensor([si for si, _ in rows])
             wsum = torch.zeros(B, h).index_add_(0, row_stream, w).clamp_min(1e-8)
 
@@ -233,10 +248,13 @@ class WindowEngine:
         dens = [_cat_states([slot.den[k] for _, slot in rows]) for k in range(self.K)]
         # fused_step with coefs[k] == self.sched.step(x0, k, x).prev_sample
         _, x0, news = sample_loop(step, lambda x0, k, x: fused_step(x0, x, self.coefs[k]), x, self.ts, dens)
-        for k, dn in enumerate(news):
-            for (_, slot), s in zip(rows, _split_state(dn, R)):
-                slot.den[k] = s
-        return x0
+        return x0, _with_dens(slots, news)
+
+
+def _with_dens(slots: list[StyleSlot], news: list[DenoiserState]) -> list[StyleSlot]:
+    """Per step k a batched state over the rows -> each row's slot with its own K states."""
+    per_row = [_split_state(dn, len(slots)) for dn in news]  # [k][row]
+    return [replace(slot, den=tuple(per_row[k][r] for k in range(len(news)))) for r, slot in enumerate(slots)]
 
 
 @torch.no_grad()

@@ -75,6 +75,7 @@ class _Worker:
             return ("ok",)
         if op == "flush":
             fr, st = sty.flush(states[msg[1]])
+            states[msg[1]] = st
             return ("ok", (fr.t, fr.rot, fr.root_pos, _counters(st)))
         if op == "init":
             _, sid, style_, seed, strength = msg
@@ -112,6 +113,8 @@ class _Worker:
         res = self.sty.step_many([(fr, st) for _, fr, st in known])
         outs = [PoseFrames.empty()] * len(sids)
         for i, ((j, _, st), r) in enumerate(zip(known, res)):
+            # the stylizer returns new states (a rejected stream's, its count, on the error)
+            st = self.states[sids[j]] = getattr(r, "state", st) if isinstance(r, Exception) else r[1]
             ctr[j] = _counters(st)
             if isinstance(r, Exception):  # the parent puts back its own stream number
                 errs[j] = str(r).removeprefix(f"stream {i}: ")

@@ -676,7 +676,7 @@ class LiveServer:
                     self.log(f"  [{a.name}] stylizer rejected {len(fr)} frame(s): {err}"
                              + (f" (batch: {first})" if first is not None else ""))
                 a.last_error = err
-                r = (fr.slice(0, 0), st)
+                r = (fr.slice(0, 0), getattr(r, "state", st))  # a rejection's state counts it
             out.append(r)
         return out
 

@@ -18,10 +18,9 @@ Decisions:
 from __future__ import annotations
 
 import contextlib
-import copy
 import gc
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -117,15 +116,17 @@ class StreamSettings:
             raise ValueError(f"smooth_s must be a number of seconds in [0, 5], got {self.smooth_s!r}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class StreamState:
-    """Everything one avatar's stream carries from call to call."""
+    """Everything one avatar's stream carries from call to call. Frozen, as are its parts
+    (EngineState, ResampleState, EncoderState, UpsampleState, GroundState): every stage takes a
+    state and returns a new one (dataclasses.replace); nothing changes a state it was given."""
 
     engine: EngineState
     resample: ResampleState = field(default_factory=ResampleState)
     encoder: EncoderState = field(default_factory=EncoderState)
     upsample: UpsampleState = field(default_factory=UpsampleState)
-    grid_in: list = field(default_factory=list)  # grid frames awaiting output: (t, rot (J,4), root (3,), yaw)
+    grid_in: tuple = ()  # grid frames awaiting output: (t, rot (J,4), root (3,), yaw)
     strength: float = 1.0
     smooth_off: np.ndarray | None = None  # (stages, J, 4) low-pass stages of the style offset (unnormalised)
     smooth_dh: np.ndarray | None = None  # (stages,) low-pass stages of the Hips height offset
@@ -213,7 +214,7 @@ class Stylizer:
         fast = self.engine.fast
         with fast.compiling() if fast is not None else contextlib.nullcontext():
             for i in range(n):
-                self.step_many([(frames.slice(i, i + 1), st) for st in states])
+                states = [r[1] for r in self.step_many([(frames.slice(i, i + 1), st) for st in states])]
         settle_heap()
         return time.perf_counter() - t0
 
@@ -266,7 +267,7 @@ class Stylizer:
         if name is None:
             raise ValueError("no style given and the checkpoint carries no style bank")
         slot = self.engine.new_slot(name, self.style_cache(name))
-        return StreamState(EngineState(seed, [slot]), strength=self._check_strength(strength),
+        return StreamState(EngineState(seed, (slot,)), strength=self._check_strength(strength),
                            ground=gnd.init_state(self.settings.ground), ground_on=self.settings.ground.enabled)
 
     def close_state(self, st: StreamState) -> None:
@@ -279,9 +280,7 @@ class Stylizer:
         """Grounding on or off for this stream (turned on again, it starts afresh)."""
         if not isinstance(on, bool):
             raise ValueError(f"ground must be true or false, got {on!r}")
-        st.ground_on = on
-        st.ground = gnd.init_state(self.settings.ground)
-        return st
+        return replace(st, ground_on=on, ground=gnd.init_state(self.settings.ground))
 
     def set_style(self, st: StreamState, style: str, crossfade_s: float | None = None) -> StreamState:
         """Crossfade to `style` over crossfade_s seconds (0 = switch at the next window)."""
@@ -291,32 +290,22 @@ class Stylizer:
             raise ValueError(f"crossfade_s must be in [0, 30], got {crossfade_s}")
         rate = 1.0 / max(cf * MODEL_FPS, 1.0)
         base = max(st.engine.slots, key=lambda s: s.weight)
-        new = copy.copy(base)
-        new.name, new.cache, new.den = style, cache, list(base.den)  # warm start from the current state
-        new.weight, new.target, new.rate = 0.0, 1.0, rate
-        for s in st.engine.slots:
-            s.target, s.rate = 0.0, rate
-        st.engine.slots = [s for s in st.engine.slots if s.weight > 0] + [new]
-        return st
+        # warm start from the current state (the per-step states are shared, never changed in place)
+        new = replace(base, name=style, cache=cache, weight=0.0, target=1.0, rate=rate)
+        fading = tuple(replace(s, target=0.0, rate=rate) for s in st.engine.slots if s.weight > 0)
+        return replace(st, engine=replace(st.engine, slots=fading + (new,)))
 
     def blend(self, st: StreamState, a: str, b: str, w: float) -> StreamState:
         """A fixed blend (1 - w) * a + w * b of two styles."""
         if not (isinstance(w, (int, float)) and 0.0 <= w <= 1.0):
             raise ValueError(f"blend weight must be in [0, 1], got {w!r}")
         base = max(st.engine.slots, key=lambda s: s.weight)
-        slots = []
-        for name, wt in ((a, 1.0 - w), (b, w)):
-            s = copy.copy(base)
-            s.name, s.cache, s.den = name, self.style_cache(name), list(base.den)
-            s.weight = s.target = float(wt)
-            s.rate = 0.0
-            slots.append(s)
-        st.engine.slots = slots
-        return st
+        slots = tuple(replace(base, name=name, cache=self.style_cache(name), weight=float(wt), target=float(wt),
+                              rate=0.0) for name, wt in ((a, 1.0 - w), (b, w)))
+        return replace(st, engine=replace(st.engine, slots=slots))
 
     def set_strength(self, st: StreamState, x: float) -> StreamState:
-        st.strength = self._check_strength(x)
-        return st
+        return replace(st, strength=self._check_strength(x))
 
     @staticmethod
     def _check_strength(x) -> float:
@@ -331,25 +320,27 @@ class Stylizer:
 
     def flush(self, st: StreamState) -> tuple[PoseFrames, StreamState]:
         """End of stream: denoise the remaining frames with whatever lookahead exists."""
-        return self._finish([st], [self.engine.run([st.engine], final=True)[0]], final=True)[0]
+        x0s, engs = self.engine.run([st.engine], final=True)
+        return self._finish([replace(st, engine=engs[0])], x0s, final=True)[0]
 
     def step_many(self, items: list[tuple[PoseFrames, StreamState]]) -> list:
         """Several streams in one batched pass. A stream with bad input gets a StreamInputError
-        in its slot of the result (its state untouched); the others are processed normally."""
+        in its slot of the result, carrying its state with `rejected` counted as `.state` (the
+        stream's frames untouched); the others are processed normally. No given state is changed."""
         results: list = [None] * len(items)
-        live: list[int] = []
+        live: list[tuple[int, PoseFrames, StreamState]] = []
         for i, (frames, st) in enumerate(items):
             try:
                 frames = self._validate(frames, st, i)
             except StreamInputError as e:
-                st.rejected += 1
+                e.state = replace(st, rejected=st.rejected + 1)
                 results[i] = e
                 continue
-            self._ingest(frames, st)
-            live.append((i, frames))
-        x0s = self.engine.run([items[i][1].engine for i, _ in live])
-        done = self._finish([items[i][1] for i, _ in live], x0s, [f for _, f in live])
-        for (i, _), out in zip(live, done):
+            live.append((i, frames, self._ingest(frames, st)))
+        x0s, engs = self.engine.run([st.engine for _, _, st in live])
+        done = self._finish([replace(st, engine=e) for (_, _, st), e in zip(live, engs)], x0s,
+                            [f for _, f, _ in live])
+        for (i, _, _), out in zip(live, done):
             results[i] = out
         return results
 
@@ -379,23 +370,24 @@ class Stylizer:
             frames = PoseFrames(frames.t[keep], frames.rot[keep], frames.root_pos[keep])
         return frames
 
-    def _ingest(self, frames: PoseFrames, st: StreamState) -> None:
+    def _ingest(self, frames: PoseFrames, st: StreamState) -> StreamState:
+        """Accepted frames -> grid frames -> features into the engine's buffer: the new state."""
         if len(frames):
-            st.last_t = float(frames.t[-1])
-            st.frames_in += len(frames)
-        grid, st.resample = self.resampler.step(frames, st.resample)
+            st = replace(st, last_t=float(frames.t[-1]), frames_in=st.frames_in + len(frames))
+        grid, resample = self.resampler.step(frames, st.resample)
         if not len(grid):
-            return
-        feats, yaws, st.encoder = encode_frames(grid, st.encoder)
-        for k in range(len(grid)):
-            st.grid_in.append((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k])))
-        self.engine.push(st.engine, torch.from_numpy(((feats - self._mean) / self._std).astype(np.float32)))
+            return replace(st, resample=resample)
+        feats, yaws, encoder = encode_frames(grid, st.encoder)
+        grid_in = st.grid_in + tuple((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k]))
+                                     for k in range(len(grid)))
+        eng = self.engine.push(st.engine, torch.from_numpy(((feats - self._mean) / self._std).astype(np.float32)))
+        return replace(st, resample=resample, encoder=encoder, grid_in=grid_in, engine=eng)
 
     def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], inputs: list[PoseFrames] | None = None,
                 final: bool = False) -> list:
         """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames).
         NumPy float64 throughout (model/motion/quat_np.py: per-frame torch ops cost more in
-        dispatch than in arithmetic here)."""
+        dispatch than in arithmetic here). -> per stream (frames, new state)."""
         out = []
         for k, (st, x0) in enumerate(zip(sts, x0s)):
             n = x0.shape[0]
@@ -403,7 +395,8 @@ class Stylizer:
             g_off = np.zeros((n, NUM_JOINTS, 4))
             g_dh = np.zeros(n)
             if n:
-                done, st.grid_in = st.grid_in[:n], st.grid_in[n:]
+                done = st.grid_in[:n]
+                st = replace(st, grid_in=st.grid_in[n:])
                 feat = x0.numpy() * self._std + self._mean  # (n, 88) de-normalised, float64
                 rot = qn.normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
                 rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
@@ -414,30 +407,31 @@ class Stylizer:
                 g_t = np.array([d[0] for d in done])
                 g_off = off
                 g_dh = s * (feat[:, -1] - np.array([d[2][1] for d in done]))
-                g_off, g_dh = self._smooth(st, g_off, g_dh)
+                g_off, g_dh, st = self._smooth(st, g_off, g_dh)
             new_in = inputs[k] if inputs is not None else PoseFrames.empty()
-            queued = list(st.upsample.pending)  # the input frames the upsampler releases, in order
-            frames, st.upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
-            frames = self._ground(st, frames, queued, new_in)
-            st.frames_out += len(frames)
-            out.append((frames, st))
+            queued = st.upsample.pending  # the input frames the upsampler releases, in order
+            frames, upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
+            frames, st = self._ground(replace(st, upsample=upsample), frames, queued, new_in)
+            out.append((frames, replace(st, frames_out=st.frames_out + len(frames))))
         return out
 
-    def _ground(self, st: StreamState, frames: PoseFrames, queued: list, new_in: PoseFrames) -> PoseFrames:
+    def _ground(self, st: StreamState, frames: PoseFrames, queued, new_in: PoseFrames
+                ) -> tuple[PoseFrames, StreamState]:
         """The grounding stage on this call's released frames, against the input frames they were
-        made from (the upsampler releases its queue, then this call's input, in order)."""
+        made from (the upsampler releases its queue, then this call's input, in order).
+        -> the grounded frames and the new state."""
         n = len(frames)
         if not n or not st.ground_on or not self.settings.ground.enabled:
-            st.contacts = None
-            return frames
+            return frames, (st if st.contacts is None else replace(st, contacts=None))
         m = min(n, len(queued))
         in_rot = np.concatenate([np.stack([q[1] for q in queued[:m]]).reshape(m, NUM_JOINTS, 4),
                                  new_in.rot[: n - m]]) if m else new_in.rot[:n]
         in_root = np.concatenate([np.stack([q[2] for q in queued[:m]]).reshape(m, 3),
                                   new_in.root_pos[: n - m]]) if m else new_in.root_pos[:n]
         lim = self.limits if st.strength > 1.0 else None
-        rot, root, st.contacts, st.ground = gnd.ground_frames(frames.t, in_rot, in_root, frames.rot, frames.root_pos,
-                                                              st.ground, self.settings.ground, lim)
+        rot, root, contacts, ground = gnd.ground_frames(frames.t, in_rot, in_root, frames.rot, frames.root_pos,
+                                                        st.ground, self.settings.ground, lim)
+        st = replace(st, contacts=contacts, ground=ground)
         if st.strength < 1.0:
             # below full style the legs' correction scales with it: the input is grounded already
             # (real motion), so at strength 0 the input comes back exactly, as without grounding
@@ -445,38 +439,42 @@ class Stylizer:
             legs = slice(gnd.LEGS[0][0], NUM_JOINTS)
             rot[:, legs] = qn.slerp(in_rot[:, legs].astype(np.float64), rot[:, legs], s)
             root[:, 1] = frames.root_pos[:, 1] + s * (root[:, 1] - frames.root_pos[:, 1])
-        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32), st.contacts)
+        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32), contacts), st
 
     def _smooth_alpha(self) -> float:
         tau = self.settings.smooth_s
         return 1.0 if tau <= 0 else float(1.0 - np.exp(-1.0 / (MODEL_FPS * tau)))
 
-    def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, StreamState]:
         """Causal filters over grid frames, on the offsets' quaternion components (each input
         turned to the hemisphere of what it is combined with), normalised at the end: one-pole
         stages, z_s <- z_s + alpha (x_s - z_s) with x_s the previous stage's output. Linear
         filters on the components are what the frequency
         figures in StreamSettings describe: at 30 fps the offsets move by a few degrees per frame,
-        where they and slerp filters agree."""
+        where they and slerp filters agree. -> filtered (off, dh) and the state with the new
+        filter stages (st's own arrays are not written: the stages are copied first)."""
         a = self._smooth_alpha()
         if a >= 1.0:
-            return off, dh
+            return off, dh, st
         out_o, out_h = np.empty_like(off), np.empty_like(dh)
+        # this call's own copies (stages x J x 4: a few hundred floats), updated in place below
+        z = None if st.smooth_off is None else st.smooth_off.copy()
+        zh = None if st.smooth_dh is None else st.smooth_dh.copy()
         for k in range(off.shape[0]):
             x, xh = off[k], float(dh[k])
-            if st.smooth_off is None:  # the first frame: every stage starts settled on it
-                st.smooth_off = np.repeat(x[None], self.settings.smooth_stages, 0)
-                st.smooth_dh = np.full(self.settings.smooth_stages, xh)
+            if z is None:  # the first frame: every stage starts settled on it
+                z = np.repeat(x[None], self.settings.smooth_stages, 0)
+                zh = np.full(self.settings.smooth_stages, xh)
             else:
-                z, zh = st.smooth_off, st.smooth_dh
                 for i in range(z.shape[0]):
                     x = qn.toward(x, z[i])  # q and -q: one rotation
                     z[i] += a * (x - z[i])
                     zh[i] += a * (xh - zh[i])
                     x, xh = z[i], zh[i]
-            x, xh = st.smooth_off[-1], st.smooth_dh[-1]
+            x, xh = z[-1], zh[-1]
             out_o[k], out_h[k] = qn.normalize(x), xh
-        return out_o, out_h
+        return out_o, out_h, replace(st, smooth_off=z, smooth_dh=zh)
 
 
 def settle_heap() -> None:

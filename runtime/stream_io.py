@@ -14,7 +14,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from umsd_live.model.motion.resample import MODEL_FPS
 ON_GRID_TOL = 1e-3  # s; an input frame this close to a grid time is taken as on the grid
 
 
-@dataclass
+@dataclass(frozen=True)
 class ResampleState:
     prev_t: float | None = None
     prev_rot: np.ndarray | None = None  # (J, 4)
@@ -44,36 +44,40 @@ class GridResampler:
         self.max_gap_s = max_gap_s  # longer silences restart the grid instead of interpolating
 
     def step(self, frames: PoseFrames, st: ResampleState) -> tuple[PoseFrames, ResampleState]:
+        """-> the grid frames these inputs complete and a new state (st is not changed)."""
+        prev_t, prev_rot, prev_root, next_t = st.prev_t, st.prev_rot, st.prev_root, st.next_t
+        dropped, resyncs = st.dropped, st.resyncs
         out_t, out_r, out_p = [], [], []
         for i in range(len(frames)):
             t = float(frames.t[i])
             r = frames.rot[i].astype(np.float64)
             p = frames.root_pos[i].astype(np.float64)
-            if st.prev_t is not None and t <= st.prev_t:
-                st.dropped += 1
+            if prev_t is not None and t <= prev_t:
+                dropped += 1
                 continue
-            if st.prev_t is None or t - st.prev_t > self.max_gap_s:
-                if st.prev_t is not None:
-                    st.resyncs += 1
-                st.next_t = t
-                st.prev_t, st.prev_rot, st.prev_root = t, r, p
-            while st.next_t <= t + ON_GRID_TOL:
-                g = st.next_t
+            if prev_t is None or t - prev_t > self.max_gap_s:
+                if prev_t is not None:
+                    resyncs += 1
+                next_t = t
+                prev_t, prev_rot, prev_root = t, r, p
+            while next_t <= t + ON_GRID_TOL:
+                g = next_t
                 if abs(g - t) <= ON_GRID_TOL:
                     gr, gp = r, p
                 else:
-                    a = (g - st.prev_t) / (t - st.prev_t)
-                    gr = qn.slerp(st.prev_rot, r, a)
-                    gp = (1 - a) * st.prev_root + a * p
+                    a = (g - prev_t) / (t - prev_t)
+                    gr = qn.slerp(prev_rot, r, a)
+                    gp = (1 - a) * prev_root + a * p
                 out_t.append(g)
                 out_r.append(gr)
                 out_p.append(gp)
-                st.next_t = g + self.period
-            st.prev_t, st.prev_rot, st.prev_root = t, r, p
-        return PoseFrames.from_lists(out_t, out_r, out_p), st
+                next_t = g + self.period
+            prev_t, prev_rot, prev_root = t, r, p
+        return PoseFrames.from_lists(out_t, out_r, out_p), ResampleState(prev_t, prev_rot, prev_root, next_t,
+                                                                          dropped, resyncs)
 
 
-@dataclass
+@dataclass(frozen=True)
 class EncoderState:
     prev_rot: np.ndarray | None = None  # (J, 4) last grid frame as received (world Hips)
     prev_pos: np.ndarray | None = None  # (3,)
@@ -117,14 +121,13 @@ def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.
     root[:, 2] = np.remainder(yaw - yaws_prev + np.pi, 2 * np.pi) - np.pi
     root[:, 3] = pos[:, 1]
     feats = np.concatenate([enc.reshape(n, -1), root], -1).astype(np.float32)
-    st.prev_rot, st.prev_pos, st.prev_enc, st.prev_yaw = rot[-1], pos[-1], enc[-1], float(yaw[-1])
-    return feats, yaw, st
+    return feats, yaw, EncoderState(rot[-1], pos[-1], enc[-1], float(yaw[-1]))
 
 
-@dataclass
+@dataclass(frozen=True)
 class UpsampleState:
-    pending: list = field(default_factory=list)  # input frames waiting: (t, rot (J,4), root (3,))
-    grid: list = field(default_factory=list)  # styled grid frames kept: (t, offset (J,4), dh)
+    pending: tuple = ()  # input frames waiting: (t, rot (J,4), root (3,))
+    grid: tuple = ()  # styled grid frames kept: (t, offset (J,4), dh)
 
 
 def styled_offsets(inp_rot: np.ndarray, out_rot: np.ndarray) -> np.ndarray:
@@ -146,16 +149,19 @@ class OffsetUpsampler:
 
     def step(self, inputs: PoseFrames, grid_t: np.ndarray, grid_off: np.ndarray, grid_dh: np.ndarray,
              st: UpsampleState, final: bool = False) -> tuple[PoseFrames, UpsampleState]:
-        """final=True (end of stream): frames after the last styled grid frame keep its offset."""
-        for i in range(len(inputs)):
-            st.pending.append((float(inputs.t[i]), inputs.rot[i], inputs.root_pos[i]))
-        for k in range(len(grid_t)):
-            st.grid.append((float(grid_t[k]), np.asarray(grid_off[k], np.float64), float(grid_dh[k])))
+        """final=True (end of stream): frames after the last styled grid frame keep its offset.
+        -> the released frames and a new state (st is not changed)."""
+        pending = list(st.pending)
+        pending.extend((float(inputs.t[i]), inputs.rot[i], inputs.root_pos[i]) for i in range(len(inputs)))
+        grid = list(st.grid)
+        grid.extend((float(grid_t[k]), np.asarray(grid_off[k], np.float64), float(grid_dh[k]))
+                    for k in range(len(grid_t)))
         out_t, out_r, out_p = [], [], []
-        while st.pending and st.grid:
-            t, r, p = st.pending[0]
+        j = 0  # pending[:j] released
+        while j < len(pending) and grid:
+            t, r, p = pending[j]
             before, after = [], []
-            for g in st.grid:  # grid times increase: split once
+            for g in grid:  # grid times increase: split once
                 (before if g[0] <= t + ON_GRID_TOL else after).append(g)
             if before and (abs(before[-1][0] - t) <= ON_GRID_TOL or self.hold or (final and not after)):
                 off, dh = before[-1][1], before[-1][2]
@@ -174,7 +180,7 @@ class OffsetUpsampler:
             out_t.append(t)
             out_r.append(rr)
             out_p.append(pp)
-            st.pending.pop(0)
+            j += 1
             if before:  # grid frames older than the left end are no longer needed
-                st.grid = [g for g in st.grid if g[0] >= before[-1][0]]
-        return PoseFrames.from_lists(out_t, out_r, out_p), st
+                grid = [g for g in grid if g[0] >= before[-1][0]]
+        return PoseFrames.from_lists(out_t, out_r, out_p), UpsampleState(tuple(pending[j:]), tuple(grid))

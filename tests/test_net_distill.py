@@ -86,7 +86,10 @@ def test_distill_resumes_exactly_and_exports_a_runtime_student(teacher, tmp_path
     assert sty.distilled
     fr = demo_frames(1.0)
     st = sty.init_state()
-    outs = [sty.step(fr.slice(i, i + 1), st)[0] for i in range(len(fr))]
+    outs = []
+    for i in range(len(fr)):
+        o, st = sty.step(fr.slice(i, i + 1), st)
+        outs.append(o)
     n = sum(len(o) for o in outs)
     assert n >= len(fr) - 2 and all(np.isfinite(o.rot).all() for o in outs)
 

@@ -223,7 +223,10 @@ def test_compiled_stylizer_streams_the_traced_numbers(compiled_sty):
         fast = sty.engine.fast
         assert bool(fast.compiled_keys) == comp and fast.compile_error is None
         st = sty.init_state(seed=3)
-        got = [sty.step(fr.slice(i, i + 1), st)[0] for i in range(len(fr))]
+        got = []
+        for i in range(len(fr)):
+            o, st = sty.step(fr.slice(i, i + 1), st)
+            got.append(o)
         outs[comp] = (np.concatenate([o.rot for o in got]), np.concatenate([o.root_pos for o in got]))
     assert outs[True][0].shape == outs[False][0].shape and len(outs[True][0]) >= len(fr) - 4
     assert np.abs(outs[True][0] - outs[False][0]).max() < 1e-4

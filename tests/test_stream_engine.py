@@ -45,10 +45,11 @@ def _stream_features(model, content, cache, ts, hop, L, seed, sizes, fast=True):
     while i < content.shape[0]:
         n = sizes[k % len(sizes)]
         k += 1
-        eng.push(st, content[i:i + n])
+        st = eng.push(st, content[i:i + n])
         i += n
-        outs.append(eng.run([st])[0])
-    outs.append(eng.run([st], final=True)[0])
+        (x0,), (st,) = eng.run([st])
+        outs.append(x0)
+    outs.append(eng.run([st], final=True)[0][0])
     return torch.cat(outs)
 
 
@@ -109,13 +110,13 @@ def test_batched_streams_equal_separate_streams(tiny):
     sep = []
     for i in range(3):
         st = EngineState(seed=i, slots=[eng.new_slot("s", caches[i])])
-        eng.push(st, contents[i])
-        sep.append(torch.cat([eng.run([st])[0], eng.run([st], final=True)[0]]))
+        st = eng.push(st, contents[i])
+        (a,), (st,) = eng.run([st])
+        sep.append(torch.cat([a, eng.run([st], final=True)[0][0]]))
     sts = [EngineState(seed=i, slots=[eng.new_slot("s", caches[i])]) for i in range(3)]
-    for st, c in zip(sts, contents):
-        eng.push(st, c)
-    batched = eng.run(sts)
-    rest = eng.run(sts, final=True)
+    sts = [eng.push(st, c) for st, c in zip(sts, contents)]
+    batched, sts = eng.run(sts)
+    rest, _ = eng.run(sts, final=True)
     for i in range(3):
         got = torch.cat([batched[i], rest[i]])
         assert (got - sep[i]).abs().max().item() < 1e-5
@@ -141,7 +142,10 @@ def test_strength_zero_returns_input(tiny, stats, walk60):
 def test_output_leaves_at_input_timestamps_and_moves(tiny, stats, walk60):
     sty = Stylizer(tiny, stats, {"a": torch.randn(20, 63) * 10}, settings=StreamSettings(hop=3, lookahead=2))
     st = sty.init_state()
-    outs = [sty.step(walk60.slice(a, a + 5), st)[0] for a in range(0, len(walk60), 5)]
+    outs = []
+    for a in range(0, len(walk60), 5):
+        o, st = sty.step(walk60.slice(a, a + 5), st)
+        outs.append(o)
     outs.append(sty.flush(st)[0])
     out = PoseFrames.concat(outs)
     np.testing.assert_allclose(out.t, walk60.t)
@@ -160,6 +164,8 @@ def test_bad_stream_does_not_touch_others(tiny, stats, walk60):
     alone, _ = sty.step(chunk, ref)
     for r in (res[0], res[2]):
         assert np.abs(r[0].rot - alone.rot).max() < 1e-5
+    assert bad.frames_in == 0 and bad.rejected == 0  # the given state is not changed
+    bad = res[1].state  # the rejection carries the stream's new state, the rejection counted
     assert bad.frames_in == 0 and bad.rejected == 1
     # the bad stream recovers with good frames afterwards
     out, _ = sty.step(chunk, bad)
@@ -176,7 +182,7 @@ def test_controls_validate(tiny, stats):
         sty.set_style(st, "nope")
     with pytest.raises(ValueError):
         sty.blend(st, "a", "b", 1.5)
-    sty.blend(st, "a", "b", 0.25)
+    st = sty.blend(st, "a", "b", 0.25)
     assert [s.weight for s in st.engine.slots] == [0.75, 0.25]
-    sty.set_style(st, "b", crossfade_s=0.1)
+    st = sty.set_style(st, "b", crossfade_s=0.1)
     assert st.engine.slots[-1].name == "b" and st.engine.slots[-1].weight == 0.0

@@ -24,7 +24,9 @@ def pool(request):
 def _feed(stepper, states, fr):
     outs = [[] for _ in states]
     for i in range(len(fr)):
-        for k, r in enumerate(stepper([(fr.slice(i, i + 1), s) for s in states])):
+        res = stepper([(fr.slice(i, i + 1), s) for s in states])
+        states = [r[1] for r in res]  # the new states (the pool's handles come back as they went)
+        for k, r in enumerate(res):
             outs[k].append(r[0])
     return [PoseFrames.concat(o) for o in outs]
 

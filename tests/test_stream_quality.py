@@ -30,7 +30,7 @@ def _run(sty, frames, st, switch_at=None, switch_to=None):
     outs = []
     for a in range(len(frames)):
         if switch_at is not None and a == switch_at:
-            sty.set_style(st, switch_to)
+            st = sty.set_style(st, switch_to)
         o, st = sty.step(frames.slice(a, a + 1), st)
         outs.append(o)
     outs.append(sty.flush(st)[0])

@@ -29,8 +29,10 @@ def _offsets(angle: np.ndarray) -> np.ndarray:
 def _filter(sty, settings, off, frames_per_call=1):
     sty.settings = settings
     st = StreamState(engine=None)
-    out = [sty._smooth(st, off[a:a + frames_per_call], np.zeros(len(off[a:a + frames_per_call])))[0]
-           for a in range(0, len(off), frames_per_call)]
+    out = []
+    for a in range(0, len(off), frames_per_call):
+        o, _, st = sty._smooth(st, off[a:a + frames_per_call], np.zeros(len(off[a:a + frames_per_call])))
+        out.append(o)
     return np.concatenate(out)
 
 
