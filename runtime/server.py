@@ -599,7 +599,7 @@ class LiveServer:
         if a.last_in_t is not None and not a.stale:
             gap = float(keep[0][0].t[0]) - a.last_in_t - 1.0 / max(a.fps, 1.0)
             if gap > 0:
-                a.shift += gap
+                a.skip(gap)
 
     def _drops(self, name: str) -> Counters:
         """The server's own drops of one avatar's frames, by reason (its source counts its own)."""

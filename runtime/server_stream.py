@@ -15,7 +15,8 @@ input's timestamps, so each output frame is matched to the input frame with the 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,6 +26,128 @@ from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.quat import quat_slerp
 
 HISTORY_S = 4.0
+_NO_T = np.zeros(0)  # shared, read-only: an empty history
+
+
+@dataclass(frozen=True)
+class TimelineState:
+    """One avatar's timeline (frozen; the stage functions below return new ones): the shift onto
+    the stylizer's clock, the input-rate estimate, the history that matches output frames to
+    their inputs, the held pose and the resume crossfade."""
+
+    fps: float  # estimated input rate
+    shift: float = 0.0  # stylizer time t' = t - shift
+    last_in_t: float | None = None  # runtime clock of the newest input frame (unshifted)
+    last_in_shifted: float | None = None
+    stale: bool = False
+    last_hold_pub: float = 0.0  # runtime clock of the last held frame published
+    held: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None  # rot, root, in_rot, in_root
+    resume_from: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    resume_left: int = 0
+    resume_total: int = 0
+    hist_t: np.ndarray = field(default_factory=lambda: _NO_T)  # (H,) shifted t, never written in place
+    hist: tuple = ()  # (H,) of (ingest time, rot (J, 4), root (3,))
+
+
+@dataclass(frozen=True)
+class AvatarState:
+    """Everything one avatar carries from tick to tick: the stylizer's stream state (its own
+    type: StreamState, the pool's RemoteState handle, PassThroughState) and the timeline."""
+
+    stream: Any
+    timeline: TimelineState
+
+
+def timeline_take(tl: TimelineState, fr: PoseFrames, resume_s: float) -> tuple[PoseFrames, TimelineState]:
+    """The waiting input (runtime clock) -> the same frames on the stylizer's timeline (handles
+    resume after a gap), and the new timeline."""
+    # ingest = the frame's arrival (live sources) or due time (clocked ones: when a live source
+    # would have delivered it), so a late loop shows as latency (issue 19, 12: stamping the
+    # hand-over instead hid the time a frame waited for a late tick)
+    ingest = fr.t
+    fps, shift, stale = tl.fps, tl.shift, tl.stale
+    resume_from, resume_left, resume_total = tl.resume_from, tl.resume_left, tl.resume_total
+    if len(fr) > 1:
+        dts = np.diff(fr.t)
+        dts = dts[dts > 0]
+        if dts.size:
+            fps = 0.8 * fps + 0.2 * float(np.clip(1.0 / np.median(dts), 1.0, 240.0))
+    elif tl.last_in_t is not None and not stale:
+        dt = fr.t[0] - tl.last_in_t
+        if dt > 0:
+            fps = 0.9 * fps + 0.1 * float(np.clip(1.0 / dt, 1.0, 240.0))
+    if tl.last_in_shifted is None:  # the stylizer's timeline starts at 0 (float32-safe)
+        shift = float(fr.t[0])
+    if stale and tl.last_in_shifted is not None:
+        # continue the stylizer's timeline one frame after the last frame it saw
+        shift = fr.t[0] - (tl.last_in_shifted + 1.0 / max(fps, 1.0))
+        stale = False
+        if tl.held is not None:
+            resume_from = tl.held
+            resume_total = resume_left = max(2, int(round(resume_s * fps)))
+    ts = fr.t - shift
+    if tl.last_in_shifted is not None:  # never let the stylizer's timeline go backwards
+        ts = np.maximum(ts, tl.last_in_shifted + 1e-6 * np.arange(1, len(ts) + 1))
+    hist_t = np.concatenate((tl.hist_t, np.asarray(ts, np.float64)))
+    hist = tl.hist + tuple((float(ingest[k]), fr.rot[k], fr.root_pos[k]) for k in range(len(fr)))
+    old = hist_t < ts[-1] - HISTORY_S  # drop the leading entries older than HISTORY_S
+    if old[0]:
+        i = int(np.argmin(old)) if not old.all() else len(old)
+        hist_t, hist = hist_t[i:], hist[i:]
+    return PoseFrames(ts, fr.rot, fr.root_pos), replace(
+        tl, fps=fps, shift=shift, stale=stale, resume_from=resume_from, resume_left=resume_left,
+        resume_total=resume_total, hist_t=hist_t, hist=hist, last_in_t=float(fr.t[-1]),
+        last_in_shifted=float(ts[-1]))
+
+
+def _match(tl: TimelineState, t_shifted: float):
+    if not len(tl.hist_t):
+        return None
+    i = int(np.searchsorted(tl.hist_t, t_shifted - 1e-9))
+    return tl.hist[min(i, len(tl.hist) - 1)]
+
+
+def timeline_finish(tl: TimelineState, out: PoseFrames) -> tuple[list, TimelineState]:
+    """Stylizer output (stylizer timeline) -> per published frame (k, ingest time, rot, root,
+    in_rot, in_root), the resume crossfade applied, and the new timeline (its held pose the last)."""
+    res = []
+    left = tl.resume_left
+    for k in range(len(out)):
+        m = _match(tl, float(out.t[k]))
+        if m is None:
+            continue
+        t_in, in_rot, in_root = m
+        rot, root = out.rot[k].astype(np.float32), out.root_pos[k].astype(np.float32)
+        if left > 0 and tl.resume_from is not None:
+            w = 1.0 - (left - 1) / tl.resume_total  # reaches 1 on the last one
+            hr, hp, hir, hip = tl.resume_from
+            rot, root = _blend(hr, hp, rot, root, w)
+            in_rot, in_root = _blend(hir, hip, in_rot, in_root, w)
+            left -= 1
+        res.append((k, t_in, rot, root, np.asarray(in_rot, np.float32), np.asarray(in_root, np.float32)))
+    if not res:
+        return res, (tl if left == tl.resume_left else replace(tl, resume_left=left))
+    return res, replace(tl, resume_left=left, held=res[-1][2:])
+
+
+def timeline_check_stale(tl: TimelineState, t_now: float, stale_after_s: float, hold_hz: float,
+                         waiting: bool) -> tuple[bool, bool, TimelineState]:
+    """-> (went stale now, publish the held pose now, new timeline). Stale after
+    `stale_after_s` without input (at least 3 frame periods); then the held pose every 1/hold_hz s."""
+    if tl.last_in_t is None or tl.held is None or waiting:
+        return False, False, tl
+    timeout = max(stale_after_s, 3.0 / max(tl.fps, 1.0))
+    went = not tl.stale and t_now - tl.last_in_t > timeout
+    if went:
+        tl = replace(tl, stale=True)
+    if not tl.stale or t_now - tl.last_hold_pub < 1.0 / hold_hz:
+        return went, False, tl
+    return went, True, replace(tl, last_hold_pub=t_now)
+
+
+def timeline_skip(tl: TimelineState, gap: float) -> TimelineState:
+    """The stylizer's timeline skips `gap` seconds of input (frames superseded by newer ones)."""
+    return replace(tl, shift=tl.shift + gap)
 
 
 @dataclass
@@ -47,30 +170,50 @@ class StreamStats:
 
 
 class AvatarStream:
+    """The I/O side of one avatar: its source, its inbox, sequence number and statistics, and the
+    one reference to its `AvatarState` (replaced by each stage, never changed in place)."""
+
     def __init__(self, name: str, source: Source, spec: str, state, style: str, strength: float = 1.0,
                  stale_after_s: float = 0.5, resume_s: float = 0.2, max_inbox_s: float = 1.0) -> None:
         self.name, self.source, self.spec = name, source, spec
-        self.state = state
+        self.avatar = AvatarState(state, TimelineState(fps=float(source.fps_hint)))
         self.style, self.strength = style, strength
         self.stale_after_s, self.resume_s, self.max_inbox_s = stale_after_s, resume_s, max_inbox_s
         self.inbox: list[tuple[PoseFrames, float]] = []  # (frames, ingest time)
         self.stats = StreamStats()
         self.seq = 0
-        self.fps = float(source.fps_hint)
-        self.shift = 0.0
-        self.last_in_t: float | None = None  # runtime clock of the newest input frame (unshifted)
-        self.last_in_shifted: float | None = None
-        self.stale = False
-        self.last_hold_pub = 0.0
-        self.held: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None  # rot, root, in_rot, in_root
-        self._resume_from: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._resume_left = 0
-        self._resume_total = 0
-        self._hist_t: deque = deque()  # shifted t
-        self._hist: deque = deque()  # (ingest time, rot, root)
         self.task = None  # the source reader task (owned by the server)
         self.closed = False
         self.last_error = ""
+
+    # -- the state, read-only views of the timeline ------------------------------------------
+    @property
+    def state(self):
+        """The stylizer's stream state."""
+        return self.avatar.stream
+
+    @state.setter
+    def state(self, st) -> None:
+        self.avatar = replace(self.avatar, stream=st)
+
+    @property
+    def timeline(self) -> TimelineState:
+        return self.avatar.timeline
+
+    def _set_timeline(self, tl: TimelineState) -> None:
+        if tl is not self.avatar.timeline:
+            self.avatar = replace(self.avatar, timeline=tl)
+
+    fps = property(lambda self: self.avatar.timeline.fps)
+    stale = property(lambda self: self.avatar.timeline.stale)
+    shift = property(lambda self: self.avatar.timeline.shift)
+    held = property(lambda self: self.avatar.timeline.held)
+    last_in_t = property(lambda self: self.avatar.timeline.last_in_t)
+    last_in_shifted = property(lambda self: self.avatar.timeline.last_in_shifted)
+
+    def skip(self, gap: float) -> None:
+        """The stylizer's timeline skips `gap` seconds (runtime/server.py `_supersede`)."""
+        self._set_timeline(timeline_skip(self.timeline, gap))
 
     # -- input ----------------------------------------------------------------------------
     def push(self, frames: PoseFrames) -> None:
@@ -90,78 +233,28 @@ class AvatarStream:
         if not self.inbox:
             return None
         fr = PoseFrames.concat([p for p, _ in self.inbox])
-        # ingest = the frame's arrival (live sources) or due time (clocked ones: when a live source
-        # would have delivered it), so a late loop shows as latency (issue 19, 12: stamping the
-        # hand-over instead hid the time a frame waited for a late tick)
-        ingest = fr.t
         self.inbox = []
         if len(fr) == 0:
             return None
-        if len(fr) > 1:
-            dts = np.diff(fr.t)
-            dts = dts[dts > 0]
-            if dts.size:
-                self.fps = 0.8 * self.fps + 0.2 * float(np.clip(1.0 / np.median(dts), 1.0, 240.0))
-        elif self.last_in_t is not None and not self.stale:
-            dt = fr.t[0] - self.last_in_t
-            if dt > 0:
-                self.fps = 0.9 * self.fps + 0.1 * float(np.clip(1.0 / dt, 1.0, 240.0))
-        if self.last_in_shifted is None:  # the stylizer's timeline starts at 0 (float32-safe)
-            self.shift = float(fr.t[0])
-        if self.stale and self.last_in_shifted is not None:
-            # continue the stylizer's timeline one frame after the last frame it saw
-            self.shift = fr.t[0] - (self.last_in_shifted + 1.0 / max(self.fps, 1.0))
-            self.stale = False
-            if self.held is not None:
-                self._resume_from = self.held
-                self._resume_total = self._resume_left = max(2, int(round(self.resume_s * self.fps)))
-        ts = fr.t - self.shift
-        if self.last_in_shifted is not None:  # never let the stylizer's timeline go backwards
-            ts = np.maximum(ts, self.last_in_shifted + 1e-6 * np.arange(1, len(ts) + 1))
-        for k in range(len(fr)):
-            self._hist_t.append(float(ts[k]))
-            self._hist.append((float(ingest[k]), fr.rot[k], fr.root_pos[k]))
-        while self._hist_t and self._hist_t[0] < ts[-1] - HISTORY_S:
-            self._hist_t.popleft()
-            self._hist.popleft()
-        self.last_in_t = float(fr.t[-1])
-        self.last_in_shifted = float(ts[-1])
-        return PoseFrames(ts, fr.rot, fr.root_pos)
-
-    def _match(self, t_shifted: float):
-        if not self._hist_t:
-            return None
-        i = int(np.searchsorted(np.fromiter(self._hist_t, float, len(self._hist_t)), t_shifted - 1e-9))
-        i = min(i, len(self._hist) - 1)
-        return self._hist[i]
+        out, tl = timeline_take(self.timeline, fr, self.resume_s)
+        self._set_timeline(tl)
+        return out
 
     # -- output ---------------------------------------------------------------------------
     def finish(self, out: PoseFrames, t_pub: float) -> list[OutFrame]:
         """Stylizer output (stylizer timeline) -> published frames, with the resume crossfade."""
+        poses, tl = timeline_finish(self.timeline, out)
+        self._set_timeline(tl)
         res = []
-        for k in range(len(out)):
-            m = self._match(float(out.t[k]))
-            if m is None:
-                continue
-            t_in, in_rot, in_root = m
-            rot, root = out.rot[k].astype(np.float32), out.root_pos[k].astype(np.float32)
-            if self._resume_left > 0 and self._resume_from is not None:
-                w = 1.0 - (self._resume_left - 1) / self._resume_total  # reaches 1 on the last one
-                hr, hp, hir, hip = self._resume_from
-                rot, root = _blend(hr, hp, rot, root, w)
-                in_rot, in_root = _blend(hir, hip, in_rot, in_root, w)
-                self._resume_left -= 1
+        for k, t_in, rot, root, in_rot, in_root in poses:
             self.seq += 1
             c = None if out.contacts is None else tuple(bool(x) for x in out.contacts[k])
-            f = OutFrame(self.name, self.seq, t_in, wall(t_in), wall(t_pub), self.fps, self.style, self.strength,
-                         False, rot, root, np.asarray(in_rot, np.float32), np.asarray(in_root, np.float32), c)
+            res.append(OutFrame(self.name, self.seq, t_in, wall(t_in), wall(t_pub), tl.fps, self.style,
+                                self.strength, False, rot, root, in_rot, in_root, c))
             lat = (t_pub - t_in) * 1e3
             self.stats.latencies_ms.append(lat)
             self.stats.period_ms.append(lat)
-            res.append(f)
         if res:
-            last = res[-1]
-            self.held = (last.rot, last.root_pos, last.in_rot, last.in_root_pos)
             self.stats.frames_out += len(res)
             self.stats.period_out += len(res)
         return res
@@ -169,19 +262,17 @@ class AvatarStream:
     def check_stale(self, t_now: float, hold_hz: float) -> OutFrame | None:
         """Mark the stream stale after `stale_after_s` without input; publish the held pose
         at `hold_hz` so receivers keep their avatar posed (and see `stale: true`)."""
-        if self.last_in_t is None or self.held is None or self.inbox:
-            return None
-        timeout = max(self.stale_after_s, 3.0 / max(self.fps, 1.0))
-        if not self.stale and t_now - self.last_in_t > timeout:
-            self.stale = True
+        went, publish, tl = timeline_check_stale(self.timeline, t_now, self.stale_after_s, hold_hz,
+                                                 bool(self.inbox))
+        self._set_timeline(tl)
+        if went:
             self.stats.stale_events += 1
-        if not self.stale or t_now - self.last_hold_pub < 1.0 / hold_hz:
+        if not publish:
             return None
-        self.last_hold_pub = t_now
         self.seq += 1
         self.stats.held_out += 1
-        r, p, ir, ip = self.held
-        return OutFrame(self.name, self.seq, t_now, wall(t_now), wall(t_now), self.fps, self.style, self.strength,
+        r, p, ir, ip = tl.held
+        return OutFrame(self.name, self.seq, t_now, wall(t_now), wall(t_now), tl.fps, self.style, self.strength,
                         True, r, p, ir, ip)
 
     def stats_line(self, period_s: float) -> str:

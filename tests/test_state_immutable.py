@@ -150,3 +150,50 @@ def test_state_objects_are_frozen_and_picklable(sty, walk):
     # the process pool's workers keep these states; a state still pickles whole
     back = pickle.loads(pickle.dumps(st))
     same(snapshot(st), snapshot(back), "the pickled state")
+
+
+def test_the_avatar_timeline_is_returned_not_changed(sty, walk):
+    """The server's per-avatar timeline (runtime/server_stream.py): input onto the stylizer's clock,
+    output matched to its input, the stream going stale, the held pose, the resume crossfade."""
+    from umsd_live.runtime.server_stream import (AvatarState, TimelineState, timeline_check_stale,
+                                                 timeline_finish, timeline_take)
+
+    av = AvatarState(sty.init_state("old"), TimelineState(fps=30.0))
+    t0, published, held, resumed = 1000.0, 0, 0, []
+
+    def checked(fn, *args):
+        before = snapshot((av, args))
+        out = fn(*args)
+        same(before, snapshot((av, args)), f"{fn.__name__}'s arguments")
+        return out
+
+    for i in range(len(walk)):
+        t = t0 + walk.t[i] + (2.0 if i >= 100 else 0.0)  # the input stops for 2 s after frame 99
+        if i == 100:
+            for k in range(60):  # the ticks of the gap: stale, then the held pose
+                went, pub, tl = checked(timeline_check_stale, av.timeline, t0 + walk.t[99] + k / 30, 0.5, 10.0,
+                                        False)
+                held += pub
+                av = replace_timeline(av, tl)
+            assert av.timeline.stale and held > 5
+        fr = PoseFrames(np.array([t]), walk.rot[i:i + 1], walk.root_pos[i:i + 1])
+        ts, tl = checked(timeline_take, av.timeline, fr, 0.2)
+        av = replace_timeline(av, tl)
+        out, st = sty.step(ts, av.stream)
+        av = dataclasses.replace(av, stream=st)
+        poses, tl = checked(timeline_finish, av.timeline, out)
+        av = replace_timeline(av, tl)
+        published += len(poses)
+        if i >= 100 and poses:
+            resumed.append(av.timeline.resume_left)
+    assert published > len(walk) - 5 and not av.timeline.stale
+    assert resumed[0] == av.timeline.resume_total - 1 >= 5 and resumed[-1] == 0  # the crossfade ran down
+    assert av.timeline.last_in_shifted < walk.t[-1] + 0.1  # the 2 s gap did not enter the stylizer's clock
+    for p in (av, av.timeline):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(p, dataclasses.fields(p)[0].name, None)
+    same(snapshot(av), snapshot(pickle.loads(pickle.dumps(av))), "the pickled avatar state")
+
+
+def replace_timeline(av, tl):
+    return dataclasses.replace(av, timeline=tl)
