@@ -42,7 +42,8 @@ def _same(a, b):
 
 @pytest.mark.parametrize("name", CLIPS)
 @pytest.mark.parametrize("settings", [None, G.GroundSettings(leg_style=0.5, foot_style=0.5, drop_reach=0.0,
-                                                             pole_style=0.3, stance_style=0.5, floor_y=-0.5)],
+                                                             pole_style=0.3, stance_style=0.5, stance_ahead=0.7,
+                                                             floor_y=-0.5)],
                          ids=["default", "other"])
 def test_fast_path_matches_the_reference_on_a_whole_clip(bandai_d2, name, settings):
     from umsd_live.model.motion.reader import read_canonical

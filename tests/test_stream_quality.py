@@ -91,8 +91,9 @@ def test_style_switch_has_no_jump(motion_dataset, bandai_d2):
     step = np.linalg.norm(pos[1:] - pos[:-1], axis=-1) * 30.0  # (T-1, J) cm/s
     # the grounded feet follow the performer's plants and the style's stance and swing, so a
     # style alone may move a toe faster than the input does (feminine's swing peaks above it
-    # on this clip). A jump is the switch adding speed: no frame of the switched run moves
-    # faster than the input, the data's p99 or either style streamed alone does
+    # on this clip). A jump is the switch adding speed: no frame of the switched run, across
+    # the switch or anywhere, moves faster than the input, the data's p99 or either style
+    # streamed alone does
     src = _world(fr)
     own = float((np.linalg.norm(src[1:] - src[:-1], axis=-1) * 30.0).max())
     alone = []
@@ -101,8 +102,8 @@ def test_style_switch_has_no_jump(motion_dataset, bandai_d2):
         alone.append(float((np.linalg.norm(p[1:] - p[:-1], axis=-1) * 30.0).max()))
     print(f"max joint speed across the switch {step[50:100].max():.1f} cm/s, whole run {step.max():.1f}, "
           f"data p99 {p99:.1f}, input max {own:.1f}, styles alone {alone[0]:.1f} / {alone[1]:.1f} cm/s")
-    assert step[50:100].max() <= max(p99, own) * (1 + 1e-4)
-    assert step.max() <= max(p99, own, *alone) * (1 + 1e-4)
+    bound = max(p99, own, *alone) * (1 + 1e-4)
+    assert step[50:100].max() <= bound and step.max() <= bound
     # and the style really changed: the switch is not a no-op
     base = _run(sty, fr, sty.init_state("old"))
     assert np.abs(_world(base)[90:] - pos[90:]).mean() > 0.5

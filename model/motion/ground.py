@@ -17,8 +17,9 @@ given the performer's input pose at the same timestamp and the styled pose:
 3. Locks: when a joint's contact begins, its lock is where the performer's joint is
    (horizontally) plus the style's stance, at the floor's height (so a planted foot never
    hovers). The stance is the styled feet's offset from the performer's in the performer's
-   heading frame, low-passed over `stance_smooth_s` (1 s): where the style puts the feet (wide,
-   narrow, toes out, one foot ahead), not the phase of its gait, which is not the performer's.
+   heading frame, low-passed over `stance_smooth_s` (1 s), across the heading only by default
+   (`stance_ahead`): where the style puts the feet (wide, narrow), not the stride or the phase
+   of its gait, which are the performer's, as the root path is.
    The free foot follows the performer's path moved by the same stance, so it lands on its
    lock. The lock's weight rises over `blend_in_s` and falls over `blend_out_s` after release,
    so nothing pops.
@@ -34,8 +35,9 @@ Why the stance, the styled knee and the 0.995 reach (docs/grounding.md): with th
 performer's plants, the performer's knee side and the hips lowered whenever the IK entered its
 soft zone, the style classifier read the performer's style in the legs and hips (teacher SRA
 46.9 % raw -> 18.8 % grounded on 32 validation pairs); each of the three gives some back,
-together 46.9 % there; on the 64 pairs of `umsd eval`, 39.1 % against the raw 43.8 %, and CRA
-falls from 56.2 to 50.0 % (the stance moves it).
+together 46.9 % there. On the 64 pairs of `umsd eval`, the whole stance gave SRA 39.1 % against
+the raw 43.8 % and CRA 50.0 against 56.2 %; the stance across the heading only (the default)
+gives SRA 35.9 %, CRA 54.7 %, and less slide (1.67 against 2.43 cm/s).
 
 Cost: `ground_frames` is the fast path (model/motion/ground_fast.py, plain Python floats per
 frame: a live call carries one or two frames, where every NumPy call costs a microsecond
@@ -96,6 +98,11 @@ class GroundSettings:
     # the style's stance: the styled feet's offset from the performer's (heading frame), low-passed
     # over stance_smooth_s, moves every lock and the free foot's path by stance_style of it
     stance_style: float = 1.0
+    # of the stance, the share along the heading: 0 keeps where the style puts the feet across
+    # (wide, narrow) and leaves the stride to the performer, whose root path the output keeps; a
+    # forward offset then only shifts a plant against that path (slide 2.4 -> 1.7 cm/s, CRA
+    # 50.0 -> 54.7 % teacher, 57.8 -> 64.1 % student; SRA 39.1 -> 35.9, 31.2 -> 28.1: docs/grounding.md)
+    stance_ahead: float = 0.0
     stance_smooth_s: float = 1.0
     pole_style: float = 1.0  # the knee bends to the styled knee's side (0: the performer's)
     # the hips come down only for a target beyond this fraction of the leg's length (the soft IK
@@ -110,7 +117,7 @@ class GroundSettings:
                 raise ValueError(f"ground setting {k} must be a finite number >= 0, got {v!r}")
         if self.floor_y is not None and not (isinstance(self.floor_y, (int, float)) and abs(self.floor_y) < 1e5):
             raise ValueError(f"ground setting floor_y must be a number of cm, got {self.floor_y!r}")
-        for k in ("leg_style", "foot_style", "stance_style", "pole_style", "drop_reach"):
+        for k in ("leg_style", "foot_style", "stance_style", "stance_ahead", "pole_style", "drop_reach"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and 0 <= v <= 1):
                 raise ValueError(f"ground setting {k} must be a number in [0, 1], got {v!r}")
@@ -433,7 +440,8 @@ def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, ro
             sx += a_st * (d_loc[i][k][0] - sx)
             sz += a_st * (d_loc[i][k][1] - sz)
             stance[k] = [sx, sz]
-            ox, oz = keep * (c_ * sx + s_ * sz), keep * (c_ * sz - s_ * sx)  # back to world
+            az = s.stance_ahead * sz
+            ox, oz = keep * (c_ * sx + s_ * az), keep * (c_ * az - s_ * sx)  # back to world
             OFF[i, k, 0], OFF[i, k, 2] = ox, oz
             if prev_in is not None:
                 v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt

@@ -248,6 +248,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     drop = st.drop
     fixed_floor = s.floor_y is not None
     keep, leg_style, foot_style = s.stance_style, s.leg_style, s.foot_style
+    ahead = s.stance_ahead
     swing = max(s.swing_height, 1e-6)
     reach = _REACH_SOFT if s.drop_reach <= 0 else (s.drop_reach * _LL[0], s.drop_reach * _LL[1])
     a_sp, share = s.speed_smooth_s, s.pole_style
@@ -282,7 +283,8 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             sx += a_st * ((c_ * dx - s_ * dz) - sx)
             sz += a_st * ((s_ * dx + c_ * dz) - sz)
             stance[k] = [sx, sz]
-            ox, oz = keep * (c_ * sx + s_ * sz), keep * (c_ * sz - s_ * sx)
+            az = ahead * sz
+            ox, oz = keep * (c_ * sx + s_ * az), keep * (c_ * az - s_ * sx)
             off.append((ox, oz))
             if prev_in is not None:
                 v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
