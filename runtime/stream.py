@@ -321,7 +321,7 @@ class Stylizer:
     def flush(self, st: StreamState) -> tuple[PoseFrames, StreamState]:
         """End of stream: denoise the remaining frames with whatever lookahead exists."""
         x0s, engs = self.engine.run([st.engine], final=True)
-        return self._finish([replace(st, engine=engs[0])], x0s, final=True)[0]
+        return self._finish([st], x0s, engines=engs, final=True)[0]
 
     def step_many(self, items: list[tuple[PoseFrames, StreamState]]) -> list:
         """Several streams in one batched pass. A stream with bad input gets a StreamInputError
@@ -338,8 +338,7 @@ class Stylizer:
                 continue
             live.append((i, frames, self._ingest(frames, st)))
         x0s, engs = self.engine.run([st.engine for _, _, st in live])
-        done = self._finish([replace(st, engine=e) for (_, _, st), e in zip(live, engs)], x0s,
-                            [f for _, f, _ in live])
+        done = self._finish([st for _, _, st in live], x0s, [f for _, f, _ in live], engs)
         for (i, _, _), out in zip(live, done):
             results[i] = out
         return results
@@ -372,31 +371,32 @@ class Stylizer:
 
     def _ingest(self, frames: PoseFrames, st: StreamState) -> StreamState:
         """Accepted frames -> grid frames -> features into the engine's buffer: the new state."""
-        if len(frames):
-            st = replace(st, last_t=float(frames.t[-1]), frames_in=st.frames_in + len(frames))
-        grid, resample = self.resampler.step(frames, st.resample)
-        if not len(grid):
-            return replace(st, resample=resample)
-        feats, yaws, encoder = encode_frames(grid, st.encoder)
-        grid_in = st.grid_in + tuple((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k]))
-                                     for k in range(len(grid)))
-        eng = self.engine.push(st.engine, torch.from_numpy(((feats - self._mean) / self._std).astype(np.float32)))
-        return replace(st, resample=resample, encoder=encoder, grid_in=grid_in, engine=eng)
+        new = {"last_t": float(frames.t[-1]), "frames_in": st.frames_in + len(frames)} if len(frames) else {}
+        grid, new["resample"] = self.resampler.step(frames, st.resample)
+        if len(grid):
+            feats, yaws, new["encoder"] = encode_frames(grid, st.encoder)
+            new["grid_in"] = st.grid_in + tuple((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k]))
+                                                for k in range(len(grid)))
+            new["engine"] = self.engine.push(st.engine, torch.from_numpy(
+                ((feats - self._mean) / self._std).astype(np.float32)))
+        return replace(st, **new)  # one new state per call (replace runs __init__ over every field)
 
     def _finish(self, sts: list[StreamState], x0s: list[torch.Tensor], inputs: list[PoseFrames] | None = None,
-                final: bool = False) -> list:
-        """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames).
-        NumPy float64 throughout (model/motion/quat_np.py: per-frame torch ops cost more in
-        dispatch than in arithmetic here). -> per stream (frames, new state)."""
+                engines: list | None = None, final: bool = False) -> list:
+        """Styled grid frames -> output at the input timestamps (inputs: this call's accepted frames;
+        engines: the streams' engine states after the run). NumPy float64 throughout
+        (model/motion/quat_np.py: per-frame torch ops cost more in dispatch than in arithmetic
+        here). -> per stream (frames, new state)."""
         out = []
         for k, (st, x0) in enumerate(zip(sts, x0s)):
             n = x0.shape[0]
             g_t = np.zeros(n)
             g_off = np.zeros((n, NUM_JOINTS, 4))
             g_dh = np.zeros(n)
+            new = {} if engines is None else {"engine": engines[k]}
             if n:
                 done = st.grid_in[:n]
-                st = replace(st, grid_in=st.grid_in[n:])
+                new["grid_in"] = st.grid_in[n:]
                 feat = x0.numpy() * self._std + self._mean  # (n, 88) de-normalised, float64
                 rot = qn.normalize(feat[:, : 4 * NUM_JOINTS].reshape(n, NUM_JOINTS, 4))
                 rot[:, 0] = qn.mul(qn.yaw_quat(np.array([d[3] for d in done])), rot[:, 0])
@@ -407,22 +407,22 @@ class Stylizer:
                 g_t = np.array([d[0] for d in done])
                 g_off = off
                 g_dh = s * (feat[:, -1] - np.array([d[2][1] for d in done]))
-                g_off, g_dh, st = self._smooth(st, g_off, g_dh)
+                g_off, g_dh, new["smooth_off"], new["smooth_dh"] = self._smooth_stages(st, g_off, g_dh)
             new_in = inputs[k] if inputs is not None else PoseFrames.empty()
             queued = st.upsample.pending  # the input frames the upsampler releases, in order
-            frames, upsample = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
-            frames, st = self._ground(replace(st, upsample=upsample), frames, queued, new_in)
-            out.append((frames, replace(st, frames_out=st.frames_out + len(frames))))
+            frames, new["upsample"] = self.upsampler.step(new_in, g_t, g_off, g_dh, st.upsample, final)
+            frames, new["contacts"], new["ground"] = self._ground(st, frames, queued, new_in)
+            new["frames_out"] = st.frames_out + len(frames)
+            out.append((frames, replace(st, **new)))  # one new state per stream and call
         return out
 
-    def _ground(self, st: StreamState, frames: PoseFrames, queued, new_in: PoseFrames
-                ) -> tuple[PoseFrames, StreamState]:
+    def _ground(self, st: StreamState, frames: PoseFrames, queued, new_in: PoseFrames) -> tuple:
         """The grounding stage on this call's released frames, against the input frames they were
         made from (the upsampler releases its queue, then this call's input, in order).
-        -> the grounded frames and the new state."""
+        -> the grounded frames, their contacts and the new GroundState."""
         n = len(frames)
         if not n or not st.ground_on or not self.settings.ground.enabled:
-            return frames, (st if st.contacts is None else replace(st, contacts=None))
+            return frames, None, st.ground
         m = min(n, len(queued))
         in_rot = np.concatenate([np.stack([q[1] for q in queued[:m]]).reshape(m, NUM_JOINTS, 4),
                                  new_in.rot[: n - m]]) if m else new_in.rot[:n]
@@ -431,7 +431,6 @@ class Stylizer:
         lim = self.limits if st.strength > 1.0 else None
         rot, root, contacts, ground = gnd.ground_frames(frames.t, in_rot, in_root, frames.rot, frames.root_pos,
                                                         st.ground, self.settings.ground, lim)
-        st = replace(st, contacts=contacts, ground=ground)
         if st.strength < 1.0:
             # below full style the legs' correction scales with it: the input is grounded already
             # (real motion), so at strength 0 the input comes back exactly, as without grounding
@@ -439,7 +438,7 @@ class Stylizer:
             legs = slice(gnd.LEGS[0][0], NUM_JOINTS)
             rot[:, legs] = qn.slerp(in_rot[:, legs].astype(np.float64), rot[:, legs], s)
             root[:, 1] = frames.root_pos[:, 1] + s * (root[:, 1] - frames.root_pos[:, 1])
-        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32), contacts), st
+        return PoseFrames(frames.t, rot.astype(np.float32), root.astype(np.float32), contacts), contacts, ground
 
     def _smooth_alpha(self) -> float:
         tau = self.settings.smooth_s
@@ -447,16 +446,22 @@ class Stylizer:
 
     def _smooth(self, st: StreamState, off: np.ndarray, dh: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, StreamState]:
+        """`_smooth_stages` with its stages put into a new state: -> (off, dh, new state)."""
+        off, dh, z, zh = self._smooth_stages(st, off, dh)
+        return off, dh, (st if z is st.smooth_off else replace(st, smooth_off=z, smooth_dh=zh))
+
+    def _smooth_stages(self, st: StreamState, off: np.ndarray, dh: np.ndarray) -> tuple:
         """Causal filters over grid frames, on the offsets' quaternion components (each input
         turned to the hemisphere of what it is combined with), normalised at the end: one-pole
         stages, z_s <- z_s + alpha (x_s - z_s) with x_s the previous stage's output. Linear
         filters on the components are what the frequency
         figures in StreamSettings describe: at 30 fps the offsets move by a few degrees per frame,
-        where they and slerp filters agree. -> filtered (off, dh) and the state with the new
-        filter stages (st's own arrays are not written: the stages are copied first)."""
+        where they and slerp filters agree. -> filtered (off, dh) and the new filter stages
+        (smooth_off (stages, J, 4), smooth_dh (stages,)); st's own arrays are not written: the
+        stages are copied first."""
         a = self._smooth_alpha()
         if a >= 1.0:
-            return off, dh, st
+            return off, dh, st.smooth_off, st.smooth_dh
         out_o, out_h = np.empty_like(off), np.empty_like(dh)
         # this call's own copies (stages x J x 4: a few hundred floats), updated in place below
         z = None if st.smooth_off is None else st.smooth_off.copy()
@@ -474,7 +479,7 @@ class Stylizer:
                     x, xh = z[i], zh[i]
             x, xh = z[-1], zh[-1]
             out_o[k], out_h[k] = qn.normalize(x), xh
-        return out_o, out_h, replace(st, smooth_off=z, smooth_dh=zh)
+        return out_o, out_h, z, zh
 
 
 def settle_heap() -> None:

@@ -96,7 +96,7 @@ def walk(data_dir) -> PoseFrames:
 def test_no_stage_changes_the_state_it_is_given(sty, walk, monkeypatch):
     w = Watch(monkeypatch)
     for owner, name in ((sty.resampler, "step"), (sty.upsampler, "step"), (sty.engine, "push"),
-                        (sty.engine, "run"), (sty, "_ingest"), (sty, "_finish"), (sty, "_smooth"),
+                        (sty.engine, "run"), (sty, "_ingest"), (sty, "_finish"), (sty, "_smooth_stages"),
                         (sty, "_ground"), (stream_mod, "encode_frames"), (gnd, "ground_frames")):
         w.wrap(owner, name)
     a, b = sty.init_state("old", seed=1), sty.init_state("angry", seed=2, strength=0.5)
@@ -121,7 +121,7 @@ def test_no_stage_changes_the_state_it_is_given(sty, walk, monkeypatch):
     same(before, snapshot(a), "flush's state")
     assert a2 is not a and a2.frames_out == n
     # every stage ran and was checked
-    assert set(w.calls) == {"step", "push", "run", "_ingest", "_finish", "_smooth", "_ground", "encode_frames",
+    assert set(w.calls) == {"step", "push", "run", "_ingest", "_finish", "_smooth_stages", "_ground", "encode_frames",
                             "ground_frames"}
 
 
