@@ -63,11 +63,11 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
         return s.getsockname()[1]
 
 
-def rss_mb(pid: int) -> float | None:
+def rss_mb(pid: int, field: str = "VmRSS") -> float | None:
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         return None
@@ -374,7 +374,9 @@ def main() -> None:
                     rss.append((round(t - t0, 1), round(mb, 1)))
                 loads.append((round(t - t0, 1), la[0]))
                 p = sub.take_period()
+                anon = rss_mb(server.proc.pid, "RssAnon")  # heap growth shows here, mapped libraries in RssFile
                 timeline.append({"t_s": round(t - t0, 1), "rss_mb": None if mb is None else round(mb, 1),
+                                 "rss_anon_mb": None if anon is None else round(anon, 1),
                                  "load1": la[0], "fps": {a: round(len(v) / SAMPLE_S, 1) for a, v in p.items()},
                                  "p99_ms": {a: pct(v, 99) for a, v in p.items()}})
             if t >= next_write:
