@@ -46,7 +46,9 @@ def test_avatar_stream_history_inbox_and_latencies_stay_bounded(monkeypatch):
         if i % 5000 == 0:  # the stats line empties the period list
             a.stats_line(10.0)
     cap = int(HISTORY_S * 60) + 4
-    assert len(a._hist) == len(a._hist_t) <= cap
+    tl = getattr(a, "timeline", None)  # the history lives in the frozen TimelineState (or, before, on the stream)
+    hist, hist_t = (tl.hist, tl.hist_t) if tl is not None else (a._hist, a._hist_t)
+    assert len(hist) == len(hist_t) <= cap
     assert len(a.stats.latencies_ms) <= 20000
     assert len(a.stats.period_ms) <= 15000
 
