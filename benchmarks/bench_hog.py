@@ -30,7 +30,8 @@ import zmq
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_soak import CLIP, FPS, REPO, Server, Subscriber, free_port, loadavg, parse_log, pct, write_json  # noqa: E402
+from bench_soak import (CLIP, FPS, REPO, Server, Subscriber, free_port, loadavg, parse_log, pct,  # noqa: E402
+                        stop_thread, write_json)
 
 from umsd_live.adapters.demo import DemoWalk  # noqa: E402
 from umsd_live.adapters.pose_schema import encode_pose  # noqa: E402
@@ -62,10 +63,7 @@ class Feed(threading.Thread):
             k += 1
 
     def close(self) -> None:
-        self.stop_ev.set()
-        if self.is_alive():
-            self.join(5)
-        self.pub.close()
+        stop_thread(self, self.pub)
 
 
 class SendTimes(Subscriber):
@@ -76,40 +74,12 @@ class SendTimes(Subscriber):
         self.feed = feed
         self.from_send: list[float] = []
 
-    def run(self) -> None:  # the parent's loop, with one more measurement for a2
-        from umsd_live.adapters.pose_schema import SchemaError, decode_pose
-
-        while not self.stop_ev.is_set():
-            if not self.sock.poll(100):
-                continue
-            while True:
-                try:
-                    parts = self.sock.recv_multipart(zmq.NOBLOCK)
-                except zmq.Again:
-                    break
-                t = time.time()
-                try:
-                    m = decode_pose(parts)
-                except SchemaError:
-                    self.bad += 1
-                    continue
-                with self.lock:
-                    last = self._seq.get(m.avatar)
-                    if last is not None and m.seq > last + 1:
-                        self.gaps[m.avatar] += m.seq - last - 1
-                    self._seq[m.avatar] = m.seq
-                    if m.stale:
-                        self.held[m.avatar] += 1
-                        continue
-                    ms = (t - m.t_src) * 1e3
-                    self.frames[m.avatar] += 1
-                    self.lat[m.avatar].append(ms)
-                    self.period[m.avatar].append(ms)
-                    if m.avatar == "a2":
-                        sent = self.feed.sent
-                        i = bisect.bisect_right(sent, m.t_src) - 1
-                        if i >= 0:
-                            self.from_send.append((t - sent[i]) * 1e3)
+    def measured(self, m, t: float) -> None:  # a2's latency from the feed's send time
+        if m.avatar == "a2":
+            sent = self.feed.sent
+            i = bisect.bisect_right(sent, m.t_src) - 1
+            if i >= 0:
+                self.from_send.append((t - sent[i]) * 1e3)
 
 
 def phase(sub: SendTimes, log: Path, offset: int, seconds: float, frames0: dict, fs0: int) -> tuple[dict, int]:

@@ -160,6 +160,10 @@ class Subscriber(threading.Thread):
                     self.frames[m.avatar] += 1
                     self.lat[m.avatar].append(ms)
                     self.period[m.avatar].append(ms)
+                    self.measured(m, t)
+
+    def measured(self, m, t: float) -> None:
+        """One more measurement of a decoded frame m received at t (under the lock): none here."""
 
     def take_period(self) -> dict:
         with self.lock:
@@ -241,11 +245,16 @@ class Traffic(threading.Thread):
             k += 1
 
     def close(self) -> None:
-        self.stop_ev.set()
-        if self.is_alive():
-            self.join(5)
-        self.pub.close()
-        self.udp.close()
+        stop_thread(self, self.pub, self.udp)
+
+
+def stop_thread(th: threading.Thread, *socks) -> None:
+    """Stop a sender thread (its stop_ev), wait for it a while, close its sockets."""
+    th.stop_ev.set()
+    if th.is_alive():
+        th.join(5)
+    for s in socks:
+        s.close()
 
 
 def parse_log(text: str) -> dict:

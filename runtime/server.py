@@ -290,7 +290,10 @@ class LiveServer:
         name = self._pick_name(inp)
         self._ready[name] = None  # reserved while it loads
         try:
-            src = await asyncio.to_thread(self._make_source, inp)
+            # at start-up on the loop, as each input's reader starts right after it: a worker thread
+            # needs the GIL back after every small torch op, and a source that never suspends (a
+            # clock far behind) held it so that the next input's demo walk took over 10 s to build
+            src = await asyncio.to_thread(self._make_source, inp) if self.started else self._make_source(inp)
             if admission:
                 fps_now = sum(a.fps for a in self.avatars.values() if not a.stale)
                 fps_now += sum(s.fps_hint for s in self._ready.values() if s is not None)
