@@ -89,9 +89,11 @@ def test_ground_frames_is_the_fast_path_and_disabled_returns_the_input(bandai_d2
     t = np.arange(40) / FPS
     a = G.ground_frames(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
     b = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
+    # exact: ground_frames is this fast path, the same code on the same inputs in one process
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     off = G.GroundSettings(enabled=False)
     r, p, c, st = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state(off), off)
+    # exact: switched off, the stage returns the styled pose's own values (copied bits)
     assert np.array_equal(r, rot[:40])
     assert np.array_equal(p, root[:40]) and not c.any() and st.prev_t is None
 
@@ -133,6 +135,7 @@ def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2)
     bent[:, neck] = qn.mul(about(100.0, (0, 0, 1)), rot[:, neck])  # the head below the neck
     ref = both(bent, open_box)
     lifted = np.abs(ref[:, neck] - bent[:, neck]).max(-1) > 1e-6
+    # exact: the joints before the neck are not corrected here, so they are copied bits
     assert lifted.all() and np.array_equal(ref[:, :neck], bent[:, :neck])
     P = _world(ref)
     assert (P[:, JOINTS.index("Head"), 1] > P[:, neck, 1]).all()
