@@ -11,6 +11,8 @@ from umsd_live.model.motion import ground as G
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.ground_fast import ground_frames_fast
 
+from floats import assert_same_bits
+
 FPS = 30.0
 TOL = 1e-9
 CLIPS = ["dataset-2_walk_normal_008.bvh", "dataset-2_run_feminine_002.bvh", "dataset-2_walk-turn-left_elderly_003.bvh"]
@@ -90,12 +92,14 @@ def test_ground_frames_is_the_fast_path_and_disabled_returns_the_input(bandai_d2
     a = G.ground_frames(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
     b = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state())
     # exact: ground_frames is this fast path, the same code on the same inputs in one process
-    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert_same_bits(a[0], b[0], "rotations")
+    assert_same_bits(a[1], b[1], "root")
     off = G.GroundSettings(enabled=False)
     r, p, c, st = ground_frames_fast(t, m.rot[:40], m.root_pos[:40], rot[:40], root[:40], G.init_state(off), off)
     # exact: switched off, the stage returns the styled pose's own values (copied bits)
-    assert np.array_equal(r, rot[:40])
-    assert np.array_equal(p, root[:40]) and not c.any() and st.prev_t is None
+    assert_same_bits(r, rot[:40], "rotations")
+    assert_same_bits(p, root[:40], "root")
+    assert not c.any() and st.prev_t is None
 
 
 def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2):
@@ -136,7 +140,8 @@ def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2)
     ref = both(bent, open_box)
     lifted = np.abs(ref[:, neck] - bent[:, neck]).max(-1) > 1e-6
     # exact: the joints before the neck are not corrected here, so they are copied bits
-    assert lifted.all() and np.array_equal(ref[:, :neck], bent[:, :neck])
+    assert lifted.all()
+    assert_same_bits(ref[:, :neck], bent[:, :neck], "joints before the neck")
     P = _world(ref)
     assert (P[:, JOINTS.index("Head"), 1] > P[:, neck, 1]).all()
 

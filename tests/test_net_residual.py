@@ -4,6 +4,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+
+from floats import assert_same_bits
 import torch
 
 from umsd_live.model.motion.dataset import load_dataset
@@ -49,7 +51,7 @@ def test_config_switch_defaults_off_and_committed_checkpoints_load_as_before():
     m, c, _ = load_checkpoint(default_checkpoint_path())
     assert c.residual is False
     x, t, content, _ = _inputs()
-    assert torch.equal(m.to_diffused(x.float(), content.float()), x.float())  # the x0 network: identity maps
+    assert_same_bits(m.to_diffused(x.float(), content.float()), x.float(), "x0 network: identity map")
 
 
 @pytest.mark.parametrize("hop,la", [(None, 0), (5, 0), (5, 3), (8, 4)])
@@ -57,7 +59,7 @@ def test_zero_head_returns_the_content_exactly(hop, la):
     m = _net(zero=True)
     x, t, content, style = _inputs()
     # exact by construction on any CPU: a zero head gives content + s * 0, and x + 0.0 == x in IEEE
-    assert torch.equal(m(x, t, content, style, hop=hop, lookahead=la), content)
+    assert_same_bits(m(x, t, content, style, hop=hop, lookahead=la), content, "zero head")
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])

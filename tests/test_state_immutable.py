@@ -23,6 +23,8 @@ from umsd_live.runtime.engine import EngineState, StyleSlot
 from umsd_live.runtime.stream import StreamInputError, StreamState, Stylizer
 from umsd_live.runtime.stream_io import EncoderState, ResampleState, UpsampleState
 
+from floats import same_bits
+
 FROZEN = (StreamState, EngineState, StyleSlot, ResampleState, EncoderState, UpsampleState, gnd.GroundState)
 
 
@@ -46,9 +48,9 @@ def same(a, b, path="state") -> None:
     assert a[0] == b[0], f"{path}: {a[0]} became {b[0]}"
     kind, va, vb = a[0], a[1], b[1]
     if kind == "tensor":
-        assert va.shape == vb.shape and va.dtype == vb.dtype and torch.equal(va, vb), f"{path}: tensor written"
+        assert same_bits(va, vb), f"{path}: tensor written"
     elif kind == "array":
-        assert va.shape == vb.shape and np.array_equal(va, vb, equal_nan=True), f"{path}: array written"
+        assert same_bits(va, vb), f"{path}: array written"
     elif kind in ("tuple", "list"):
         assert len(va) == len(vb), f"{path}: length {len(va)} became {len(vb)}"
         for i, (x, y) in enumerate(zip(va, vb)):
