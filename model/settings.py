@@ -12,7 +12,14 @@ the TOML table (flags win). A field marked `internal=True` has neither (derived 
 `validate(self)` in `__post_init__` checks each value against the field's annotation (TOML has no
 schema of its own: a string where a number belongs is a one-line error naming the key), its
 `choices` and its `bounds`.
-`renamed_flag` keeps an old flag name working, with a one-line warning naming the new one.
+`renamed_flag` keeps an old flag name working, with a one-line warning naming the new one; a
+field's `renamed=("--old",)` adds those aliases right after its flag.
+
+A command without a settings file (every one but `umsd live`) calls `add_flags(p, cls, toml=False)`:
+each flag then carries its field's default and argparse checks its choices, as a hand-written flag
+would; `positional`, `required`, `nargs` and `group` (a mutually exclusive group, by name) cover
+the rest of what those commands' flags need. Each command module names its dataclass `SETTINGS`
+(tests/test_settings.py: the parser's flags are the dataclass's fields, for every command).
 
 Here in model/ (not runtime/) because the model's commands (train, distill, transfer, eval) use
 `renamed_flag` too, and model/ imports nothing from runtime/.
@@ -32,14 +39,17 @@ _MISSING = dataclasses.MISSING
 
 def setting(default: Any = _MISSING, *, help: str = "", flag: str | None = None, metavar: str | None = None,
             choices: tuple | None = None, bounds: tuple | None = None, action: str | None = None,
-            internal: bool = False, default_factory: Any = _MISSING) -> Any:
+            internal: bool = False, default_factory: Any = _MISSING, renamed: tuple[str, ...] = (),
+            positional: bool = False, required: bool = False, nargs: str | None = None,
+            group: str | None = None) -> Any:
     """A dataclass field with what its flag and TOML key need.
 
     action: None (takes a value), "append" (repeatable, a list), "store_true" / "store_false"
     (a switch; for store_false name the flag, e.g. flag="--no-ground"). bounds=(lo, hi) is a
-    closed range [lo, hi]; a bound may be None."""
+    closed range [lo, hi]; a bound may be None. renamed: old flag names kept as deprecated aliases."""
     meta = {"help": help, "flag": flag, "metavar": metavar, "choices": choices, "bounds": bounds,
-            "action": action, "internal": internal}
+            "action": action, "internal": internal, "renamed": tuple(renamed), "positional": positional,
+            "required": required, "nargs": nargs, "group": group}
     if default_factory is not _MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -50,7 +60,18 @@ def _fields(cls) -> list[dataclasses.Field]:
 
 
 def flag_of(f: dataclasses.Field) -> str:
+    if f.metadata.get("positional"):
+        return f.name
     return f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+
+
+def flags_of(cls) -> dict[str, str]:
+    """Every option string the fields generate (aliases included; a positional by its name) -> its field."""
+    out = {}
+    for f in _fields(cls):
+        out[flag_of(f)] = f.name
+        out.update((old, f.name) for old in f.metadata.get("renamed", ()))
+    return out
 
 
 def toml_keys(cls) -> set[str]:
@@ -67,21 +88,43 @@ def _scalar(hint) -> type | None:
     return hint if hint in (int, float, str) else None
 
 
-def add_flags(p: argparse.ArgumentParser, cls) -> None:
-    """One flag per field. Every flag defaults to None, so `merge` can tell "not given" apart."""
+def add_flags(p: argparse.ArgumentParser, cls, toml: bool = True) -> None:
+    """One flag per field. toml=True: every flag defaults to None, so `given_flags` can tell "not
+    given" apart and lay the flags over the TOML table (validate checks the choices). toml=False:
+    the field's default and choices go to argparse itself."""
     hints = typing.get_type_hints(cls)
+    groups: dict = {}  # name -> its mutually exclusive group
     for f in _fields(cls):
         m = f.metadata
-        kw: dict = {"dest": f.name, "default": None, "help": m.get("help") or None}
+        kw: dict = {"help": m.get("help") or None}
+        if not m.get("positional"):
+            kw["dest"] = f.name
+        if toml:
+            kw["default"] = None
+        elif f.default is not _MISSING:
+            kw["default"] = f.default
+        elif f.default_factory is not _MISSING:
+            kw["default"] = f.default_factory()
         if m.get("action") in ("store_true", "store_false"):
             kw["action"] = m["action"]
         else:
-            kw["type"] = _scalar(hints[f.name]) or str
+            scalar = _scalar(hints[f.name])
+            if scalar in (int, float) or toml:
+                kw["type"] = scalar or str
+            for key in ("metavar", "nargs") + (() if toml else ("choices",)):
+                if m.get(key) is not None:
+                    kw[key] = m[key]
             if m.get("action") == "append":
                 kw["action"] = "append"
-            if m.get("metavar"):
-                kw["metavar"] = m["metavar"]
-        p.add_argument(flag_of(f), **kw)
+        if m.get("required"):
+            kw["required"] = True
+        where = p
+        if m.get("group"):
+            where = groups.get(m["group"]) or groups.setdefault(m["group"], p.add_mutually_exclusive_group())
+        where.add_argument(flag_of(f), **kw)
+        alias = {k: kw[k] for k in ("type", "metavar", "choices") if k in kw}
+        for old in m.get("renamed", ()):
+            renamed_flag(p, old, flag_of(f), dest=f.name, **alias)
 
 
 def _type_ok(v, hint) -> bool:

@@ -31,24 +31,37 @@ from __future__ import annotations
 import json
 import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 FPS_IN = 60.0
 from umsd_live.model.motion.resample import MODEL_FPS  # noqa: E402
+from umsd_live.model.settings import add_flags, setting  # noqa: E402
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """`umsd bench`'s flags, one per field (model/settings.py)."""
+
+    json: str | None = setting(None, help="write the results here (also printed)")
+    checkpoint: str | None = setting(None, help="student checkpoint (default: the committed student)")
+    streams: str = setting("1,4,16,32")
+    threads: str = setting("1,2")
+    seconds: float = setting(6.0, help="stream seconds per measurement")
+    long_minutes: float = setting(10.0, help="the flatness run's later mark, in stream minutes (the stream runs "
+                                             "10 s past it)")
+    quick: bool = setting(False, action="store_true", help="small sizes, for a smoke test")
+    compile: bool = setting(True, flag="--no-compile", action="store_false",
+                            help="trace the window graphs instead of compiling them (StreamSettings.compile); by "
+                                 "default the runtime's compiled graphs are measured, and the traced twin beside them")
+
+
+SETTINGS = BenchSettings
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--json", help="write the results here (also printed)")
-    p.add_argument("--checkpoint", help="student checkpoint (default: the committed student)")
-    p.add_argument("--streams", default="1,4,16,32")
-    p.add_argument("--threads", default="1,2")
-    p.add_argument("--seconds", type=float, default=6.0, help="stream seconds per measurement")
-    p.add_argument("--long-minutes", type=float, default=10.0, help="the flatness run's later mark, in stream minutes (the stream runs 10 s past it)")
-    p.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
-    p.add_argument("--no-compile", action="store_false", dest="compile",
-                   help="trace the window graphs instead of compiling them (StreamSettings.compile); by default "
-                        "the runtime's compiled graphs are measured, and the traced twin beside them")
+    add_flags(p, BenchSettings, toml=False)
 
 
 def demo_frames(seconds: float):

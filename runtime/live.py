@@ -23,11 +23,14 @@ from umsd_live.adapters.replay import BvhRecorderSink, BvhReplaySource, record_f
 from umsd_live.adapters.vmc_io import OscControlServer, VmcReceiverSource, VmcSenderSink
 from umsd_live.adapters.ws_io import WebSocketServer
 from umsd_live.adapters.zmq_io import ZmqPubSink, ZmqSubSource
-from umsd_live.model.settings import add_flags, check_toml, given_flags, renamed_flag
+from umsd_live.model.settings import add_flags, check_toml, given_flags
 
 from .passthrough import PassThroughStylizer
 from .server import LiveConfig, LiveServer
 from .stylizer import StylizerProtocol
+
+
+SETTINGS = LiveConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,7 +38,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_flags(p, LiveConfig)
     p.add_argument("--config", metavar="FILE.toml", help="settings file: LiveConfig's field names as keys "
                                                           "(flags override it)")
-    renamed_flag(p, "--steps", "--sampling-steps", dest="sampling_steps", type=int, metavar="K")
 
 
 class StartupError(RuntimeError):

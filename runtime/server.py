@@ -118,7 +118,7 @@ class LiveConfig:
     passthrough: bool = setting(False, action="store_true",
                                 help="no model: output = input (measures the plumbing alone)")
     # the stylizer's StreamSettings (runtime/stream.py); the defaults are StreamSettings' own
-    sampling_steps: int = setting(2, metavar="K", choices=(1, 2, 4),
+    sampling_steps: int = setting(2, metavar="K", choices=(1, 2, 4), renamed=("--steps",),
                                   help="sampling steps K of the few-step student (1, 2 or 4; default 2)")
     hop: int = setting(1, metavar="H", bounds=(1, 16), help="model frames (30 fps) per window (default 1)")
     lookahead: int = setting(0, metavar="L", bounds=(0, 16),

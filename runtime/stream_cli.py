@@ -11,31 +11,41 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
+from umsd_live.model.settings import add_flags, setting
+
+
+@dataclass(frozen=True)
+class StreamCommandSettings:
+    """`umsd stream`'s flags, one per field (model/settings.py); not the stylizer's StreamSettings."""
+
+    input: str | None = setting(None, required=True,
+                                help="content BVH (canonical skeleton or a rig umsd retarget knows)")
+    style: str | None = setting(None, group="style", help="style example clip (BVH)")
+    style_name: str | None = setting(None, group="style", help="a style from the checkpoint's style bank")
+    out: str | None = setting(None, required=True, help="output BVH")
+    steps: int = setting(2, flag="--sampling-steps", renamed=("--steps",), choices=(1, 2, 4),
+                         help="sampling steps K (default 2)")
+    hop: int | None = setting(None, help="model frames per window (default: runtime default)")
+    lookahead: int | None = setting(None, help="look-ahead model frames (0 = causal)")
+    chunk: int = setting(1, help="input frames per step call (1 = frame by frame)")
+    strength: float = setting(1.0)
+    checkpoint: str | None = setting(None, help="student or default checkpoint (default: the committed student)")
+    seed: int = setting(0)
+    threads: int = setting(1)
+    json: bool = setting(False, action="store_true", help="print a JSON summary")
+    no_ground: bool = setting(False, action="store_true", help="skip the grounding stage (the performer's foot "
+                              "plants, leg IK, the floor, body limits)")
+
+
+SETTINGS = StreamCommandSettings
+
 
 def add_arguments(p) -> None:
-    from umsd_live.model.settings import renamed_flag
-
-    p.add_argument("--input", required=True, help="content BVH (canonical skeleton or a rig umsd retarget knows)")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--style", help="style example clip (BVH)")
-    g.add_argument("--style-name", help="a style from the checkpoint's style bank")
-    p.add_argument("--out", required=True, help="output BVH")
-    p.add_argument("--sampling-steps", dest="steps", type=int, default=2, choices=(1, 2, 4),
-                   help="sampling steps K (default 2)")
-    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, choices=(1, 2, 4))
-    p.add_argument("--hop", type=int, default=None, help="model frames per window (default: runtime default)")
-    p.add_argument("--lookahead", type=int, default=None, help="look-ahead model frames (0 = causal)")
-    p.add_argument("--chunk", type=int, default=1, help="input frames per step call (1 = frame by frame)")
-    p.add_argument("--strength", type=float, default=1.0)
-    p.add_argument("--checkpoint", help="student or default checkpoint (default: the committed student)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--no-ground", action="store_true",
-                   help="skip the grounding stage (the performer's foot plants, leg IK, the floor, body limits)")
+    add_flags(p, StreamCommandSettings, toml=False)
 
 
 def run(args) -> int:

@@ -13,8 +13,11 @@ turns that stage off (StreamSettings.ground.enabled) to score the student's raw 
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 import numpy as np
+
+from umsd_live.model.settings import add_flags, setting
 
 FPS = 30.0
 
@@ -55,30 +58,36 @@ class StreamTransfer:
         return v
 
 
-def add_arguments(p) -> None:
-    from umsd_live.model.settings import renamed_flag
+@dataclass(frozen=True)
+class EvalStreamSettings:
+    """`umsd eval-stream`'s flags, one per field (model/settings.py)."""
 
-    p.add_argument("--checkpoint", help="student checkpoint (default: the committed student)")
-    p.add_argument("--sampling-steps", dest="steps", type=int, default=2, choices=(1, 2, 4),
-                   help="sampling steps K of the student (default 2)")
-    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, choices=(1, 2, 4))
-    p.add_argument("--hop", type=int, default=None)
-    p.add_argument("--lookahead", type=int, default=None)
-    p.add_argument("--strength", type=float, default=1.0, help="style strength (0 = input, 1 = full)")
-    p.add_argument("--smooth-s", type=float, default=None,
-                   help="time constant of the style-offset low-pass, seconds (0 = off; default: StreamSettings')")
-    p.add_argument("--smooth-stages", type=int, default=None, choices=(1, 2, 3, 4),
-                   help="one-pole stages of that low-pass (default: StreamSettings')")
-    p.add_argument("--no-ground", action="store_true", help="turn the stylizer's grounding stage off")
-    p.add_argument("--pairs", type=int, default=64)
-    p.add_argument("--paired", type=int, default=24,
-                   help="paired-error cases (dataset-2 normal takes into the dataset-2 styles; 0 = none)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-frames", type=int, default=240)
-    p.add_argument("--json")
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--data")
-    p.add_argument("--no-progress", action="store_true")
+    checkpoint: str | None = setting(None, help="student checkpoint (default: the committed student)")
+    steps: int = setting(2, flag="--sampling-steps", renamed=("--steps",), choices=(1, 2, 4),
+                         help="sampling steps K of the student (default 2)")
+    hop: int | None = setting(None)
+    lookahead: int | None = setting(None)
+    strength: float = setting(1.0, help="style strength (0 = input, 1 = full)")
+    smooth_s: float | None = setting(None, help="time constant of the style-offset low-pass, seconds (0 = off; "
+                                                "default: StreamSettings')")
+    smooth_stages: int | None = setting(None, choices=(1, 2, 3, 4),
+                                        help="one-pole stages of that low-pass (default: StreamSettings')")
+    no_ground: bool = setting(False, action="store_true", help="turn the stylizer's grounding stage off")
+    pairs: int = setting(64)
+    paired: int = setting(24, help="paired-error cases (dataset-2 normal takes into the dataset-2 styles; 0 = none)")
+    seed: int = setting(0)
+    max_frames: int = setting(240)
+    json: str | None = setting(None)
+    threads: int = setting(1)
+    data: str | None = setting(None)
+    no_progress: bool = setting(False, action="store_true")
+
+
+SETTINGS = EvalStreamSettings
+
+
+def add_arguments(p) -> None:
+    add_flags(p, EvalStreamSettings, toml=False)
 
 
 def run(args) -> int:

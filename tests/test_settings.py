@@ -10,7 +10,7 @@ import importlib
 
 import pytest
 
-from umsd_live.model.settings import flag_of, toml_keys
+from umsd_live.model.settings import flag_of, flags_of, toml_keys
 from umsd_live.runtime import live
 from umsd_live.runtime.cli import COMMANDS, main
 from umsd_live.runtime.server import LiveConfig
@@ -150,3 +150,61 @@ def test_renamed_steps_flags(command, new, capsys):
     b = p.parse_args([*required, "--steps", "4"])
     assert vars(b) == vars(a)  # the alias lands in the same place
     assert capsys.readouterr().err == f"umsd {command}: --steps is deprecated, use {new}\n"
+
+
+def _command_parser(command: str) -> tuple[argparse.ArgumentParser, type]:
+    """The parser `umsd COMMAND` builds (for `umsd data`, its `check` subcommand's) and the
+    command module's settings dataclass."""
+    mod = importlib.import_module(COMMANDS[command][0])
+    p = argparse.ArgumentParser(prog=f"umsd {command}")
+    mod.add_arguments(p)
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            p = a.choices["check"]
+    return p, mod.SETTINGS
+
+
+@pytest.mark.parametrize("command", sorted(COMMANDS))
+def test_every_commands_flags_are_its_settings_fields(command):
+    """For every command: the option strings (positionals by name) are exactly the settings
+    dataclass's fields' flags and deprecated aliases, each landing on its field; a command without
+    a TOML file gives each flag its field's default and help; `umsd live`'s TOML keys are its fields."""
+    p, cls = _command_parser(command)
+    assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
+    got: dict[str, str] = {}
+    for a in p._actions:
+        if isinstance(a, argparse._HelpAction):
+            continue
+        for o in a.option_strings or [a.dest]:
+            got[o] = a.dest
+    if command == "live":
+        assert got.pop("--config") == "config" and toml_keys(cls) == set(fields)
+    assert got == flags_of(cls)
+    assert set(got.values()) == set(fields)
+    for a in p._actions:
+        f = fields.get(a.dest)
+        if f is None or a.option_strings and a.option_strings[0] in f.metadata["renamed"]:
+            continue
+        assert (a.help or "") == f.metadata["help"], a.dest
+        if command != "live":
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            assert a.default == default, a.dest
+    assert [old for f in fields.values() for old in f.metadata["renamed"]] == (
+        [] if command in ("data", "retarget", "bench") else ["--steps"])
+
+
+def test_settings_drive_parsing_of_a_command_without_toml(capsys):
+    """`umsd stream`'s StreamCommandSettings: defaults, a required flag, the style group, the choices."""
+    p, cls = _command_parser("stream")
+    a = p.parse_args(["--input", "i.bvh", "--out", "o.bvh", "--style-name", "proud"])
+    assert (a.input, a.out, a.style_name, a.style, a.steps, a.chunk, a.strength, a.no_ground) == (
+        "i.bvh", "o.bvh", "proud", None, 2, 1, 1.0, False)
+    assert vars(a) == {**{f.name: f.default for f in dataclasses.fields(cls)}, "input": "i.bvh", "out": "o.bvh",
+                       "style_name": "proud"}
+    for argv in (["--out", "o"], ["--input", "i", "--out", "o", "--style", "s", "--style-name", "n"],
+                 ["--input", "i", "--out", "o", "--sampling-steps", "3"]):
+        with pytest.raises(SystemExit):
+            p.parse_args(argv)
+    err = capsys.readouterr().err
+    assert "required: --input" in err and "not allowed with argument --style" in err and "invalid choice: 3" in err

@@ -57,9 +57,12 @@ from typing import Callable
 import numpy as np
 from tqdm import tqdm
 
+from umsd_live.model.settings import add_flags, setting
+
 from . import metrics as M
 from . import paired as PR
 from .classifiers import EvalModels
+from .transfer import DEFAULT_STEPS, ROOT_MODES
 
 TransferFn = Callable[[np.ndarray, np.ndarray, object, object], np.ndarray]
 FPS = 30.0  # the dataset's (and the model's) rate
@@ -443,48 +446,52 @@ def score_files(models: EvalModels, paths: list[str], json_out: str | None = Non
 
 # --------------------------------------------------------------------------------------- CLI
 
+@dataclass(frozen=True)
+class EvalSettings:
+    """`umsd eval`'s flags, one per field (model/settings.py)."""
+
+    checkpoint: str | None = setting(None, help="model checkpoint (default: model/checkpoints/default.pt or "
+                                                "$UMSD_CHECKPOINT)")
+    json: str | None = setting(None, help="write the full result (rows, pairs, classifier report) here")
+    steps: int = setting(DEFAULT_STEPS, flag="--sampling-steps", renamed=("--steps",), metavar="K",
+                         help=f"DDIM sampling steps (default {DEFAULT_STEPS})")
+    pairs: int = setting(64, help="validation transfer pairs (default 64)")
+    seed: int = setting(0, help="pair selection and sampler noise seed")
+    guidance: float | None = setting(None, help="style guidance weight w (model/net/sample.py; default: umsd "
+                                                "transfer's default)")
+    mode: str = setting("offline", choices=("offline", "stream"),
+                        help="offline: one bidirectional span per clip; stream: the block-causal computation "
+                             "of the streaming runtime (windows of --hop frames, --lookahead frames ahead)")
+    hop: int = setting(16, help="stream mode: window hop H (frames)")
+    lookahead: int = setting(4, help="stream mode: lookahead L (frames)")
+    root: str = setting("both", choices=(*ROOT_MODES, "both"),
+                        help="model rows: content trajectory (what `umsd transfer` writes), the model's own root "
+                             "track (the network's output, as the paper scores it), or both rows (default; the "
+                             "samples are shared, so the second row is free)")
+    max_frames: int = setting(240, help="centre-crop every clip to this many frames")
+    data: str | None = setting(None, help="dataset root (default: $UMSD_DATA or ../shared/data); its train split "
+                                          "trains the classifiers, its val split gives the pairs")
+    eval_data: str | None = setting(None, help="draw the pairs (and the real reference clips) from every labelled "
+                                               "clip under this folder instead (dataset-N_{content}_{style}_{take}.bvh)")
+    score: list[str] | None = setting(None, nargs="+", metavar="BVH", help="only classify these BVH files (top "
+                                      "contents and styles) and measure foot skate and jerk")
+    no_model: bool = setting(False, action="store_true", help="baselines and real clips only (no checkpoint needed)")
+    no_ground: bool = setting(False, action="store_true",
+                              help="score the model's raw output (default: the content-root row is grounded against "
+                                   "the content clip by model.motion.ground, as the runtime does)")
+    paired: int = setting(24, help="paired-error cases: dataset-2 normal takes restyled into the dataset-2 styles "
+                                   "(default 24; 0 = none)")
+    retrain_classifiers: bool = setting(False, action="store_true", help="ignore the classifier cache")
+    threads: int = setting(1, help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from "
+                                   "more, and loses much when the cores are shared; 0 = torch default)")
+    no_progress: bool = setting(False, action="store_true")
+
+
+SETTINGS = EvalSettings
+
+
 def add_arguments(p) -> None:
-    from umsd_live.model.settings import renamed_flag
-
-    from .transfer import DEFAULT_STEPS, ROOT_MODES
-
-    p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
-    p.add_argument("--json", help="write the full result (rows, pairs, classifier report) here")
-    p.add_argument("--sampling-steps", dest="steps", type=int, default=DEFAULT_STEPS, metavar="K",
-                   help=f"DDIM sampling steps (default {DEFAULT_STEPS})")
-    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, metavar="K")
-    p.add_argument("--pairs", type=int, default=64, help="validation transfer pairs (default 64)")
-    p.add_argument("--seed", type=int, default=0, help="pair selection and sampler noise seed")
-    p.add_argument("--guidance", type=float, default=None,
-                   help="style guidance weight w (model/net/sample.py; default: umsd transfer's default)")
-    p.add_argument("--mode", choices=("offline", "stream"), default="offline",
-                   help="offline: one bidirectional span per clip; stream: the block-causal computation "
-                        "of the streaming runtime (windows of --hop frames, --lookahead frames ahead)")
-    p.add_argument("--hop", type=int, default=16, help="stream mode: window hop H (frames)")
-    p.add_argument("--lookahead", type=int, default=4, help="stream mode: lookahead L (frames)")
-    p.add_argument("--root", choices=(*ROOT_MODES, "both"), default="both",
-                   help="model rows: content trajectory (what `umsd transfer` writes), the model's own root "
-                        "track (the network's output, as the paper scores it), or both rows (default; the "
-                        "samples are shared, so the second row is free)")
-    p.add_argument("--max-frames", type=int, default=240, help="centre-crop every clip to this many frames")
-    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data); its train split "
-                                  "trains the classifiers, its val split gives the pairs")
-    p.add_argument("--eval-data", help="draw the pairs (and the real reference clips) from every labelled "
-                                       "clip under this folder instead (dataset-N_{content}_{style}_{take}.bvh)")
-    p.add_argument("--score", nargs="+", metavar="BVH",
-                   help="only classify these BVH files (top contents and styles) and measure foot skate and jerk")
-    p.add_argument("--no-model", action="store_true", help="baselines and real clips only (no checkpoint needed)")
-    p.add_argument("--no-ground", action="store_true",
-                   help="score the model's raw output (default: the content-root row is grounded against "
-                        "the content clip by model.motion.ground, as the runtime does)")
-    p.add_argument("--paired", type=int, default=24,
-                   help="paired-error cases: dataset-2 normal takes restyled into the dataset-2 styles "
-                        "(default 24; 0 = none)")
-    p.add_argument("--retrain-classifiers", action="store_true", help="ignore the classifier cache")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
-                        "and loses much when the cores are shared; 0 = torch default)")
-    p.add_argument("--no-progress", action="store_true")
+    add_flags(p, EvalSettings, toml=False)
 
 
 def run(args) -> int:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,7 @@ from umsd_live.model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeat
 from umsd_live.model.motion.reader import MotionReadError, read_canonical, to_model_rate
 from umsd_live.model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
 from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
+from umsd_live.model.settings import add_flags, setting
 
 DEFAULT_STEPS = 50
 MIN_STYLE_FRAMES = 16
@@ -176,29 +178,36 @@ def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = D
 
 # --------------------------------------------------------------------------------------- CLI
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    from umsd_live.model.settings import renamed_flag
+@dataclass(frozen=True)
+class TransferSettings:
+    """`umsd transfer`'s flags, one per field (model/settings.py)."""
 
-    p.add_argument("--content", required=True, help="content BVH (what to do)")
-    p.add_argument("--style", required=True, help="style example BVH (how to do it)")
-    p.add_argument("--out", required=True, help="output BVH (canonical 21-joint rig)")
-    p.add_argument("--sampling-steps", dest="steps", type=int, default=DEFAULT_STEPS, metavar="K",
-                   help=f"DDIM sampling steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
-    renamed_flag(p, "--steps", "--sampling-steps", dest="steps", type=int, metavar="K")
-    p.add_argument("--checkpoint", help="model checkpoint (default: model/checkpoints/default.pt or $UMSD_CHECKPOINT)")
-    p.add_argument("--png", help="also draw content, style example and result side by side into this PNG")
-    p.add_argument("--root", choices=ROOT_MODES, default="content",
-                   help="trajectory: the content's path (default) or the model's own root track")
-    p.add_argument("--seed", type=int, default=0, help="sampler noise seed")
-    p.add_argument("--guidance", type=float, default=DEFAULT_GUIDANCE,
-                   help=f"style guidance weight w (model/net/sample.py; default {DEFAULT_GUIDANCE}, 0 = off)")
-    p.add_argument("--fps", type=float, help="output frame rate (default: the content file's)")
-    p.add_argument("--no-ground", action="store_true",
-                   help="skip the grounding stage (the content's foot plants, leg IK, the floor; on by default "
-                        "with --root content)")
-    p.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from more, "
-                        "and loses much when the cores are shared; 0 = torch default)")
+    content: str | None = setting(None, required=True, help="content BVH (what to do)")
+    style: str | None = setting(None, required=True, help="style example BVH (how to do it)")
+    out: str | None = setting(None, required=True, help="output BVH (canonical 21-joint rig)")
+    steps: int = setting(DEFAULT_STEPS, flag="--sampling-steps", renamed=("--steps",), metavar="K",
+                         help=f"DDIM sampling steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
+    checkpoint: str | None = setting(None, help="model checkpoint (default: model/checkpoints/default.pt or "
+                                                "$UMSD_CHECKPOINT)")
+    png: str | None = setting(None, help="also draw content, style example and result side by side into this PNG")
+    root: str = setting("content", choices=ROOT_MODES,
+                        help="trajectory: the content's path (default) or the model's own root track")
+    seed: int = setting(0, help="sampler noise seed")
+    guidance: float = setting(DEFAULT_GUIDANCE, help=f"style guidance weight w (model/net/sample.py; default "
+                                                     f"{DEFAULT_GUIDANCE}, 0 = off)")
+    fps: float | None = setting(None, help="output frame rate (default: the content file's)")
+    no_ground: bool = setting(False, action="store_true",
+                              help="skip the grounding stage (the content's foot plants, leg IK, the floor; on by "
+                                   "default with --root content)")
+    threads: int = setting(1, help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from "
+                                   "more, and loses much when the cores are shared; 0 = torch default)")
+
+
+SETTINGS = TransferSettings
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_flags(p, TransferSettings, toml=False)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,17 +10,29 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
+
+from umsd_live.model.settings import add_flags, setting
+
+
+@dataclass(frozen=True)
+class DataCheckSettings:
+    """`umsd data check`'s flags, one per field (model/settings.py)."""
+
+    data: str | None = setting(None, metavar="DIR", help="data root (default: $UMSD_DATA, else ../shared/data)")
+    json: bool = setting(False, action="store_true", help="print one JSON object instead of tables")
+    no_cache: bool = setting(False, action="store_true", help="neither read nor write the dataset cache")
+    cache_dir: str | None = setting(None, metavar="DIR",
+                                    help="cache directory (default: $UMSD_CACHE, else ~/.cache/umsd)")
+
+
+SETTINGS = DataCheckSettings
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    c = sub.add_parser("check", help="load every BVH, print counts, hours and skipped files")
-    c.add_argument("--data", metavar="DIR", default=None,
-                   help="data root (default: $UMSD_DATA, else ../shared/data)")
-    c.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    c.add_argument("--no-cache", action="store_true", help="neither read nor write the dataset cache")
-    c.add_argument("--cache-dir", metavar="DIR", default=None,
-                   help="cache directory (default: $UMSD_CACHE, else ~/.cache/umsd)")
+    add_flags(sub.add_parser("check", help="load every BVH, print counts, hours and skipped files"),
+              DataCheckSettings, toml=False)
 
 
 def _table(title: str, counts: dict[str, int], by_dataset: dict[str, dict[str, int]]) -> list[str]:

@@ -50,6 +50,7 @@ from .diffusion import DDIMScheduler, NoiseSchedule, StudentConfig, sample_loop
 from .losses import match_teacher
 from .rollout import rollout_loss
 from .sample import guided_styles, guided_x0
+from ..settings import add_flags, setting
 
 KS = (1, 2, 4)
 HOPS = (1, 2, 4, 8)
@@ -86,41 +87,45 @@ def student_plan(T: int = 1000, schedule: str = "cosine") -> StudentConfig:
     return StudentConfig.default(KS, T, schedule)
 
 
-def add_arguments(p) -> None:
-    from umsd_live.model.settings import renamed_flag
+@dataclasses.dataclass(frozen=True)
+class DistillSettings:
+    """`umsd distill`'s flags, one per field (model/settings.py)."""
 
-    p.add_argument("--teacher", help="teacher checkpoint (default: the default checkpoint)")
-    p.add_argument("--out", default="runs/student")
-    p.add_argument("--train-steps", dest="steps", type=int, default=1500, metavar="N",
-                   help="student optimiser steps (default 1500)")
-    renamed_flag(p, "--steps", "--train-steps", dest="steps", type=int, metavar="N")
-    p.add_argument("--pool", type=int, default=1024, help="teacher samples (windows) in the pool")
-    p.add_argument("--teacher-steps", type=int, default=20, help="DDIM steps of the teacher")
-    p.add_argument("--guidance", type=float, default=0.0,
-                   help="style guidance weight of the teacher's samples (model/net/sample.py); the student "
-                        "learns the guided result, so guidance costs nothing at run time")
-    p.add_argument("--window", type=int, default=60)
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--data")
-    p.add_argument("--export", help="write the fp16 student here (e.g. model/checkpoints/student.pt)")
-    p.add_argument("--ckpt-every-s", type=float, default=180.0)
-    p.add_argument("--stop-at", type=int, default=None,
-                   help="stop (with a checkpoint) after this many steps, as an interruption would; "
-                        "--resume continues on the same schedule")
-    p.add_argument("--init", help="start the student from these weights (a distill run's last.pt or a checkpoint) "
-                                  "instead of the teacher's")
-    p.add_argument("--pool-from", help="reuse this teacher pool (another run's pool.pt) instead of building one")
-    p.add_argument("--rollout", action="store_true",
-                   help="rollout fine-tuning (model/net/rollout.py): train the whole K-step block-causal chain "
-                        "against the teacher, with a joint-acceleration term against frame-to-frame jitter")
-    p.add_argument("--acc-weight", type=float, default=0.1, help="weight of the acceleration term (--rollout)")
-    p.add_argument("--student-msm", type=int, default=None,
-                   help="MSM iterations of the student (default: the teacher's); fewer = a faster runtime "
-                        "step, initialised from evenly spaced teacher iterations")
+    teacher: str | None = setting(None, help="teacher checkpoint (default: the default checkpoint)")
+    out: str = setting("runs/student")
+    steps: int = setting(1500, flag="--train-steps", renamed=("--steps",), metavar="N",
+                         help="student optimiser steps (default 1500)")
+    pool: int = setting(1024, help="teacher samples (windows) in the pool")
+    teacher_steps: int = setting(20, help="DDIM steps of the teacher")
+    guidance: float = setting(0.0, help="style guidance weight of the teacher's samples (model/net/sample.py); the "
+                                        "student learns the guided result, so guidance costs nothing at run time")
+    window: int = setting(60)
+    batch_size: int = setting(32)
+    lr: float = setting(1e-4)
+    seed: int = setting(0)
+    threads: int = setting(0)
+    resume: bool = setting(False, action="store_true")
+    data: str | None = setting(None)
+    export: str | None = setting(None, help="write the fp16 student here (e.g. model/checkpoints/student.pt)")
+    ckpt_every_s: float = setting(180.0)
+    stop_at: int | None = setting(None, help="stop (with a checkpoint) after this many steps, as an interruption "
+                                             "would; --resume continues on the same schedule")
+    init: str | None = setting(None, help="start the student from these weights (a distill run's last.pt or a "
+                                          "checkpoint) instead of the teacher's")
+    pool_from: str | None = setting(None, help="reuse this teacher pool (another run's pool.pt) instead of building one")
+    rollout: bool = setting(False, action="store_true", help="rollout fine-tuning (model/net/rollout.py): train the "
+                            "whole K-step block-causal chain against the teacher, with a joint-acceleration term "
+                            "against frame-to-frame jitter")
+    acc_weight: float = setting(0.1, help="weight of the acceleration term (--rollout)")
+    student_msm: int | None = setting(None, help="MSM iterations of the student (default: the teacher's); fewer = a "
+                                                 "faster runtime step, initialised from evenly spaced teacher iterations")
+
+
+SETTINGS = DistillSettings
+
+
+def add_arguments(p) -> None:
+    add_flags(p, DistillSettings, toml=False)
 
 
 @torch.no_grad()

@@ -38,6 +38,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -48,28 +49,36 @@ from .config import UMSDConfig
 from .denoiser import UMSDNet
 from .diffusion import NoiseSchedule
 from .losses import Normalizer, umsd_loss
+from ..settings import add_flags, setting
 
 TERMS = ("total", "dcc", "dsc", "xfer", "pos", "vel", "foot")
 
 
-def add_arguments(p) -> None:
-    from umsd_live.model.settings import renamed_flag
+@dataclass(frozen=True)
+class TrainSettings:
+    """`umsd train`'s flags, one per field (model/settings.py)."""
 
-    p.add_argument("--config", help="TOML or JSON file of UMSDConfig fields (configs/default.toml)")
-    p.add_argument("--train-steps", dest="steps", type=int, metavar="N",
-                   help="total optimiser steps (overrides the config)")
-    renamed_flag(p, "--steps", "--train-steps", dest="steps", type=int, metavar="N")
-    p.add_argument("--batch-size", type=int, help="windows per batch (overrides the config)")
-    p.add_argument("--out", default="runs/default", help="run folder (default runs/default)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    p.add_argument("--init", help="start from this checkpoint's weights (same network config; fine-tuning "
-                                  "with a fresh optimiser and step 0)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch default)")
-    p.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
-    p.add_argument("--data", help="dataset root (default: $UMSD_DATA or ../shared/data)")
-    p.add_argument("--export", help="after training, write the float16 default checkpoint here")
-    p.add_argument("--no-progress", action="store_true")
+    config: str | None = setting(None, help="TOML or JSON file of UMSDConfig fields (configs/default.toml)")
+    steps: int | None = setting(None, flag="--train-steps", renamed=("--steps",), metavar="N",
+                                help="total optimiser steps (overrides the config)")
+    batch_size: int | None = setting(None, help="windows per batch (overrides the config)")
+    out: str = setting("runs/default", help="run folder (default runs/default)")
+    resume: bool = setting(False, action="store_true", help="continue from OUT/last.pt")
+    init: str | None = setting(None, help="start from this checkpoint's weights (same network config; fine-tuning "
+                                          "with a fresh optimiser and step 0)")
+    seed: int = setting(0)
+    threads: int = setting(0, help="torch CPU threads (0 = torch default)")
+    device: str = setting("cpu", choices=("cpu", "cuda"))
+    data: str | None = setting(None, help="dataset root (default: $UMSD_DATA or ../shared/data)")
+    export: str | None = setting(None, help="after training, write the float16 default checkpoint here")
+    no_progress: bool = setting(False, action="store_true")
+
+
+SETTINGS = TrainSettings
+
+
+def add_arguments(p) -> None:
+    add_flags(p, TrainSettings, toml=False)
 
 
 def zero_head(model: UMSDNet) -> None:

@@ -9,31 +9,44 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 
 from umsd_live.model.motion.bvh import BvhError, read_bvh, write_bvh
 from umsd_live.model.motion.fk import bvh_positions
 from umsd_live.model.motion.skeleton import SkeletonError
 
+from umsd_live.model.settings import add_flags, setting
+
 from .profiles import profile_names
 
 
+@dataclass(frozen=True)
+class RetargetSettings:
+    """`umsd retarget`'s arguments, one per field (model/settings.py)."""
+
+    input: str | None = setting(None, positional=True, help="source BVH file")
+    to: str | None = setting(None, metavar="PROFILE", help=f"target profile ({', '.join(profile_names())}) "
+                             "or a BVH file whose skeleton to retarget onto")
+    out: str | None = setting(None, metavar="OUT.bvh", help="where to write the retargeted BVH")
+    source: str | None = setting(None, flag="--from", metavar="PROFILE", help="source profile (default: from the "
+                                 "joint names, else guessed from names and hierarchy)")
+    map: str | None = setting(None, metavar="FILE", help="joint map (TOML or JSON: role = \"joint name\"; "
+                              "roles are canonical or Unity names) overriding the guess")
+    rest_frame: int | None = setting(None, metavar="N", help="use frame N (the performer standing) as "
+                                     "the source rest pose, for rigs whose zero pose is not a T-pose")
+    png: str | None = setting(None, metavar="PATH", help="also draw frame --frame on both skeletons side by side")
+    frame: int | None = setting(None, help="frame for --png (default: the middle one)")
+    print_map: bool = setting(False, action="store_true", help="print the source joint map as TOML and stop")
+    quiet: bool = setting(False, action="store_true", help="print nothing but errors")
+    floor_y: float = setting(0.0, help="the floor the feet are grounded on (cm, default 0)")
+    no_ground: bool = setting(False, action="store_true", help="leave the height as the root scale made it")
+
+
+SETTINGS = RetargetSettings
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("input", help="source BVH file")
-    p.add_argument("--to", metavar="PROFILE", help=f"target profile ({', '.join(profile_names())}) "
-                   "or a BVH file whose skeleton to retarget onto")
-    p.add_argument("--out", metavar="OUT.bvh", help="where to write the retargeted BVH")
-    p.add_argument("--from", dest="source", metavar="PROFILE", help="source profile (default: from the "
-                   "joint names, else guessed from names and hierarchy)")
-    p.add_argument("--map", metavar="FILE", help="joint map (TOML or JSON: role = \"joint name\"; "
-                   "roles are canonical or Unity names) overriding the guess")
-    p.add_argument("--rest-frame", type=int, metavar="N", help="use frame N (the performer standing) as "
-                   "the source rest pose, for rigs whose zero pose is not a T-pose")
-    p.add_argument("--png", metavar="PATH", help="also draw frame --frame on both skeletons side by side")
-    p.add_argument("--frame", type=int, default=None, help="frame for --png (default: the middle one)")
-    p.add_argument("--print-map", action="store_true", help="print the source joint map as TOML and stop")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.add_argument("--floor-y", type=float, default=0.0, help="the floor the feet are grounded on (cm, default 0)")
-    p.add_argument("--no-ground", action="store_true", help="leave the height as the root scale made it")
+    add_flags(p, RetargetSettings, toml=False)
 
 
 def run(args: argparse.Namespace) -> int:
