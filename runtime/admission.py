@@ -26,6 +26,8 @@ from collections import OrderedDict, deque
 
 from umsd_live.adapters.base import now
 
+from .stylizer import StylizerProtocol
+
 MAX_STYLE_BYTES = 8 << 20  # a style example is seconds of motion: a few hundred KiB of BVH
 MAX_STYLE_FRAMES = 3600  # at the model's rate: 2 minutes at 30 fps
 MAX_AVATAR_BVH_BYTES = 64 << 20  # a BVH input added over the control channel
@@ -97,21 +99,18 @@ class StyleClips:
     and a clip of another length made a new graph shape, traced mid-stream (measured in the soak
     at load 9 on 2 cores: an 11 s stall of every avatar, then ~1 fps while it re-optimised)."""
 
-    def __init__(self, stylizer, capacity: int = 8) -> None:
+    def __init__(self, stylizer: StylizerProtocol, capacity: int = 8) -> None:
         self.stylizer, self.capacity = stylizer, capacity
         self._lru: OrderedDict[str, None] = OrderedDict()
         self._pending: dict[str, object] = {}  # key -> positions read, not registered yet
         self._lock = asyncio.Lock()  # one clip is read at a time (each costs a core for a while)
         self.loads = 0
         self.evictions = 0
-        bank = getattr(stylizer, "style_bank", None) or {}
-        lengths = {int(v.shape[0]) for v in bank.values() if hasattr(v, "shape") and len(v.shape) == 2}
-        # the bank's style length, when it has one (a ProcessPool says it as style_length)
-        self.length = min(lengths) if lengths else getattr(stylizer, "style_length", None)
+        self.length = stylizer.style_length  # clips are cropped to the bank's examples
 
     @property
     def supported(self) -> bool:
-        return hasattr(self.stylizer, "add_style") and hasattr(self.stylizer, "remove_style")
+        return self.stylizer.loads_clips
 
     async def load(self, style: str) -> str:
         """A style name (returned as is) or a .bvh path -> the name the stylizer will know it by

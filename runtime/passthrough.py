@@ -30,6 +30,8 @@ class PassThroughStylizer:
     runs_inline = True  # cheap enough to call on the event loop (no worker thread)
     checkpoint_path = None  # no model: nothing for a process pool to share out
     settings = None  # no window engine, nothing to compile
+    loads_clips = False  # a .bvh style is its own name (_resolve): there is nothing to read or register
+    style_length = None  # no style bank
 
     def __init__(self, styles: tuple[str, ...] = ("neutral",), style: str | None = None) -> None:
         self.styles = list(styles)
@@ -74,6 +76,15 @@ class PassThroughStylizer:
 
     def close(self) -> None:
         """Nothing runs."""
+
+    def add_style(self, name: str, positions) -> None:
+        """(StyleClips does not call it: loads_clips is False) one more style name; positions unused."""
+        if name not in self.styles:
+            self.styles.append(name)
+
+    def remove_style(self, name: str) -> None:
+        if name in self.styles:
+            self.styles.remove(name)
 
     def set_style(self, state: PassThroughState, name_or_path: str, crossfade_s: float | None = None) -> PassThroughState:
         cf = 0.5 if crossfade_s is None else float(crossfade_s)

@@ -200,6 +200,7 @@ class ProcessPool:
 
     name = "umsd-streaming"
     runs_inline = False  # the server steps it on its worker thread
+    loads_clips = True  # add_style registers a clip in every share
 
     def __init__(self, checkpoint=None, settings: StreamSettings | None = None, workers: int = 2,
                  style: str | None = None, timeout_s: float = 120.0, local=True):
@@ -235,8 +236,7 @@ class ProcessPool:
                     raise ValueError(f"the local Stylizer's settings {sty.settings} differ from the pool's {self.settings}")
                 self._conns.insert(0, _LocalConn(_Worker(sty)))
                 self._procs.insert(0, None)
-                # the bank's style length (StyleClips crops clips to it: the compiled graphs' shape)
-                self.style_length = min((int(v.shape[0]) for v in sty.style_bank.values()), default=None)
+                self.style_length = sty.style_length
                 ready = [("ready", sty.styles, sty.default_style, sty.checkpoint_path, sty.distilled)]
             else:
                 ready = [self._reply(0)]

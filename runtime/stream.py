@@ -149,6 +149,7 @@ class Stylizer:
 
     name = "umsd-streaming"
     runs_inline = False  # a window costs milliseconds: the server steps it on a worker thread
+    loads_clips = True  # add_style: StyleClips registers example clips
     checkpoint_path: str | None = None  # set by from_checkpoint
     distilled = False  # set by from_checkpoint: the checkpoint carries this K's student timesteps
 
@@ -233,6 +234,11 @@ class Stylizer:
     @property
     def styles(self) -> list[str]:
         return sorted(self.style_bank)
+
+    @property
+    def style_length(self) -> int | None:
+        """Frames of the style bank's examples (StyleClips crops clips to it: the compiled graphs' shape)."""
+        return min((int(v.shape[0]) for v in self.style_bank.values()), default=None)
 
     # ------------------------------------------------------------------ styles
     def style_cache(self, style: str) -> StyleCache:

@@ -28,6 +28,10 @@ class StylizerProtocol(Protocol[S]):
     default_style: str | None
     checkpoint_path: str | None  # the model's file (a pool's workers load it), None for the pass-through
     settings: Any  # StreamSettings of the model (runtime/stream.py), None for the pass-through
+    # add_style registers example clips (runtime/admission.py StyleClips reads them); False: the
+    # pass-through, which takes a .bvh style as its own name and reads nothing
+    loads_clips: bool
+    style_length: int | None  # frames of the style bank's examples (the graphs' shape); None: no bank
 
     @property
     def styles(self) -> list[str]: ...
@@ -49,6 +53,12 @@ class StylizerProtocol(Protocol[S]):
     def flush(self, st: S) -> tuple[PoseFrames, S]:
         """End of stream: the frames still held back."""
         ...
+
+    def add_style(self, name: str, positions: Any) -> None:
+        """Register an example clip's raw root-relative positions (S, 63) as the style `name`."""
+        ...
+
+    def remove_style(self, name: str) -> None: ...
 
     def set_style(self, st: S, style: str, crossfade_s: float | None = None) -> S: ...
 

@@ -34,6 +34,8 @@ CLIP = DATA / "bandai" / "dataset-1" / "dataset-1_walk_proud_001.bvh"
 class ClipStylizer(PassThroughStylizer):
     """The pass-through plus the style bank calls the server's clip cache uses."""
 
+    loads_clips = True  # StylizerProtocol: the server's StyleClips registers clips through add_style
+
     def __init__(self):
         super().__init__(styles=STYLES)
         self.added, self.removed = [], []

@@ -46,7 +46,7 @@ def test_implements_the_protocol_and_steps(kind, request):
         assert isinstance(sty, StylizerProtocol)
         assert _signature(type(sty).init_state) == _signature(StylizerProtocol.init_state)  # one signature
         for method in ("set_style", "set_strength", "blend", "set_ground", "step", "step_many", "flush",
-                       "close_state", "warmup", "graphs", "close"):
+                       "close_state", "warmup", "graphs", "close", "add_style", "remove_style"):
             assert _signature(getattr(type(sty), method), False) == \
                 _signature(getattr(StylizerProtocol, method), False), method
         style = sty.styles[1]
@@ -68,6 +68,8 @@ def test_implements_the_protocol_and_steps(kind, request):
             assert np.abs(out.rot - fr.rot[:len(out)]).max() > 1e-3  # restyled, not passed through
         sty.close_state(st)
         assert isinstance(sty.graphs(), dict)
+        # what runtime/admission.py's StyleClips reads instead of probing for add_style / style_bank
+        assert (sty.loads_clips, sty.style_length) == ((False, None) if kind == "passthrough" else (True, 90))
     finally:
         if kind == "pool":
             sty.close()
