@@ -5,8 +5,9 @@
 
 Both ends go through model/retarget/vrm.py (canonical <-> the VRM T-pose rest, Unity's
 left-handed metres); the socket drivers in adapters/vmc_io.py only move the bytes.
-Quaternions: the wire and VrmPose carry Unity's (x, y, z, w); every product or rotation here is
-model/motion/quat_np.py's, in its (w, x, y, z) order, reached through `from_wire` / `to_wire`.
+Quaternions: the wire, and the messages' contents (`VmcFrame`, `encode_vmc_frame`), carry Unity's
+(x, y, z, w); everything past them (VrmPose, model/motion/quat_np.py's products) is in the
+project's (w, x, y, z), reached through `from_wire` / `to_wire` where messages meet VrmPose.
 
 Sending (we are a Performer, the VTuber app a Marionette), per frame:
   /VMC/Ext/Root/Pos "root" px py pz qx qy qz qw
@@ -393,7 +394,7 @@ def encode_canonical_frame(t: float, rot, root_pos, rest=None, bundle: bool = Tr
     inf on the wire."""
     vrm = load_vrm()
     pose = vrm.canonical_to_vrm(np.asarray(rot, np.float32)[None], np.asarray(root_pos, np.float32)[None])
-    q = np.asarray(pose.rot, np.float64)[0]  # (J, 4) Unity local, wire order
+    q = to_wire(pose.rot[0])  # (J, 4) Unity local, wire order
     hips = np.asarray(pose.root_pos, np.float64)[0]  # (3,) m Unity
     if not (np.isfinite(q).all() and np.isfinite(hips).all()):
         raise VmcError("nonfinite", "the retargeted pose holds NaN/inf")
@@ -460,7 +461,7 @@ class VmcDecoder:
         hips_p, hips_q = f.hips_world()
         rot = f.bone_rot.copy()
         rot[0] = hips_q
-        pose = self.vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
+        pose = self.vrm.VrmPose(rot=from_wire(rot)[None].astype(np.float32), root_pos=hips_p[None].astype(np.float32),
                                 rest_offsets=self._rest_of(f, t).astype(np.float32))
         crot, croot = self.vrm.vrm_to_canonical(pose)
         crot, croot = np.asarray(crot, np.float32), np.asarray(croot, np.float32)

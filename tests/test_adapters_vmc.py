@@ -15,6 +15,7 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.osc_server import AsyncIOOSCUDPServer
 
 from umsd_live.adapters.base import NullSink, now
+from umsd_live.adapters.vmc_codec import to_wire
 from umsd_live.adapters.vmc_io import VmcSenderSink
 from umsd_live.model.motion.skeleton import UNITY_NAMES
 from umsd_live.runtime.live import build_server
@@ -113,7 +114,7 @@ def test_vmc_sender_decoded_by_python_osc_server(bundle):
         f = published.get(t)
         if f is not None:  # the same frame published to the other sinks: same pose, retargeted
             want = vrm.canonical_to_vrm(f.rot[None], f.root_pos[None])
-            np.testing.assert_allclose(np.abs((rot * want.rot[0]).sum(-1)), 1.0, atol=1e-5)
+            np.testing.assert_allclose(np.abs((rot * to_wire(want.rot[0])).sum(-1)), 1.0, atol=1e-5)
             assert pos[0][1] == pytest.approx(float(want.root_pos[0, 1]), abs=1e-5)
             checked += 1
     assert checked > 20

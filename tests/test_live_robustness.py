@@ -25,7 +25,7 @@ from websockets.exceptions import InvalidStatus
 
 from umsd_live.adapters.base import NullSink, now
 from umsd_live.adapters.demo import DemoWalk
-from umsd_live.adapters.vmc_codec import encode_vmc_frame, load_vrm
+from umsd_live.adapters.vmc_codec import encode_vmc_frame, from_wire, load_vrm
 from umsd_live.adapters.vmc_io import VmcSenderSink
 from umsd_live.model.motion.bvh import BvhError, read_bvh
 from umsd_live.runtime.live import build_server
@@ -333,7 +333,7 @@ def test_a_performer_with_other_bone_lengths_costs_what_the_reference_does():
     vrm = load_vrm()
 
     def cost_ms(scale: float) -> float:
-        pose = vrm.VrmPose(rot=rot[None].astype(np.float32), root_pos=np.zeros((1, 3), np.float32),
+        pose = vrm.VrmPose(rot=from_wire(rot)[None].astype(np.float32), root_pos=np.zeros((1, 3), np.float32),
                            rest_offsets=(vrm.vrm_rest_offsets() * scale).astype(np.float32))
         vrm.vrm_to_canonical(pose)  # the first frame of a new skeleton builds its rig
         t0 = time.perf_counter()

@@ -83,7 +83,8 @@ def page_to_unity(rb: dict) -> tuple[np.ndarray, np.ndarray]:
 
 def expected(rot: list, root: list):
     pose = canonical_to_vrm(np.array(rot, np.float64).reshape(1, 21, 4), np.array(root, np.float64).reshape(1, 3))
-    return pose.rot[0].astype(np.float64), pose.root_pos[0] * [-1, 1, 1]  # Unity m -> glTF 1.0 m
+    # (w, x, y, z) -> the page's (x, y, z, w); Unity m -> glTF 1.0 m
+    return pose.rot[0][:, [1, 2, 3, 0]].astype(np.float64), pose.root_pos[0] * [-1, 1, 1]
 
 
 @pytest.fixture(scope="module")

@@ -72,7 +72,7 @@ def test_rest_axes_agree_with_how_the_performers_stand(data_dir):
     for f in STANDING:
         mo = canonical_from_bvh(read_bvh(data_dir / "bandai" / f))
         pose = canonical_to_vrm(mo.rot[:1], mo.root_pos[:1])
-        ang = np.degrees(2 * np.arccos(np.clip(np.abs(pose.rot[0, :, 3]), 0, 1)))  # (21,)
+        ang = np.degrees(2 * np.arccos(np.clip(np.abs(pose.rot[0, :, 0]), 0, 1)))  # (21,) from w
         for names, lim in limits.items():
             for n in names:
                 assert ang[idx[n]] < lim, (f, n, ang[idx[n]])

@@ -104,7 +104,7 @@ def test_unity_conventions_tpose_and_a_raised_arm():
     # the canonical rig in its T-pose reference -> all identity on the avatar
     tpose = can.ref_local[None]
     pose = canonical_to_vrm(tpose, can.ref_pos[None, 0])
-    np.testing.assert_allclose(np.abs(pose.rot[0, :, 3]), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.abs(pose.rot[0, :, 0]), 1.0, atol=1e-6)  # w
     p = vrm_positions(pose)[0]
     i = {n: k for k, n in enumerate(UNITY_NAMES)}
     assert p[i["LeftHand"], 0] < p[i["LeftUpperArm"], 0] < 0 < p[i["RightHand"], 0]  # left at -X
@@ -116,9 +116,9 @@ def test_unity_conventions_tpose_and_a_raised_arm():
     k = JOINTS.index("UpperArm_L")
     local = tpose.copy()
     local[0, k] = quat_mul(quat_conj(world[PARENTS[k]]), quat_mul(up, world[k])).numpy()
-    q = canonical_to_vrm(local, can.ref_pos[None, 0]).rot[0, i["LeftUpperArm"]]  # Unity (x, y, z, w)
-    np.testing.assert_allclose(np.abs(q), [0, 0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
-    assert q[2] * q[3] < 0  # Unity Euler z = -90: rotates -X (the left arm) up to +Y
+    q = canonical_to_vrm(local, can.ref_pos[None, 0]).rot[0, i["LeftUpperArm"]]  # Unity (w, x, y, z)
+    np.testing.assert_allclose(np.abs(q), [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-6)
+    assert q[3] * q[0] < 0  # Unity Euler z = -90: rotates -X (the left arm) up to +Y
     p = vrm_positions(canonical_to_vrm(local, can.ref_pos[None, 0]))[0]
     assert p[i["LeftHand"], 1] - p[i["LeftUpperArm"], 1] > 0.4  # metres above the shoulder
 

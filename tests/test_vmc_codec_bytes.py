@@ -64,7 +64,7 @@ def test_bytes_in_frame_out():
     hips = np.array([1.0, REST[0, 1], 2.0], np.float32)
     rot = np.tile(np.array([0, 0, 0, 1], np.float32), (NUM_JOINTS, 1))
     rot[0] = root_q
-    want_rot, want_root = vrm.vrm_to_canonical(vrm.VrmPose(rot[None], hips[None], REST))
+    want_rot, want_root = vrm.vrm_to_canonical(vrm.VrmPose(from_wire(rot)[None], hips[None], REST))
     assert float(_angle(fr.rot[0], want_rot[0]).max()) < 1e-5
     np.testing.assert_allclose(fr.root_pos[0], want_root[0], atol=1e-4)  # cm
     assert fr.rot.dtype == np.float32 and fr.root_pos.dtype == np.float32
@@ -82,13 +82,13 @@ def test_frame_in_bytes_out():
     assert all(m.types == "s" + "f" * 7 for m in msgs[:-2])  # every number float32
     bones = msgs[1:1 + NUM_JOINTS]
     assert [m.args[0] for m in bones] == list(UNITY_NAMES)
-    want = vrm.canonical_to_vrm(rot[None], root[None])  # Unity local rotations, wire order; Hips (m)
+    want = vrm.canonical_to_vrm(rot[None], root[None])  # Unity local rotations (w, x, y, z); Hips (m)
     hips = np.asarray(want.root_pos[0], np.float64)
     np.testing.assert_allclose(msgs[0].args[1:4], (hips[0], 0.0, hips[2]), atol=1e-6)  # ground-plane travel
     np.testing.assert_allclose(msgs[0].args[4:8], (0.0, 0.0, 0.0, 1.0))
     np.testing.assert_allclose(bones[0].args[1:4], (0.0, hips[1], 0.0), atol=1e-6)  # the Hips height
     np.testing.assert_allclose([m.args[1:4] for m in bones[1:]], REST[1:], atol=1e-6)  # rest offsets, never zeros
-    np.testing.assert_allclose([m.args[4:8] for m in bones], want.rot[0], atol=1e-6)
+    np.testing.assert_allclose([m.args[4:8] for m in bones], to_wire(want.rot[0]), atol=1e-6)  # (x, y, z, w)
     one_each = encode_canonical_frame(3.5, rot, root, bundle=False)
     assert len(one_each) == NUM_JOINTS + 3 and b"".join(one_each).count(b"#bundle") == 0
 

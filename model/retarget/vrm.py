@@ -19,9 +19,11 @@ is first turned half about Y (the character now faces -Z, left at -X; Hips-relat
 rotations conjugated by that turn), then the Z flip of DESIGN.md is applied. Composed, that is
 a flip of X, the same conversion UnityGLTF / UniVRM 1.0 use for glTF:
 
-    p_unity = (-x, y, z)          q_unity (x, y, z, w) = (x, -y, -z, w)
+    p_unity = (-x, y, z)          q_unity (w, x, y, z) = (w, x, -y, -z)
 
-Units: canonical cm, Unity metres.
+Units: canonical cm, Unity metres. Quaternions here, VrmPose's included, are in the project's
+(w, x, y, z) order (model/motion/quat.py) in either frame; Unity's (x, y, z, w) is the VMC
+wire's order, reached only in adapters/vmc_codec.py (`from_wire` / `to_wire`).
 """
 from __future__ import annotations
 
@@ -45,7 +47,7 @@ _FLIP = np.array([-1.0, 1.0, 1.0])
 
 @dataclass
 class VrmPose:
-    """rot (N, 21, 4) float32 Unity local rotations (x, y, z, w), UNITY_NAMES order;
+    """rot (N, 21, 4) float32 Unity local rotations (w, x, y, z), UNITY_NAMES order;
     root_pos (N, 3) float32 Hips world position (m, Unity); rest_offsets (21, 3) float32 local
     bone positions (m, Unity: what /VMC/Ext/Bone/Pos carries; Hips' is its rest height)."""
 
@@ -71,16 +73,17 @@ def unity_to_rh_pos(p_m: np.ndarray) -> np.ndarray:
     return np.asarray(p_m, np.float64) * _FLIP * CM_PER_M
 
 
-def rh_to_unity_quat(q_wxyz: np.ndarray) -> np.ndarray:
-    """Right-handed (w, x, y, z) (..., 4) -> Unity (x, y, z, w)."""
-    q = np.asarray(q_wxyz, np.float64)
-    return np.stack((q[..., 1], -q[..., 2], -q[..., 3], q[..., 0]), -1)
+_QFLIP = np.array([1.0, 1.0, -1.0, -1.0])  # (w, x, y, z): the X flip negates y and z
 
 
-def unity_to_rh_quat(q_xyzw: np.ndarray) -> np.ndarray:
-    """Unity (x, y, z, w) (..., 4) -> right-handed (w, x, y, z)."""
-    q = np.asarray(q_xyzw, np.float64)
-    return np.stack((q[..., 3], q[..., 0], -q[..., 1], -q[..., 2]), -1)
+def rh_to_unity_quat(q: np.ndarray) -> np.ndarray:
+    """Right-handed (..., 4) -> Unity, both (w, x, y, z)."""
+    return np.asarray(q, np.float64) * _QFLIP
+
+
+def unity_to_rh_quat(q: np.ndarray) -> np.ndarray:
+    """Unity (..., 4) -> right-handed, both (w, x, y, z) (the flip is its own inverse)."""
+    return np.asarray(q, np.float64) * _QFLIP
 
 
 # ---------------------------------------------------------------- rigs
@@ -193,5 +196,4 @@ def viewer_rig() -> dict:
 def vrm_positions(pose: VrmPose) -> np.ndarray:
     """World joint positions (N, 21, 3) in Unity metres, by forward kinematics from the rest
     offsets and the local rotations (how a receiver poses its avatar)."""
-    q = _t(pose.rot)[..., [3, 0, 1, 2]]  # Unity (x, y, z, w) -> (w, x, y, z); same algebra
-    return forward_kinematics(q, _t(pose.rest_offsets), PARENTS, _t(pose.root_pos))[0].numpy()
+    return forward_kinematics(_t(pose.rot), _t(pose.rest_offsets), PARENTS, _t(pose.root_pos))[0].numpy()
