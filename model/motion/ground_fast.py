@@ -188,21 +188,30 @@ def _spine(q):
     return _unit((px, py, pz), 1e-9), g  # and the Neck's world rotation
 
 
+def _clip(r, lo, hi, ri):
+    """np.clip(r, min(lo, ri), max(hi, ri)) as apply_limits does it (a NaN goes to the bound)."""
+    a = lo if lo < ri else ri
+    c = r if r >= a else a
+    b = hi if hi > ri else ri
+    return c if c <= b else b
+
+
 def _limits(q_in, q, lim: BodyLimits):
     """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list."""
     mean, lo, hi, tilt_max = _lim_consts(lim)
     out = list(q)
     for j in range(1, len(q)):
         m = mean[j]
-        r = _qlog(_conj_mul(m, q[j]))
-        ri = _qlog(_conj_mul(m, q_in[j]))
-        lj, hj = lo[j], hi[j]
-        c = [r[k] if r[k] >= (lj[k] if lj[k] < ri[k] else ri[k]) else (lj[k] if lj[k] < ri[k] else ri[k])
-             for k in range(3)]
-        c = [c[k] if c[k] <= (hj[k] if hj[k] > ri[k] else ri[k]) else (hj[k] if hj[k] > ri[k] else ri[k])
-             for k in range(3)]
-        if c[0] != r[0] or c[1] != r[1] or c[2] != r[2]:  # untouched joints stay bit for bit
-            out[j] = _mul(m, _qexp(c))
+        r0, r1, r2 = _qlog(_conj_mul(m, q[j]))
+        (l0, l1, l2), (h0, h1, h2) = lo[j], hi[j]
+        if l0 <= r0 <= h0 and l1 <= r1 <= h1 and l2 <= r2 <= h2:
+            continue  # inside the data's box, so inside its widening too: untouched, bit for bit
+        # outside: the box widened to the performer's own pose, then clipped (only here is the
+        # input's log map needed; at strength 2 most joints stay inside, and this halves the cost)
+        i0, i1, i2 = _qlog(_conj_mul(m, q_in[j]))
+        c0, c1, c2 = _clip(r0, l0, h0, i0), _clip(r1, l1, h1, i1), _clip(r2, l2, h2, i2)
+        if c0 != r0 or c1 != r1 or c2 != r2:
+            out[j] = _mul(m, _qexp((c0, c1, c2)))
     # torso tilt: turn the Hips about the horizontal axis until Hips -> Neck is within range
     d_in, _ = _spine(q_in)
     allowed = max(tilt_max, math.acos(min(max(d_in[1], -1.0), 1.0)))
