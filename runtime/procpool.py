@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 import multiprocessing as mp
 import threading
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -36,9 +36,10 @@ from .stream import StreamInputError, StreamSettings, _raise_or_return
 MAX_PROCESSES = 8
 
 
-@dataclass
+@dataclass(frozen=True)
 class RemoteState:
-    """Handle to one stream whose StreamState lives in worker `worker` (counters mirrored)."""
+    """Handle to one stream whose StreamState lives in worker `worker` (counters mirrored: each
+    step and flush returns a new handle with the worker's counts)."""
 
     worker: int
     sid: int
@@ -330,8 +331,9 @@ class ProcessPool:
         return st
 
     @staticmethod
-    def _mirror(st: RemoteState, c) -> None:
-        st.frames_in, st.frames_out, st.rejected, st.frames_done = c
+    def _mirror(st: RemoteState, c) -> RemoteState:
+        """st with the worker's counters c (frames_in, frames_out, rejected, frames_done)."""
+        return replace(st, **dict(zip(("frames_in", "frames_out", "rejected", "frames_done"), c)))
 
     def step_many(self, items: list[tuple[PoseFrames, RemoteState]]) -> list:
         """As Stylizer.step_many; every worker with streams in `items` runs its share at once."""
@@ -370,9 +372,12 @@ class ProcessPool:
                     results[k] = RuntimeError(str(e))
                 continue
             for k, err, fr, c in zip(ks, errs, _unpack(counts, t, rot, root, contacts), ctr):
-                st = items[k][1]
-                self._mirror(st, c)
-                results[k] = StreamInputError(f"stream {k}: {err}") if err is not None else (fr, st)
+                st = self._mirror(items[k][1], c)
+                if err is None:
+                    results[k] = (fr, st)
+                else:  # as Stylizer.step_many: the rejection carries the state that counts it
+                    results[k] = StreamInputError(f"stream {k}: {err}")
+                    results[k].state = st
         return results
 
     def step(self, frames: PoseFrames, st: RemoteState):
@@ -380,8 +385,7 @@ class ProcessPool:
 
     def flush(self, st: RemoteState):
         _, (t, rot, root, c) = self._call(st.worker, "flush", st.sid)
-        self._mirror(st, c)
-        return PoseFrames(t, rot, root), st
+        return PoseFrames(t, rot, root), self._mirror(st, c)
 
     def warmup(self, n_streams: int = 1, fps: float = 60.0) -> float:
         """Every worker warms up its share of n_streams (in parallel). Returns the slowest's seconds."""

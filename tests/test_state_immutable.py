@@ -199,3 +199,51 @@ def test_the_avatar_timeline_is_returned_not_changed(sty, walk):
 
 def replace_timeline(av, tl):
     return dataclasses.replace(av, timeline=tl)
+
+
+def test_the_model_states_are_frozen_values(sty, walk):
+    """Inside a stream's StyleSlot: the denoiser's per-step DenoiserState, its SSMStates and the
+    StyleCache. A window returns new ones (the SSM returns SSMState(h, tail), never writes)."""
+    from umsd_live.model.net.attention import StyleCache
+    from umsd_live.model.net.denoiser import DenoiserState
+    from umsd_live.model.net.ssm import SSMState
+
+    st = sty.init_state("old")
+    slot = st.engine.slots[0]
+    for i in range(20):
+        _, st = sty.step(walk.slice(i, i + 1), st)
+    new = st.engine.slots[0]
+    assert new.cache is slot.cache  # one style's tokens, shared, never copied or written
+    assert all(a is not b for a, b in zip(new.den, slot.den))  # windows ran: new states came back
+    parts = [new.cache, new.den[0], new.den[0].ssm[0]]
+    assert [type(p) for p in parts] == [StyleCache, DenoiserState, SSMState]
+    for p in parts:
+        name = dataclasses.fields(p)[0].name
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(p, name, getattr(p, name))
+    assert not same_bits(new.den[0].ssm[0].h, slot.den[0].ssm[0].h)  # the recurrent state moved on
+
+
+def test_the_pool_handle_is_returned_not_changed(walk):
+    """ProcessPool's RemoteState: each step and flush returns a new handle with the worker's counters."""
+    from umsd_live.runtime.procpool import ProcessPool, RemoteState
+
+    pool = ProcessPool(workers=1)
+    try:
+        st = first = pool.init_state("old")
+        for i in range(40):
+            before = snapshot(st)
+            _, new = pool.step(walk.slice(i, i + 1), st)
+            same(before, snapshot(st), f"the handle given at frame {i}")
+            assert new is not st and (new.worker, new.sid) == (st.worker, st.sid)
+            st = new
+        assert (first.frames_in, first.frames_out) == (0, 0)
+        assert st.frames_in == 40 and st.frames_out > 30 and st.frames_done > 15
+        _, done = pool.flush(st)
+        assert done.frames_out >= st.frames_out and st.frames_in == 40
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            st.frames_in = 0
+        assert isinstance(st, RemoteState)
+        pool.close_state(done)
+    finally:
+        pool.close()

@@ -22,23 +22,24 @@ def pool(request):
 
 
 def _feed(stepper, states, fr):
+    """Frame by frame -> (per stream the frames out, the final states)."""
     outs = [[] for _ in states]
     for i in range(len(fr)):
         res = stepper([(fr.slice(i, i + 1), s) for s in states])
-        states = [r[1] for r in res]  # the new states (the pool's handles come back as they went)
+        states = [r[1] for r in res]  # the new states (a pool's: new handles with the workers' counters)
         for k, r in enumerate(res):
             outs[k].append(r[0])
-    return [PoseFrames.concat(o) for o in outs]
+    return [PoseFrames.concat(o) for o in outs], states
 
 
 def test_pool_equals_in_process_stylizer(pool):
     fr = demo_frames(1.5)
     remote = [pool.init_state(style=s, seed=i) for i, s in enumerate(("old", "angry", "proud"))]
     assert {st.worker for st in remote} == {0, 1}  # the streams are spread over both workers
-    got = _feed(pool.step_many, remote, fr)
+    got, remote = _feed(pool.step_many, remote, fr)
     sty = Stylizer.from_checkpoint()
     local = [sty.init_state(style=s, seed=i) for i, s in enumerate(("old", "angry", "proud"))]
-    ref = _feed(sty.step_many, local, fr)
+    ref, _ = _feed(sty.step_many, local, fr)
     for g, r, st in zip(got, ref, remote):
         assert len(g) == len(r) > 80 and st.frames_out == len(g) and st.frames_done > 40
         np.testing.assert_allclose(g.t, r.t)
@@ -53,15 +54,16 @@ def test_bad_input_and_controls(pool):
     broken = PoseFrames(fr.t[:3].copy(), fr.rot[:3].copy(), fr.root_pos[:3].copy())
     broken.rot[2, 4, 1] = np.nan
     res = pool.step_many([(fr.slice(0, 3), a), (broken, b)])
-    assert isinstance(res[1], StreamInputError) and str(res[1]).startswith("stream 1: frame 2") and b.rejected == 1
-    assert not isinstance(res[0], Exception) and b.frames_in == 0
+    assert isinstance(res[1], StreamInputError) and str(res[1]).startswith("stream 1: frame 2")
+    assert res[1].state.rejected == 1 and res[1].state.frames_in == 0 and b.rejected == 0  # returned, not written
+    assert not isinstance(res[0], Exception) and res[0][1].frames_in == 3 and a.frames_in == 0
     with pytest.raises(ValueError, match="unknown style"):
         pool.set_style(a, "no-such-style")
     with pytest.raises(ValueError, match="strength"):
         pool.set_strength(a, 7.0)
     # strength 0 in the worker: the input comes back
     c = pool.init_state(seed=3, strength=0.0)
-    out = _feed(pool.step_many, [c], fr)[0]
+    out = _feed(pool.step_many, [c], fr)[0][0]
     n = len(out)
     assert n > 50 and np.abs(np.abs((out.rot * fr.rot[:n]).sum(-1)) - 1).max() < 1e-4
 
@@ -72,14 +74,14 @@ def test_a_dead_worker_leaves_the_others_running():
         fr = demo_frames(0.5)
         a, b = p.init_state(seed=1), p.init_state(seed=2)
         assert p._procs[a.worker] is None and p._procs[b.worker] is not None  # a local, b spawned
-        p.step_many([(fr.slice(0, 1), a), (fr.slice(0, 1), b)])
+        (_, a), (_, b) = p.step_many([(fr.slice(0, 1), a), (fr.slice(0, 1), b)])
         p._procs[b.worker].kill()
         p._procs[b.worker].join(5)
         res = p.step_many([(fr.slice(1, 2), a), (fr.slice(1, 2), b)])
         assert isinstance(res[1], RuntimeError) and "worker" in str(res[1])
         assert not isinstance(res[0], Exception)
-        res = p.step_many([(fr.slice(2, 3), a)])  # and it keeps going
-        assert not isinstance(res[0], Exception) and a.frames_in == 3
+        res = p.step_many([(fr.slice(2, 3), res[0][1])])  # and it keeps going
+        assert not isinstance(res[0], Exception) and res[0][1].frames_in == 3
     finally:
         p.close()
 
@@ -93,7 +95,7 @@ def test_a_closed_stream_is_an_error_for_itself_only(pool):
     pool.close_state(c)
     res = pool.step_many([(fr.slice(0, 2), same), (fr.slice(0, 2), c)])
     assert isinstance(res[1], StreamInputError) and "closed" in str(res[1])
-    assert not isinstance(res[0], Exception) and same.frames_in == 2
+    assert not isinstance(res[0], Exception) and res[0][1].frames_in == 2
 
 
 def test_frames_that_do_not_pack_are_an_error_for_their_stream_only(pool):
@@ -108,7 +110,7 @@ def test_frames_that_do_not_pack_are_an_error_for_their_stream_only(pool):
     bad.rot = bad.rot[:, :5]
     res = pool.step_many([(fr.slice(0, 2), a), (bad, b)])
     assert isinstance(res[1], StreamInputError) and "stream 1" in str(res[1]) and "rot" in str(res[1])
-    assert not isinstance(res[0], Exception) and a.frames_in == 2 and b.frames_in == 0
+    assert not isinstance(res[0], Exception) and res[0][1].frames_in == 2 and b.frames_in == 0
 
 
 def test_warmup_takes_the_live_heap_out_of_full_collections():
@@ -132,8 +134,8 @@ def test_a_stylizer_built_here_serves_as_the_local_share():
         assert p._conns[0].worker.sty is sty and p._procs == [None]  # no process, no second load
         fr = demo_frames(0.5)
         st = p.init_state(seed=4)
-        got = _feed(p.step_many, [st], fr)[0]
-        ref = _feed(sty.step_many, [sty.init_state(seed=4)], fr)[0]
+        got = _feed(p.step_many, [st], fr)[0][0]
+        ref = _feed(sty.step_many, [sty.init_state(seed=4)], fr)[0][0]
         # one stylizer, one seed, the same frames: identical on one CPU; 16 float32 ulps of these
         # unit quaternions leave room for MKL's alignment-dependent kernels (a wrong state or
         # seed moves the pose by degrees, about 10^5 ulps)

@@ -48,9 +48,11 @@ def sinusoid(pos: torch.Tensor, dim: int) -> torch.Tensor:
     return torch.cat((a.sin(), a.cos()), -1)
 
 
-@dataclass
+@dataclass(frozen=True)
 class StyleCache:
-    """Projected, position-encoded style tokens of one style clip per batch row."""
+    """Projected, position-encoded style tokens of one style clip per batch row: a value, made once
+    per style by encode_style and shared by every stream of that style (frozen; the memo that keeps
+    them, Stylizer._caches, is the stylizer's, not a stream's)."""
 
     z: torch.Tensor  # (B, S, D) Z_s1
     mask: torch.Tensor  # (B, S) bool, True = real frame

@@ -58,7 +58,7 @@ from .diffusion import make_alpha_bar
 from .ssm import Mamba, SSMState
 
 
-@dataclass
+@dataclass(frozen=True)
 class DenoiserState:
     """Streaming state of the denoiser: one forward-SSM state per MSM iteration."""
 

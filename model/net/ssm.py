@@ -62,9 +62,10 @@ def _chunk_cumsum(x: torch.Tensor) -> torch.Tensor:
     return torch.matmul(L, x.reshape(B * nc, Tc, E * N)).view(B, nc, Tc, E, N)
 
 
-@dataclass
+@dataclass(frozen=True)
 class SSMState:
-    """Recurrent state of one Mamba block: scan state and conv tail (explicit, passed in and out)."""
+    """Recurrent state of one Mamba block: scan state and conv tail (explicit, passed in and out;
+    frozen: every path returns a new one)."""
 
     h: torch.Tensor  # (B, E, N)
     conv: torch.Tensor  # (B, E, d_conv-1) last pre-conv inputs, oldest first
