@@ -39,6 +39,7 @@ from umsd_live.adapters.pose_schema import AVATAR_RE, MAX_ROOT_CM
 from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.settings import setting, validate
 
+from . import heap
 from .recorder import PageRecorder
 from .server_stream import AvatarStream
 from .stylizer import StylizerProtocol
@@ -168,6 +169,11 @@ class LiveServer:
                  sinks: list[Sink] | None = None, log: Callable[[str], None] = print) -> None:
         self.cfg, self.stylizer, self.make_source, self.log = cfg, stylizer, make_source, log
         self.sinks: list[Sink] = list(sinks or [])
+        # the soak's RSS growth was glibc fragmentation in a thread arena, not memory in use
+        # (runtime/heap.py has the measurements): at most heap.ARENA_MAX arenas from here on,
+        # before the stylizer's and the to_thread workers start, and malloc_trim in the loop
+        heap.cap_arenas()
+        self._heap = heap.Trimmer()
         self.ws = None  # the WebSocketServer sink, when the viewer is on
         self.osc_control = None
         self.recorder = PageRecorder()  # the viewer's record start/stop (runtime/recorder.py)
@@ -239,6 +245,10 @@ class LiveServer:
             self.osc_control.close()
         if self._executor is not None:
             self._executor.shutdown(wait=True)
+        h = self._heap.stats()
+        if h["malloc_trim_calls"]:
+            self.log(f"  heap: malloc_trim every {h['every_s']:g} s, {h['malloc_trim_calls']} calls, "
+                     f"{h['mean_ms']} ms mean, {h['max_ms']} ms max")
         self.log("umsd live: stopped, every socket closed")
 
     @property
@@ -568,6 +578,7 @@ class LiveServer:
             if t - t_drops >= DROP_LOG_EVERY_S:
                 self._report_drops(t - t_drops)
                 t_drops = t
+            self._heap.tick()  # malloc_trim(0) once every heap.TRIM_EVERY_S (runtime/heap.py)
             if t_end is not None and t >= t_end:
                 break
         if self._controls:  # answer anything still waiting so no caller hangs
@@ -743,7 +754,7 @@ class LiveServer:
                 "sinks": {s.kind: s.counters.as_dict() for s in self.all_sinks},
                 "control": None if self.ws is None else self.ws.control.as_dict(),
                 "osc_control": None if self.osc_control is None else self.osc_control.counters.as_dict(),
-                "resets": dict(self.resets), "ticks": self.ticks}
+                "resets": dict(self.resets), "ticks": self.ticks, "heap": self._heap.stats()}
 
 
 def _apply(fn, state, *args):
