@@ -100,11 +100,14 @@ def test_state_is_returned_not_changed(bandai_d2):
     m = _clip(bandai_d2 / "dataset-2_walk_normal_008.bvh")
     st = G.init_state()
     _, _, _, st1 = G.ground_frames(np.arange(20) / FPS, m.rot[:20], m.root_pos[:20], m.rot[:20], m.root_pos[:20], st)
-    assert st.prev_t is None and not st.ramp.any() and st1.prev_t == pytest.approx(19 / FPS)
-    keep = (st1.lock.copy(), st1.ramp.copy(), st1.speed.copy())
+    assert st.prev_t is None and not any(st.ramp) and st1.prev_t == pytest.approx(19 / FPS)
+    # the state holds tuples (immutable): nothing the next call does can write into them
+    assert all(isinstance(getattr(st1, k), tuple) for k in ("speed", "contact", "lock", "ramp", "stance"))
+    assert all(isinstance(x, tuple) for x in st1.lock + st1.stance) and any(st1.contact)
+    keep = tuple(np.array(getattr(st1, k)) for k in ("lock", "ramp", "speed", "stance"))
     G.ground_frames(np.arange(20, 40) / FPS, m.rot[20:40], m.root_pos[20:40], m.rot[20:40], m.root_pos[20:40], st1)
-    for a, b in zip(keep, (st1.lock, st1.ramp, st1.speed)):
-        assert same_bits(a, b)  # the state's own arrays, never written to (copied bits)
+    for a, k in zip(keep, ("lock", "ramp", "speed", "stance")):
+        assert same_bits(a, np.array(getattr(st1, k)))  # copied bits: the state is as it was returned
 
 
 def test_floor_is_found_or_set_and_no_toe_goes_under_it(bandai_d2):

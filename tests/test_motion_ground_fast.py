@@ -37,8 +37,8 @@ def _same(a, b):
     assert np.abs(ra - rb).max() < TOL and np.abs(pa - pb).max() < TOL
     assert (ca == cb).all()
     for k in ("speed", "lock", "ramp", "stance"):
-        assert np.abs(getattr(sa, k) - getattr(sb, k)).max() < TOL, k
-    assert (sa.contact == sb.contact).all()
+        assert np.abs(np.subtract(getattr(sa, k), getattr(sb, k))).max() < TOL, k
+    assert sa.contact == sb.contact
     assert abs(sa.drop - sb.drop) < TOL and abs(sa.floor - sb.floor) < TOL and sa.prev_t == sb.prev_t
 
 

@@ -132,12 +132,14 @@ class GroundState:
     floor: float | None = None  # cm; the found (or set) floor
     prev_t: float | None = None
     prev_in: list | None = None  # (K, 3) input foot joints on the previous frame (nested floats)
-    speed: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) smoothed input speed, cm/s
-    contact: np.ndarray = field(default_factory=lambda: np.zeros(4, bool))  # (K,)
-    lock: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # (K, 3)
-    ramp: np.ndarray = field(default_factory=lambda: np.zeros(4))  # (K,) lock ramps in [0, 1] (weight = smoothstep)
+    # tuples of Python floats, not arrays: immutable like the state, and the fast path reads and
+    # writes them without a NumPy conversion (ten of those cost ~13 us; a live call is ~6 % cheaper)
+    speed: tuple = (0.0,) * 4  # (K,) smoothed input speed, cm/s
+    contact: tuple = (False,) * 4  # (K,)
+    lock: tuple = ((0.0, 0.0, 0.0),) * 4  # (K, 3)
+    ramp: tuple = (0.0,) * 4  # (K,) lock ramps in [0, 1] (weight = smoothstep)
     drop: float = 0.0  # cm the hips are lowered by
-    stance: np.ndarray | None = None  # (K, 2) smoothed styled - input foot offset, heading frame (x, z)
+    stance: tuple | None = None  # (K, 2) smoothed styled - input foot offset, heading frame (x, z)
 
 
 @dataclass(frozen=True)
@@ -406,8 +408,8 @@ def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, ro
 
     # 1. per frame, in order (scalar work: each frame's contacts depend on the last's)
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
-    speed, contact, lock, ramp = list(st.speed), list(st.contact), st.lock.copy(), list(st.ramp)
-    stance = None if st.stance is None else st.stance.tolist()
+    speed, contact, lock, ramp = list(st.speed), list(st.contact), np.array(st.lock, np.float64), list(st.ramp)
+    stance = None if st.stance is None else [list(x) for x in st.stance]
     fixed_floor = s.floor_y is not None
     a_speed = None if s.speed_smooth_s <= 0 else s.speed_smooth_s
     keep = s.stance_style
@@ -519,9 +521,9 @@ def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, ro
         out[:, hj] = qn.mul(qn.conj(hips_w), thigh[:, L])
         out[:, kj] = qn.mul(qn.conj(thigh[:, L]), shin[:, L])
         out[:, aj] = qn.mul(qn.conj(shin[:, L]), foot[:, L])
-    new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
-                  contact=np.array(contact, bool), lock=lock, ramp=np.array(ramp), drop=drop,
-                  stance=np.array(stance))
+    new = replace(st, floor=floor, prev_t=prev_t, prev_in=prev_in, speed=tuple(speed),
+                  contact=tuple(contact), lock=tuple(map(tuple, lock.tolist())), ramp=tuple(ramp), drop=drop,
+                  stance=tuple(map(tuple, stance)))
     return out, root, C, new
 
 

@@ -252,8 +252,8 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     T = np.asarray(t).tolist()
     floor, prev_t, prev_in = st.floor, st.prev_t, st.prev_in
     # .tolist(): Python floats and bools (list() would give NumPy scalars, ~5x slower to add)
-    speed, contact, lock, ramp = st.speed.tolist(), st.contact.tolist(), st.lock.tolist(), st.ramp.tolist()
-    stance = None if st.stance is None else st.stance.tolist()
+    speed, contact, lock, ramp = list(st.speed), list(st.contact), list(st.lock), list(st.ramp)
+    stance = None if st.stance is None else list(st.stance)
     drop = st.drop
     fixed_floor = s.floor_y is not None
     keep, leg_style, foot_style = s.stance_style, s.leg_style, s.foot_style
@@ -281,7 +281,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         rate_in = 1.0 if s.blend_in_s <= 0 else dt / s.blend_in_s
         rate_out = 1.0 if s.blend_out_s <= 0 else dt / s.blend_out_s
         a_st = 1.0 if stance is None or s.stance_smooth_s <= 0 else 1.0 - math.exp(-dt / s.stance_smooth_s)
-        stance = [[0.0, 0.0] for _ in range(4)] if stance is None else stance
+        stance = [(0.0, 0.0)] * 4 if stance is None else stance
         ac = _rot(qi[0], _ACROSS)  # the heading (quat_np.heading_angle: atan2(-z, x)) as its cos and sin
         r_ = math.sqrt(ac[0] * ac[0] + ac[2] * ac[2])
         c_, s_ = (ac[0] / r_, -ac[2] / r_) if r_ > 1e-12 else (1.0, 0.0)
@@ -291,7 +291,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             sx, sz = stance[k]
             sx += a_st * ((c_ * dx - s_ * dz) - sx)
             sz += a_st * ((s_ * dx + c_ * dz) - sz)
-            stance[k] = [sx, sz]
+            stance[k] = (sx, sz)
             az = ahead * sz
             ox, oz = keep * (c_ * sx + s_ * az), keep * (c_ * az - s_ * sx)
             off.append((ox, oz))
@@ -301,7 +301,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             height = f[k][1] - (floor + REST_L[k])
             on = height < s.contact_height and speed[k] < s.contact_speed
             if on and not contact[k]:
-                lock[k] = [f[k][0] + ox, floor + REST_L[k], f[k][2] + oz]
+                lock[k] = (f[k][0] + ox, floor + REST_L[k], f[k][2] + oz)
             contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
             ramp[k] = min(ramp[k] + rate_in, 1.0) if contact[k] else max(ramp[k] - rate_out, 0.0)
         C.append(list(contact))
@@ -401,9 +401,8 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     else:
         root[:, 1] -= drops
     # every field given: dataclasses.replace costs more than the whole stage's arithmetic here
-    new = GroundState(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=np.array(speed),
-                      contact=np.array(contact, bool), lock=np.array(lock, np.float64), ramp=np.array(ramp),
-                      drop=drop, stance=np.array(stance))
+    new = GroundState(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=tuple(speed), contact=tuple(contact),
+                      lock=tuple(lock), ramp=tuple(ramp), drop=drop, stance=tuple(stance))
     return out, root, np.array(C, bool).reshape(N, 4), new
 
 
