@@ -118,10 +118,9 @@ def add_flags(p: argparse.ArgumentParser, cls, toml: bool = True) -> None:
                 kw["action"] = "append"
         if m.get("required"):
             kw["required"] = True
-        where = p
-        if m.get("group"):
-            where = groups.get(m["group"]) or groups.setdefault(m["group"], p.add_mutually_exclusive_group())
-        where.add_argument(flag_of(f), **kw)
+        if m.get("group") and m["group"] not in groups:
+            groups[m["group"]] = p.add_mutually_exclusive_group()
+        (groups[m["group"]] if m.get("group") else p).add_argument(flag_of(f), **kw)
         alias = {k: kw[k] for k in ("type", "metavar", "choices") if k in kw}
         for old in m.get("renamed", ()):
             renamed_flag(p, old, flag_of(f), dest=f.name, **alias)

@@ -1,7 +1,8 @@
 """`umsd` console script: one subcommand per module, imported lazily so `umsd data` does
 not pay for importing the server stack.
 
-Each command module defines `add_arguments(parser)` and `run(args) -> int`.
+Each command module defines `SETTINGS` (its settings dataclass, whose fields generate its flags:
+model/settings.py), `add_arguments(parser)` and `run(args) -> int`.
 """
 from __future__ import annotations
 
