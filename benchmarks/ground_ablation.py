@@ -82,22 +82,13 @@ def raw_outputs(model: str, cache: Path, ds, pairs, paired) -> tuple[list, list,
 
 
 def reground(outs: list, ins: list, settings) -> list:
-    """Each raw output grounded against its input (as evaluate.GroundedTransfer does)."""
-    from umsd_live.model.eval.evaluate import motion_of
-    from umsd_live.model.motion.features import D_ROT, encode
-    from umsd_live.model.motion.ground import ground_motion
-    from umsd_live.model.motion.skeleton import Motion
+    """Each raw output grounded against its input by evaluate.GroundedTransfer, the eval's own
+    wrapper, around a transfer that returns the cached output."""
+    from umsd_live.model.eval.evaluate import GroundedTransfer
 
     if settings is None:
         return list(outs)
-    res = []
-    for x, o_ in zip(ins, outs):
-        c, o = motion_of(x), motion_of(o_)
-        rot, root, _ = ground_motion(c.rot, c.root_pos, o.rot, o.root_pos, FPS, settings)
-        v = encode(Motion(np.asarray(rot, np.float64), np.asarray(root, np.float64), FPS)).vector()
-        v[0, D_ROT:D_ROT + 3] = o_[0, D_ROT:D_ROT + 3]  # frame 0's root velocity is padding in encode
-        res.append(v)
-    return res
+    return [GroundedTransfer(lambda *_, o=o: o, settings, FPS)(x, None, None, None) for x, o in zip(ins, outs)]
 
 
 def main(argv=None) -> int:
