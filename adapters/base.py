@@ -19,6 +19,7 @@ import asyncio
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -86,15 +87,16 @@ class Budget:
     per second and cannot starve the other avatars on the shared event loop (issue 19, 6).
     """
 
-    def __init__(self, rate: float, burst: int) -> None:
+    def __init__(self, rate: float, burst: int, clock: Callable[[], float] = now) -> None:
         if not (rate > 0 and burst >= 1):
             raise ValueError(f"budget rate ({rate}) and burst ({burst}) must be positive")
         self.rate, self.burst = float(rate), int(burst)
+        self._clock = clock  # the runtime clock; a test gives a fake one (its grants are then exact)
         self._tokens = float(burst)
-        self._t = now()
+        self._t = clock()
 
     def _refill(self) -> None:
-        t = now()
+        t = self._clock()
         self._tokens = min(float(self.burst), self._tokens + (t - self._t) * self.rate)
         self._t = t
 

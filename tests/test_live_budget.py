@@ -52,12 +52,20 @@ print(sent, valid, flush=True)
 
 
 def test_budget_grants_rate_times_time_plus_burst():
-    b = Budget(1000.0, 128)
-    t0, got = now(), 0
-    while now() - t0 < 0.2:
+    # a fake clock in steps of 1/1024 s at 1024 tokens/s: every sum is exact in binary, so the
+    # grants are integers to compare exactly (the real clock made this depend on the machine's
+    # stalls: a 55 ms pause once granted 55 tokens after the loop)
+    t = [0.0]
+    b = Budget(1024.0, 128, clock=lambda: t[0])
+    got = b.take(50) + b.take(50) + b.take(50)
+    assert got == 128  # the burst, at once
+    for _ in range(205):
+        t[0] += 1.0 / 1024.0
         got += b.take(50)
-    assert 128 <= got <= 128 + 1000.0 * (now() - t0) + 1
-    assert b.take(10**6) <= 2 and 0 < b.wait_s(32) <= 0.033
+    assert got == 128 + 205  # rate x time + burst
+    assert b.take(10**6) == 0 and b.wait_s(32) == 32 / 1024.0
+    t[0] += 1.0  # a long idle refills only up to the burst
+    assert b.take(10**6) == 128
 
 
 def test_a_zeromq_garbage_flood_does_not_starve_the_demo_avatar():
