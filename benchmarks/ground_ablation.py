@@ -47,27 +47,32 @@ def parse_variant(text: str):
     return replace(s, **kw)
 
 
-def transfer_fn(model: str):
-    """The model's raw (ungrounded) TransferFn, as the two eval commands build it."""
+def transfer_fn(model: str, checkpoint: str | None = None):
+    """The model's raw (ungrounded) TransferFn, as the two eval commands build it (checkpoint:
+    a student other than the committed one)."""
     if model == "student":
         from umsd_live.runtime.stream import StreamSettings, Stylizer
         from umsd_live.runtime.stream_eval import StreamTransfer
 
         s = StreamSettings()
-        return StreamTransfer(Stylizer.from_checkpoint(None, settings=replace(s, ground=replace(s.ground, enabled=False))), 0)
+        return StreamTransfer(Stylizer.from_checkpoint(checkpoint, settings=replace(s, ground=replace(s.ground, enabled=False))), 0)
     from umsd_live.model.eval.transfer import DEFAULT_GUIDANCE, DEFAULT_STEPS, ModelTransfer, load_model
 
     net, _, stats = load_model(None)
     return ModelTransfer(net, stats, DEFAULT_STEPS, 0, "content", None, 0, guidance=DEFAULT_GUIDANCE)
 
 
-def raw_outputs(model: str, cache: Path, ds, pairs, paired) -> tuple[list, list, list, list]:
-    """(outputs, inputs) on the pairs, then on the paired cases: raw (T, 88) each, cached."""
+def raw_outputs(model: str, cache: Path, ds, pairs, paired, checkpoint: str | None = None) -> tuple[list, list, list, list]:
+    """(outputs, inputs) on the pairs, then on the paired cases: raw (T, 88) each, cached (keyed
+    by the checkpoint file's sha1 when one is given)."""
+    import hashlib
+
     from umsd_live.model.eval import evaluate as E
 
-    path = cache / f"raw_{model}_{len(pairs)}_{len(paired.cases)}.npz"
+    tag = "" if checkpoint is None else "_" + hashlib.sha1(Path(checkpoint).read_bytes()).hexdigest()[:12]
+    path = cache / f"raw_{model}{tag}_{len(pairs)}_{len(paired.cases)}.npz"
     if not path.exists():
-        fn = transfer_fn(model)
+        fn = transfer_fn(model, checkpoint)
         jobs = [(E.centre_crop(ds.features[p.content].vector(), 240), p.style, p.content) for p in pairs]
         jobs += [(x, c.style, c.content) for c, x in zip(paired.cases, paired.inputs)]
         outs = [E._run_transfer(model, fn, x, E._style_input(ds, si, 240), ds.clips[ci], ds.clips[si])
@@ -94,6 +99,7 @@ def reground(outs: list, ins: list, settings) -> list:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", choices=("student", "teacher"), default="student")
+    p.add_argument("--checkpoint", help="a student checkpoint other than the committed one (--model student)")
     p.add_argument("--variants", default="raw,default")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--paired", type=int, default=24)
@@ -115,11 +121,11 @@ def main(argv=None) -> int:
     models = load_or_train(ds, progress=False)
     pairs = E.make_pairs(ds, a.pairs, a.seed)
     ps = PR.PairedSet(PR.make_paired_cases(ds, a.paired, a.seed), ds, FPS)
-    outs, ins, p_outs, p_ins = raw_outputs(a.model, Path(a.cache), ds, pairs, ps)
+    outs, ins, p_outs, p_ins = raw_outputs(a.model, Path(a.cache), ds, pairs, ps, a.checkpoint)
     ref = models.features([E.centre_crop(ds.features[q.reference].vector(), 240) for q in pairs])
     for name, s in variants:
         row = E.score_outputs(name, reground(outs, ins, s), pairs, ds, models, ref, inputs=ins)
-        out = {"model": a.model, "variant": name}
+        out = {"model": a.model, "checkpoint": a.checkpoint, "variant": name}
         out.update({k: None if row.get(k) is None else round(float(row[k]), 3) for k in KEYS})
         pr = ps.score([M.world_positions(x) for x in reground(p_outs, p_ins, s)])
         out["paired"] = round(pr["paired"], 3)

@@ -50,6 +50,7 @@ def main(argv=None) -> int:
                    help="glob under the data root (default: four normal walks)")
     p.add_argument("--styles", default="proud,old")
     p.add_argument("--max-frames", type=int, default=600)
+    p.add_argument("--checkpoint", help="a student other than the committed one")
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     clips = sorted(glob.glob(str(data_root() / a.clips)))
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
     d = StreamSettings()
     for smooth in (d.smooth_s, 0.0):
         s = replace(d, smooth_s=smooth, ground=replace(d.ground, enabled=False))
-        sty = Stylizer.from_checkpoint(None, settings=s)
+        sty = Stylizer.from_checkpoint(a.checkpoint, settings=s)
         for style in a.styles.split(","):
             lags, amps = [], []
             for c in clips:

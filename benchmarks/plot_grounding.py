@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 
-def stream_and_ground(path: str, style: str, strength: float):
+def stream_and_ground(path: str, style: str, strength: float, checkpoint=None):
     """(fps, input Motion, styled (rot, root), grounded (rot, root), contacts (T, K)) through exactly
     the streaming path (one frame per call, as live), with the stylizer's own grounding off and
     on (same seed, so the styled motion is the one the grounded output corrects)."""
@@ -33,7 +33,7 @@ def stream_and_ground(path: str, style: str, strength: float):
     fr = PoseFrames(np.arange(T) / fps, mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
     res = []
     for on in (False, True):
-        sty = Stylizer.from_checkpoint(settings=StreamSettings(ground=GroundSettings(enabled=on)))
+        sty = Stylizer.from_checkpoint(checkpoint, settings=StreamSettings(ground=GroundSettings(enabled=on)))
         st = sty.init_state(style, strength=strength)
         outs = []
         for a in range(T):
@@ -64,13 +64,14 @@ def main(argv=None) -> int:
     p.add_argument("--style", default="old")
     p.add_argument("--strength", type=float, default=1.0)
     p.add_argument("--out", required=True)
+    p.add_argument("--checkpoint", help="a student other than the committed one")
     a = p.parse_args(argv)
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fps, mo, styled, grounded = stream_and_ground(a.input, a.style, a.strength)
+    fps, mo, styled, grounded = stream_and_ground(a.input, a.style, a.strength, a.checkpoint)
     rows = [("input", toe_track(mo.rot, mo.root_pos, fps), "tab:blue"),
             ("styled", toe_track(styled.rot, styled.root_pos, fps), "tab:red"),
             ("styled + grounding", toe_track(grounded.rot, grounded.root_pos, fps), "tab:green")]

@@ -109,3 +109,41 @@ def test_make_student_keeps_first_and_last_iterations():
     for bad in (0, 4, -1):
         with pytest.raises(ValueError, match="student-msm"):
             make_student(t, bad)
+
+
+def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_path, monkeypatch):
+    """--paired-share: the pool's paired rows hold a real take, not a teacher sample. dcc rows are
+    the content itself (copied bits); transfer rows are the other style's take (the DTW warp
+    itself is tested in test_net_residual.py); unpadded windows only; both kinds of run export."""
+    monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
+    import numpy as np
+
+    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.net.checkpoint import load_checkpoint
+    from umsd_live.model.net.paired_pool import build_paired_pool, merge_pools, paired_rows
+
+    _, _, norm = load_checkpoint(teacher / "teacher.pt")
+    ds = load_dataset(teacher / "data", progress=False)
+    pool = build_paired_pool(norm, ds, 24, 30, 0, dcc_share=0.5, bs=8, progress=False)
+    assert {k: tuple(v.shape) for k, v in pool.items()} == {
+        "content": (24, 30, 88), "style": (24, 30, 63), "style_mask": (24, 30), "z": (24, 30, 88), "x0": (24, 30, 88)}
+    assert all(torch.isfinite(v.float()).all() for v in pool.values())
+    same = (pool["x0"] == pool["content"]).flatten(1).all(1)  # (24,) dcc rows: the target is the content
+    assert 4 <= int(same.sum()) <= 20
+    xfer = ~same
+    err = (pool["x0"][xfer] - pool["content"][xfer]).abs().mean().item()
+    assert err > 0.05  # another style's take, not the content
+    merged = merge_pools({k: v[:5] for k, v in pool.items()}, pool)
+    assert merged["x0"].shape[0] == 29 and int(merged["paired"].sum()) == 24
+    assert paired_rows(0.75, 100) == 300 and paired_rows(0.0, 100) == 0
+    with pytest.raises(ValueError, match="paired-share"):
+        paired_rows(1.0, 10)
+    # a run on real pairs only (no teacher pool) and a mixed one both train and export
+    assert _distill(teacher, tmp_path / "p", "--train-steps", "2", "--paired-share", "1",
+                    "--export", str(tmp_path / "ps.pt")) == 0
+    assert not (tmp_path / "p" / "pool.pt").exists()
+    obj = torch.load(tmp_path / "ps.pt", weights_only=True)
+    assert obj["distill"]["paired_share"] == 1.0
+    assert _distill(teacher, tmp_path / "m", "--train-steps", "2", "--paired-share", "0.5") == 0
+    assert torch.load(tmp_path / "m" / "paired_pool.pt", weights_only=True)["x0"].shape[0] == 6
+    assert all(np.isfinite(v.float().numpy()).all() for v in obj["model"].values())

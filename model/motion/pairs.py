@@ -138,6 +138,38 @@ class AlignedPairs:
         return AlignedPairs(maps)
 
 
+def composed(aligned: AlignedPairs, ds, split: str = "train") -> AlignedPairs:
+    """The maps plus styled -> styled ones through a normal take: for styled takes b1, b2 of one
+    content and dataset with different styles and a normal take a aligned to both,
+    j_{b1->b2}(i) = j_{a->b2}(j_{b1->a}(i)) (linear interpolation between a's frames), the first
+    normal take (in sorted order) as the pivot. Why: with only normal <-> styled pairs a styled
+    content always has the normal take as its target, so a network can learn "styled input ->
+    normal output" from the content alone and ignore the style example; the composed pairs give
+    every (content style, target style) combination the data has."""
+    clips = ds.clips
+    keep = set(ds.indices(split))
+    normal_of: dict[int, list[int]] = {}  # styled take -> its normal partners
+    for (a, b) in aligned.maps:
+        if a in keep and b in keep and clips[a].style == REFERENCE_STYLE and clips[b].style != REFERENCE_STYLE:
+            normal_of.setdefault(b, []).append(a)
+    groups: dict[tuple[str, str], list[int]] = {}
+    for b in sorted(normal_of):
+        groups.setdefault((clips[b].dataset, clips[b].content), []).append(b)
+    maps = dict(aligned.maps)
+    for takes in groups.values():
+        for b1 in takes:
+            for b2 in takes:
+                if clips[b1].style == clips[b2].style:
+                    continue
+                common = sorted(set(normal_of[b1]) & set(normal_of[b2]))
+                if not common:
+                    continue
+                a = common[0]
+                to_a, a_to_b2 = aligned.maps[(b1, a)], aligned.maps[(a, b2)]
+                maps[(b1, b2)] = np.interp(to_a, np.arange(len(a_to_b2)), a_to_b2).astype(np.float32)
+    return AlignedPairs(maps)
+
+
 def _unflatten(pairs, flat_ab, flat_ba, n_a, n_b) -> dict:
     if len(n_a) != len(pairs):
         raise ValueError("pair count differs")
@@ -186,4 +218,4 @@ def warp_window(ds, jmap: np.ndarray, b: int, a0: int, window: int, Ta: int):
 
 
 __all__ = ["ALIGN_VERSION", "SMOOTH", "MAX_RATE", "align_features_of", "path_maps", "align_pair",
-           "candidate_pairs", "AlignedPairs", "warp_window"]
+           "candidate_pairs", "AlignedPairs", "composed", "warp_window"]

@@ -29,6 +29,7 @@ align="dtw" (configs/residual.toml) replaces that linear warp: the xfer pairs be
 (normal take, styled take) pairs of one content and dataset, both directions, and B is put on
 A's timeline by the dynamic time warping of the paired measure (model/motion/pairs.py), so
 steps and gestures line up frame by frame. Their style example C is drawn as before.
+compose=True adds styled -> styled pairs, each through a normal take (pairs.composed).
 
 Shapes: B batch, W window frames; features are raw (un-normalised; ds.stats normalises).
 """
@@ -105,7 +106,7 @@ class PairSampler(_Base):
     """Draws (content A, style B) pairs for L_dcc / L_dsc; `sample(B, kind)` -> PairBatch."""
 
     def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0, align: str = "linear",
-                 aligned=None, progress: bool = False):
+                 aligned=None, progress: bool = False, compose: bool = False, normal_anchors: float | None = None):
         super().__init__(ds, split, window, seed)
         if align not in ("linear", "dtw"):
             raise ValueError(f"align must be 'linear' or 'dtw', got {align!r}")
@@ -137,10 +138,22 @@ class PairSampler(_Base):
             from .pairs import AlignedPairs
 
             self.aligned = aligned if aligned is not None else AlignedPairs.build(ds, split, progress=progress)
+            if compose:  # styled -> styled pairs too (pairs.composed)
+                from .pairs import composed
+
+                self.aligned = composed(self.aligned, ds, split)
             keep = set(self.idx)
             self.xfer_partners = {a: [b for b in ps if b in keep] for a, ps in self.aligned.partners.items()
                                   if a in keep}
             self.xfer_anchors = sorted(a for a, ps in self.xfer_partners.items() if ps)
+        # normal_anchors: the share of xfer items whose content is a normal take (the live task:
+        # a performer restyled); None = anchors drawn uniformly (then ~13 % of them are normal)
+        self.normal_anchors = normal_anchors
+        if normal_anchors is not None:
+            if not 0.0 <= normal_anchors <= 1.0:
+                raise ValueError(f"normal_anchors must be in [0, 1], got {normal_anchors}")
+            is_n = lambda a: clips[a].style == "normal"  # noqa: E731
+            self._anchor_sets = ([a for a in self.xfer_anchors if is_n(a)], [a for a in self.xfer_anchors if not is_n(a)])
 
     def _warped(self, a: int, a0: int, b: int):
         """B's frames on A's window timeline (see module doc): motion, contacts, mask."""
@@ -159,7 +172,11 @@ class PairSampler(_Base):
         return motion, self.ds.contact_frames[rows + off], mask
 
     def _pick(self, kind: int) -> tuple[int, int]:
-        if kind == 2:
+        if kind == 2 and self.normal_anchors is not None and all(self._anchor_sets):
+            pool = self._anchor_sets[0 if self.rng.random() < self.normal_anchors else 1]
+            a = pool[int(self.rng.integers(len(pool)))]
+            ps = self.xfer_partners[a]
+        elif kind == 2:
             a = self.xfer_anchors[int(self.rng.integers(len(self.xfer_anchors)))]
             ps = self.xfer_partners[a]
         elif kind == 1:

@@ -20,6 +20,10 @@ Loss: L1 on normalised features + L1 on FK joint positions (dm) + L1 on their fr
 velocities (m/s), against the teacher. Optional style guidance (--guidance w): the pool holds
 the teacher's guided samples (model/net/sample.py), so the student learns the guided result
 and runs it at the cost of one conditioning.
+Real pairs (--paired-share F, model/net/paired_pool.py): F of the pool's windows hold, in place
+of a teacher sample, a real take of the target style time-aligned to the content by DTW (the
+live task with a real answer); the student fits those with the same loss. The teacher's
+guided samples keep little style, and a student learns only what its targets hold.
 Under `torchrun --nproc_per_node N` (model/net/dist.py) rank 0 builds the pool and the N
 processes share it, each drawing batch_size / N rows a step with its own generator;
 DistributedDataParallel averages the gradients (--rollout, whose K-step chain calls the network
@@ -119,6 +123,11 @@ class DistillSettings:
     acc_weight: float = setting(0.1, help="weight of the acceleration term (--rollout)")
     student_msm: int | None = setting(None, help="MSM iterations of the student (default: the teacher's); fewer = a "
                                                  "faster runtime step, initialised from evenly spaced teacher iterations")
+    paired_share: float = setting(0.0, help="share of the pool's windows that are real styled takes time-aligned to "
+                                            "their content by DTW instead of teacher samples (model/net/paired_pool.py); "
+                                            "1 = no teacher samples")
+    paired_dcc: float = setting(0.2, help="share of those paired windows whose style example has the content's own "
+                                          "style (target = the content)")
 
 
 SETTINGS = DistillSettings
@@ -210,6 +219,26 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
     return m["feat"] + m["pos"] + m["vel"], {**{k: v.item() for k, v in m.items()}, "hop": hop, "lookahead": la}
 
 
+def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True) -> dict:
+    """The teacher pool with --paired-share of real aligned pairs added (model/net/paired_pool.py).
+    The paired rows are seeded, so every rank builds the same ones; saved beside pool.pt for --resume."""
+    from .paired_pool import build_paired_pool, merge_pools, paired_rows
+
+    if args.paired_share <= 0.0:
+        return pool
+    n = args.pool if pool is None else paired_rows(args.paired_share, pool["x0"].shape[0])
+    path = out / "paired_pool.pt"
+    if args.resume and path.is_file():
+        paired = torch.load(path, weights_only=True)
+    else:
+        paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main)
+        if main:
+            torch.save(paired, path)
+    if pool is None:
+        return merge_pools({k: v[:0] for k, v in paired.items()}, paired)
+    return merge_pools(pool, paired)
+
+
 def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
     """One panel per distillation stage (title, log.jsonl): each loss term, moving average
     (single batches with a random K, hop and lookahead are noisy)."""
@@ -264,6 +293,8 @@ def _run(args, env: "dist.DistEnv") -> int:
         pool = torch.load(args.pool_from, weights_only=True)
     elif args.resume and pool_path.is_file():
         pool = torch.load(pool_path, weights_only=True)
+    elif args.paired_share >= 1.0:  # real pairs only: no teacher samples to build
+        pool = None
     elif not env.main:  # rank 0 builds the pool below; the other ranks read its file
         dist.barrier(env)
         pool = torch.load(pool_path, weights_only=True)
@@ -274,6 +305,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         torch.save(pool, pool_path)
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
         dist.barrier(env)  # the other ranks wait for this file (the branch above)
+    pool = _with_paired(pool, args, norm, ds, out, env.main)
     student = make_student(teacher, args.student_msm).train()
     if args.init:
         obj = torch.load(args.init, weights_only=True)
@@ -319,7 +351,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         for gparam in opt.param_groups:
             gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))
         idx = torch.from_numpy(rng.integers(0, n, bs))
-        batch = {k: v[idx] for k, v in pool.items()}
+        batch = {k: v[idx] for k, v in pool.items() if k != "paired"}
         if args.rollout:
             loss, terms = rollout_loss(student, norm, batch, plan, rng, args.acc_weight)
         else:
@@ -351,6 +383,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
                         student=plan, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
+                                 "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,

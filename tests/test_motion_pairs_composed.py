@@ -1,0 +1,70 @@
+"""Styled -> styled transfer pairs composed through a normal take (model/motion/pairs.composed), on
+real dataset-2 walks in three styles, and the sampler's share of normal contents."""
+import numpy as np
+import pytest
+import torch
+
+from umsd_live.model.motion.dataset import data_root, load_dataset
+from umsd_live.model.motion.pairs import AlignedPairs, align_pair, composed, warp_window
+from umsd_live.model.motion.sampler import PairSampler
+from umsd_live.model.net.losses import motion_positions
+
+FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly", "active") for k in (1, 2)]
+
+
+@pytest.fixture(scope="module")
+def three_styles(tmp_path_factory):
+    root = tmp_path_factory.mktemp("three")
+    d = root / "bandai" / "dataset-2"
+    d.mkdir(parents=True)
+    for f in FILES:
+        (d / f).symlink_to(data_root() / "bandai" / "dataset-2" / f)
+    ds = load_dataset(root, cache_dir=root / "cache", progress=False)
+    return ds, AlignedPairs.build(ds, "train", cache_dir=root / "cache", progress=False)
+
+
+def test_composed_maps_follow_the_direct_alignment(three_styles):
+    ds, ap = three_styles
+    co = composed(ap, ds, "train")
+    st = {i: ds.clips[i].style for i in ds.indices("train")}
+    styled = [i for i in st if st[i] != "normal"]
+    new = set(co.maps) - set(ap.maps)
+    # every ordered pair of styled takes of different styles, nothing else added
+    assert new == {(a, b) for a in styled for b in styled if st[a] != st[b]} and len(new) == 8
+    for a, b in sorted(new):
+        m = co.maps[(a, b)]
+        Ta, Tb = (int(ds.offsets[k + 1] - ds.offsets[k]) for k in (a, b))
+        assert m.shape == (Ta,) and np.all(np.diff(m) >= -1e-4) and 0 <= m.min() and m.max() <= Tb - 1
+        linear = (np.arange(Ta) * (Tb - 1) / max(Ta - 1, 1)).astype(np.float32)
+        direct, _ = align_pair(ds, a, b)  # the DTW of the two styled takes themselves
+        # the walks' cycles make frame indices ambiguous by whole steps, so the maps are compared
+        # by what they are for: the partner's poses on the anchor's timeline, against the anchor's
+        e_co, e_dir, e_lin = (_pose_gap(ds, a, b, x) for x in (m, direct, linear))
+        assert e_co < 0.9 * e_lin and e_co < 1.15 * e_dir, (a, b, e_co, e_dir, e_lin)
+
+
+def _pose_gap(ds, a, b, m) -> float:
+    """Mean joint distance (cm) of b warped onto a's timeline by map m to a's own poses."""
+    Ta = int(ds.offsets[a + 1] - ds.offsets[a])
+    d = []
+    for a0 in range(0, Ta - 60, 30):
+        motion, _, _ = warp_window(ds, m, b, a0, 60, Ta)
+        pt, _ = motion_positions(torch.from_numpy(motion)[None])
+        o = int(ds.offsets[a]) + a0
+        pc = torch.from_numpy(ds.style_pos[o:o + 60]).view(1, 60, 21, 3)
+        d.append(float((pt - pc).norm(dim=-1).mean()))
+    return float(np.mean(d))
+
+
+def test_sampler_normal_anchor_share(three_styles):
+    ds, ap = three_styles
+    s = PairSampler(ds, "train", 30, seed=3, align="dtw", aligned=ap, compose=True, normal_anchors=0.5)
+    b = s.sample(400, kind="xfer")
+    content_normal = np.array([ds.clips[int(i)].style == "normal" for i in b.content_clip])
+    target = np.array([ds.styles[int(i)] for i in b.style_label])
+    assert 0.4 < content_normal.mean() < 0.6
+    assert (target[content_normal] != "normal").all()  # a normal content's target is styled
+    styled_to_styled = (~content_normal) & (target != "normal")
+    assert styled_to_styled.mean() > 0.2  # the composed pairs are drawn
+    with pytest.raises(ValueError, match="normal_anchors"):
+        PairSampler(ds, "train", 30, align="dtw", aligned=ap, normal_anchors=1.5)
