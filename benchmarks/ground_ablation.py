@@ -64,12 +64,19 @@ def transfer_fn(model: str, checkpoint: str | None = None):
 
 def raw_outputs(model: str, cache: Path, ds, pairs, paired, checkpoint: str | None = None) -> tuple[list, list, list, list]:
     """(outputs, inputs) on the pairs, then on the paired cases: raw (T, 88) each, cached (keyed
-    by the checkpoint file's sha1 when one is given)."""
+    by the checkpoint file's sha1)."""
     import hashlib
 
     from umsd_live.model.eval import evaluate as E
 
-    tag = "" if checkpoint is None else "_" + hashlib.sha1(Path(checkpoint).read_bytes()).hexdigest()[:12]
+    if checkpoint is None:  # the committed file: keyed by its contents too, so a new commit is not read stale
+        from umsd_live.model.net.checkpoint import default_checkpoint_path
+        from umsd_live.runtime.stream import student_checkpoint_path
+
+        checkpoint_file = student_checkpoint_path() if model == "student" else default_checkpoint_path()
+    else:
+        checkpoint_file = Path(checkpoint)
+    tag = "_" + hashlib.sha1(Path(checkpoint_file).read_bytes()).hexdigest()[:12]
     path = cache / f"raw_{model}{tag}_{len(pairs)}_{len(paired.cases)}.npz"
     if not path.exists():
         fn = transfer_fn(model, checkpoint)

@@ -133,6 +133,8 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     xfer = ~same
     err = (pool["x0"][xfer] - pool["content"][xfer]).abs().mean().item()
     assert err > 0.05  # another style's take, not the content
+    direct = build_paired_pool(norm, ds, 6, 30, 0, dcc_share=0.0, bs=8, progress=False, compose=False)
+    assert not (direct["x0"] == direct["content"]).flatten(1).all(1).any()  # no dcc rows asked for
     merged = merge_pools({k: v[:5] for k, v in pool.items()}, pool)
     assert merged["x0"].shape[0] == 29 and int(merged["paired"].sum()) == 24
     assert paired_rows(0.75, 100) == 300 and paired_rows(0.0, 100) == 0

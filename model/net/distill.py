@@ -128,6 +128,8 @@ class DistillSettings:
                                             "1 = no teacher samples")
     paired_dcc: float = setting(0.2, help="share of those paired windows whose style example has the content's own "
                                           "style (target = the content)")
+    paired_direct: bool = setting(False, action="store_true", help="paired windows from normal <-> styled pairs only, "
+                                  "anchors drawn uniformly (no styled -> styled pairs composed through a normal take)")
 
 
 SETTINGS = DistillSettings
@@ -231,7 +233,8 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
     if args.resume and path.is_file():
         paired = torch.load(path, weights_only=True)
     else:
-        paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main)
+        paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main,
+                                   compose=not args.paired_direct)
         if main:
             torch.save(paired, path)
     if pool is None:
@@ -384,6 +387,7 @@ def _run(args, env: "dist.DistEnv") -> int:
                         student=plan, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
+                                 "paired_direct": bool(args.paired_direct),
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,
