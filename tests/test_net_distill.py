@@ -136,7 +136,7 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     direct = build_paired_pool(norm, ds, 6, 30, 0, dcc_share=0.0, bs=8, progress=False, compose=False)
     assert not (direct["x0"] == direct["content"]).flatten(1).all(1).any()  # no dcc rows asked for
     merged = merge_pools({k: v[:5] for k, v in pool.items()}, pool)
-    assert merged["x0"].shape[0] == 29 and int(merged["paired"].sum()) == 24
+    assert merged["x0"].shape[0] == 29 and (merged["x0"][5:] == pool["x0"]).all()  # copied rows, teacher's first
     assert paired_rows(0.75, 100) == 300 and paired_rows(0.0, 100) == 0
     with pytest.raises(ValueError, match="paired-share"):
         paired_rows(1.0, 10)

@@ -354,7 +354,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         for gparam in opt.param_groups:
             gparam["lr"] = args.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * step / args.steps)))
         idx = torch.from_numpy(rng.integers(0, n, bs))
-        batch = {k: v[idx] for k, v in pool.items() if k != "paired"}
+        batch = {k: v[idx] for k, v in pool.items()}
         if args.rollout:
             loss, terms = rollout_loss(student, norm, batch, plan, rng, args.acc_weight)
         else:

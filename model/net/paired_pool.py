@@ -1,19 +1,20 @@
 """The paired part of the student's distillation pool: real styled takes, time-aligned to the content.
 
-Why (issue "style a person recognises", docs/eval/paired_student.md). The offline teacher's
-guided samples keep little of the style (SRA 18.8 % on the paired cases) and the student
-learns exactly what the teacher gives it. Bandai records a content in many styles, and
-model/motion/pairs.py puts each styled take on a normal take's timeline by DTW: that aligned
-take is what a restyle that keeps the performer's timing should output, the live task with a
-real answer. So a share of the pool's windows holds, in place of the teacher's x0, that
-aligned take, with the style example drawn from another clip of the target style (another
-content where the split has one), as at run time. Half the transfer items have a normal take
-as content (the live task); the other half a styled one, whose target is the normal take or a
-take of a third style composed through the normal take (pairs.composed). Without the
-composed pairs every styled content had the normal take as target, and the first run's
-student learnt to read the direction from the content and "normalise" styled inputs
-whatever the example said (SRA on styled contents 44 -> 25 %; docs/eval/paired_student.md). A smaller share are dcc items (style example of the content's
-own style, target = the content), so "restyle as your own style" stays the identity.
+Why (issue "style a person recognises", docs/eval/paired_student.md). The student learns only
+what its targets hold, and the offline teacher's guided samples keep little of the style.
+Bandai records a content in many styles, and model/motion/pairs.py puts each styled take on a
+normal take's timeline by DTW: that aligned take is what a restyle that keeps the performer's
+timing should output, the live task with a real answer. So a share of the pool's windows
+holds, in place of the teacher's x0, that aligned take, with the style example drawn from
+another clip of the target style (another content where the split has one), as at run time.
+
+Half the transfer items have a normal take as content (the live task); the other half a
+styled one, whose target is the normal take or a take of a third style composed through the
+normal take (pairs.composed). Without the composed pairs every styled content had the normal
+take as its target, and the first run's student learnt to read the direction from the content
+and to "normalise" styled inputs whatever the example said (raw SRA on styled contents 44 ->
+25 %). A smaller share are dcc items (style example of the content's own style, target = the
+content), so "restyle as your own style" stays the identity.
 
 Rows are the teacher pool's: content / x0 (W, 88) and style (W, 63) normalised, style_mask,
 z (W, 88) the per-window noise the K-step points are built from (model/net/distill.py).
@@ -22,7 +23,6 @@ loss never fits a repeated last frame.
 """
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 KEYS = ("content", "style", "style_mask", "z", "x0")
@@ -62,11 +62,8 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
 
 
 def merge_pools(teacher: dict, paired: dict) -> dict:
-    """Rows of both pools, with `paired` (N,) bool marking the real-pair rows (for the log)."""
-    nt, npd = teacher["x0"].shape[0], paired["x0"].shape[0]
-    out = {k: torch.cat([teacher[k], paired[k]]) for k in KEYS}
-    out["paired"] = torch.cat([torch.zeros(nt, dtype=torch.bool), torch.ones(npd, dtype=torch.bool)])
-    return out
+    """The rows of both pools, teacher rows first."""
+    return {k: torch.cat([teacher[k], paired[k]]) for k in KEYS}
 
 
 def paired_rows(share: float, teacher_rows: int) -> int:
