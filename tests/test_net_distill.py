@@ -146,6 +146,8 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     assert not (tmp_path / "p" / "pool.pt").exists()
     obj = torch.load(tmp_path / "ps.pt", weights_only=True)
     assert obj["distill"]["paired_share"] == 1.0
+    with pytest.raises(ValueError, match="paired-share"):
+        _distill(teacher, tmp_path / "bad", "--train-steps", "2", "--paired-share", "1.5")
     assert _distill(teacher, tmp_path / "m", "--train-steps", "2", "--paired-share", "0.5") == 0
     assert torch.load(tmp_path / "m" / "paired_pool.pt", weights_only=True)["x0"].shape[0] == 6
     assert all(np.isfinite(v.float().numpy()).all() for v in obj["model"].values())

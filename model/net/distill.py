@@ -226,7 +226,9 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
     The paired rows are seeded, so every rank builds the same ones; saved beside pool.pt for --resume."""
     from .paired_pool import build_paired_pool, merge_pools, paired_rows
 
-    if args.paired_share <= 0.0:
+    if not 0.0 <= args.paired_share <= 1.0:
+        raise ValueError(f"--paired-share must be in [0, 1], got {args.paired_share}")
+    if args.paired_share == 0.0:
         return pool
     n = args.pool if pool is None else paired_rows(args.paired_share, pool["x0"].shape[0])
     path = out / "paired_pool.pt"
@@ -237,9 +239,7 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
                                    compose=not args.paired_direct)
         if main:
             torch.save(paired, path)
-    if pool is None:
-        return merge_pools({k: v[:0] for k, v in paired.items()}, paired)
-    return merge_pools(pool, paired)
+    return paired if pool is None else merge_pools(pool, paired)
 
 
 def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
