@@ -60,14 +60,33 @@ def motion_dataset(data_dir, dataset_cache_dir):
 WALK_FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
 
 
-def link_walk_clips(root: Path) -> Path:
-    """A small data folder under root: links to six real dataset-2 walks (normal and elderly,
-    takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
+def link_walk_clips(root: Path, files=WALK_FILES) -> Path:
+    """A small data folder under root: links to real dataset-2 clips (default: six walks, normal
+    and elderly, takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
     from umsd_live.model.motion.dataset import data_root
 
     d = root / "bandai" / "dataset-2"
     d.mkdir(parents=True)
     src = data_root() / "bandai" / "dataset-2"
-    for f in WALK_FILES:
+    for f in files:
         (d / f).symlink_to(src / f)
     return root
+
+
+def pose_gaps(ds, a: int, b: int, jmap, window: int = 60, stride: int = 30) -> list[float]:
+    """Clip b put on clip a's timeline by the warp map jmap (model/motion/pairs.warp_window):
+    for each window of a, the mean joint distance (cm) of b's warped poses to a's own."""
+    import torch
+
+    from umsd_live.model.motion.pairs import warp_window
+    from umsd_live.model.net.losses import motion_positions
+
+    Ta = int(ds.offsets[a + 1] - ds.offsets[a])
+    out = []
+    for a0 in range(0, Ta - window, stride):
+        motion, _, _ = warp_window(ds, jmap, b, a0, window, Ta)
+        pt, _ = motion_positions(torch.from_numpy(motion)[None])
+        o = int(ds.offsets[a]) + a0
+        pc = torch.from_numpy(ds.style_pos[o:o + window]).view(1, window, 21, 3)
+        out.append(float((pt - pc).norm(dim=-1).mean()))
+    return out

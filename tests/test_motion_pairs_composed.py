@@ -2,23 +2,19 @@
 real dataset-2 walks in three styles, and the sampler's share of normal contents."""
 import numpy as np
 import pytest
-import torch
 
-from umsd_live.model.motion.dataset import data_root, load_dataset
-from umsd_live.model.motion.pairs import AlignedPairs, align_pair, composed, warp_window
+from umsd_live.model.motion.dataset import load_dataset
+from umsd_live.model.motion.pairs import AlignedPairs, align_pair, composed
 from umsd_live.model.motion.sampler import PairSampler
-from umsd_live.model.net.losses import motion_positions
+
+from conftest import link_walk_clips, pose_gaps
 
 FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly", "active") for k in (1, 2)]
 
 
 @pytest.fixture(scope="module")
 def three_styles(tmp_path_factory):
-    root = tmp_path_factory.mktemp("three")
-    d = root / "bandai" / "dataset-2"
-    d.mkdir(parents=True)
-    for f in FILES:
-        (d / f).symlink_to(data_root() / "bandai" / "dataset-2" / f)
+    root = link_walk_clips(tmp_path_factory.mktemp("three"), FILES)
     ds = load_dataset(root, cache_dir=root / "cache", progress=False)
     return ds, AlignedPairs.build(ds, "train", cache_dir=root / "cache", progress=False)
 
@@ -39,21 +35,8 @@ def test_composed_maps_follow_the_direct_alignment(three_styles):
         direct, _ = align_pair(ds, a, b)  # the DTW of the two styled takes themselves
         # the walks' cycles make frame indices ambiguous by whole steps, so the maps are compared
         # by what they are for: the partner's poses on the anchor's timeline, against the anchor's
-        e_co, e_dir, e_lin = (_pose_gap(ds, a, b, x) for x in (m, direct, linear))
+        e_co, e_dir, e_lin = (float(np.mean(pose_gaps(ds, a, b, x))) for x in (m, direct, linear))
         assert e_co < 0.9 * e_lin and e_co < 1.15 * e_dir, (a, b, e_co, e_dir, e_lin)
-
-
-def _pose_gap(ds, a, b, m) -> float:
-    """Mean joint distance (cm) of b warped onto a's timeline by map m to a's own poses."""
-    Ta = int(ds.offsets[a + 1] - ds.offsets[a])
-    d = []
-    for a0 in range(0, Ta - 60, 30):
-        motion, _, _ = warp_window(ds, m, b, a0, 60, Ta)
-        pt, _ = motion_positions(torch.from_numpy(motion)[None])
-        o = int(ds.offsets[a]) + a0
-        pc = torch.from_numpy(ds.style_pos[o:o + 60]).view(1, 60, 21, 3)
-        d.append(float((pt - pc).norm(dim=-1).mean()))
-    return float(np.mean(d))
 
 
 def test_sampler_normal_anchor_share(three_styles):

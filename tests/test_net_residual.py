@@ -20,7 +20,7 @@ from umsd_live.model.net.losses import Normalizer, umsd_loss
 from umsd_live.model.net.sample import sample_clip
 from umsd_live.model.net.train import zero_head
 
-from conftest import link_walk_clips
+from conftest import link_walk_clips, pose_gaps
 
 torch.set_num_threads(1)
 B, T, S = 2, 23, 9
@@ -149,19 +149,13 @@ def test_dtw_pairs_align_styled_takes_closer_than_the_linear_warp(walk_ds, tmp_p
         assert m[-1] - m[0] > 0.5 * Tb
         assert np.allclose(again.maps[(a, b)], m)
 
-    from umsd_live.model.net.losses import motion_positions
-
     def err(linear: bool) -> float:  # mean joint distance (cm) of the warped take to its anchor's pose
         d = []
         for (a, b), m in ap.maps.items():
             Ta, Tb = (int(ds.offsets[k + 1] - ds.offsets[k]) for k in (a, b))
             if linear:  # the linear warp of the xfer pairs before (sampler.py)
                 m = (np.arange(Ta) * (Tb - 1) / max(Ta - 1, 1)).astype(np.float32)
-            for a0 in range(0, Ta - 60, 30):
-                motion, _, _ = warp_window(ds, m, b, a0, 60, Ta)
-                pt, _ = motion_positions(torch.from_numpy(motion)[None])
-                pc = torch.from_numpy(ds.style_pos[int(ds.offsets[a]) + a0:int(ds.offsets[a]) + a0 + 60]).view(1, 60, 21, 3)
-                d.append(float((pt - pc).norm(dim=-1).mean()))
+            d += pose_gaps(ds, a, b, m)
         return float(np.mean(d))
     assert err(False) < 0.9 * err(True)
 

@@ -152,8 +152,10 @@ class PairSampler(_Base):
         if normal_anchors is not None:
             if not 0.0 <= normal_anchors <= 1.0:
                 raise ValueError(f"normal_anchors must be in [0, 1], got {normal_anchors}")
-            is_n = lambda a: clips[a].style == "normal"  # noqa: E731
-            self._anchor_sets = ([a for a in self.xfer_anchors if is_n(a)], [a for a in self.xfer_anchors if not is_n(a)])
+            from .pairs import REFERENCE_STYLE
+
+            normal = [a for a in self.xfer_anchors if clips[a].style == REFERENCE_STYLE]
+            self._anchor_sets = (normal, [a for a in self.xfer_anchors if clips[a].style != REFERENCE_STYLE])
 
     def _warped(self, a: int, a0: int, b: int):
         """B's frames on A's window timeline (see module doc): motion, contacts, mask."""
@@ -172,12 +174,11 @@ class PairSampler(_Base):
         return motion, self.ds.contact_frames[rows + off], mask
 
     def _pick(self, kind: int) -> tuple[int, int]:
-        if kind == 2 and self.normal_anchors is not None and all(self._anchor_sets):
-            pool = self._anchor_sets[0 if self.rng.random() < self.normal_anchors else 1]
-            a = pool[int(self.rng.integers(len(pool)))]
-            ps = self.xfer_partners[a]
-        elif kind == 2:
-            a = self.xfer_anchors[int(self.rng.integers(len(self.xfer_anchors)))]
+        if kind == 2:
+            anchors = self.xfer_anchors
+            if self.normal_anchors is not None and all(self._anchor_sets):
+                anchors = self._anchor_sets[0 if self.rng.random() < self.normal_anchors else 1]
+            a = anchors[int(self.rng.integers(len(anchors)))]
             ps = self.xfer_partners[a]
         elif kind == 1:
             a = self.dsc_anchors[int(self.rng.integers(len(self.dsc_anchors)))]
