@@ -2,10 +2,12 @@
 
     umsd stream --input C.bvh (--style S.bvh | --style-name NAME) --out O.bvh
                 [--sampling-steps K] [--lookahead L] [--hop H] [--chunk N] [--checkpoint P] [--strength X]
+                [--png P]
 
 The file is fed to `Stylizer.step` `--chunk` frames at a time with its own timestamps
 (so a 60 or 120 Hz file goes through the resampler like a live feed), then flushed; the
-result is written at the input's frame rate.
+result is written at the input's frame rate. --png draws content, style example and result
+side by side (model/eval/viz.py, the picture `umsd transfer --png` draws for the teacher).
 """
 from __future__ import annotations
 
@@ -39,6 +41,8 @@ class StreamCommandSettings:
     json: bool = setting(False, action="store_true", help="print a JSON summary")
     no_ground: bool = setting(False, action="store_true", help="skip the grounding stage (the performer's foot "
                               "plants, leg IK, the floor, body limits)")
+    png: str | None = setting(None, help="also draw content, style example and result side by side into this PNG "
+                                         "(needs --style: a bank style has no clip to draw)")
 
 
 SETTINGS = StreamCommandSettings
@@ -65,8 +69,12 @@ def run(args) -> int:
     settings = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
                               lookahead=args.lookahead if args.lookahead is not None else d.lookahead,
                               steps=args.steps, ground=GroundSettings(enabled=not args.no_ground))
+    if args.png and not args.style:
+        print("umsd stream: --png needs --style CLIP.bvh (a bank style has no example clip to draw)")
+        return 2
     try:
         mo = read_canonical(args.input)
+        example = read_canonical(args.style) if args.png else None
         sty = Stylizer.from_checkpoint(args.checkpoint, settings=settings)
         style = args.style or args.style_name or sty.default_style
         st = sty.init_state(style, seed=args.seed, strength=args.strength)
@@ -87,12 +95,21 @@ def run(args) -> int:
     outs.append(o)
     dt = time.perf_counter() - t0
     out = PoseFrames.concat(outs)
-    write_bvh(args.out, canonical_to_bvh(Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64),
-                                                 mo.fps, args.out)))
+    result = Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64), mo.fps, args.out)
+    write_bvh(args.out, canonical_to_bvh(result))
+    if args.png:
+        from pathlib import Path
+
+        from umsd_live.model.eval.viz import plot_transfer
+
+        plot_transfer(mo, example, result, args.png,
+                      title=f"umsd stream: {Path(args.input).name} in the style of {Path(args.style).name} "
+                            f"(K={settings.steps}, hop {settings.hop}, lookahead {settings.lookahead}"
+                            f"{', grounded' if not args.no_ground else ''})")
     summary = {"input": args.input, "style": style, "out": args.out, "frames_in": T, "frames_out": len(out),
                "fps": mo.fps, "steps": settings.steps, "hop": settings.hop, "lookahead": settings.lookahead,
                "checkpoint": sty.checkpoint_path, "distilled": sty.distilled, "ground": not args.no_ground,
-               "seconds": round(dt, 3), "ms_per_frame": round(1000 * dt / max(T, 1), 3),
+               "png": args.png, "seconds": round(dt, 3), "ms_per_frame": round(1000 * dt / max(T, 1), 3),
                "realtime_factor": round((T / mo.fps) / max(dt, 1e-9), 2)}
     print(json.dumps(summary) if args.json else
           f"umsd stream: {T} frames ({T / mo.fps:.1f} s) in {dt:.2f} s ({summary['ms_per_frame']} ms/frame, "

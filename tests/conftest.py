@@ -6,7 +6,9 @@ session into a temporary cache directory (never the user's ~/.cache).
 """
 from __future__ import annotations
 
+import asyncio
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -61,15 +63,15 @@ WALK_FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") f
 
 
 def link_walk_clips(root: Path, files=WALK_FILES) -> Path:
-    """A small data folder under root: links to real dataset-2 clips (default: six walks, normal
-    and elderly, takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
+    """A small data folder under root: links to real Bandai clips (default: six dataset-2 walks,
+    normal and elderly, takes 1, 2, 8; no data is copied). Returns the folder to pass as --data."""
     from umsd_live.model.motion.dataset import data_root
 
-    d = root / "bandai" / "dataset-2"
-    d.mkdir(parents=True)
-    src = data_root() / "bandai" / "dataset-2"
     for f in files:
-        (d / f).symlink_to(src / f)
+        folder = f.split("_", 1)[0]  # dataset-1 or dataset-2, as the file name says
+        d = root / "bandai" / folder
+        d.mkdir(parents=True, exist_ok=True)
+        (d / f).symlink_to(data_root() / "bandai" / folder / f)
     return root
 
 
@@ -90,3 +92,14 @@ def pose_gaps(ds, a: int, b: int, jmap, window: int = 60, stride: int = 30) -> l
         pc = torch.from_numpy(ds.style_pos[o:o + window]).view(1, window, 21, 3)
         out.append(float((pt - pc).norm(dim=-1).mean()))
     return out
+
+
+async def until(cond, timeout: float = 10.0, what: str = "condition") -> None:
+    """Wait for `cond()` on the running loop, failing after `timeout` s. Socket tests wait for what
+    they need (N frames received) instead of sleeping a fixed time: a slower or loaded CI machine
+    gets there later, a broken server never does."""
+    t_end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > t_end:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        await asyncio.sleep(0.005)

@@ -14,6 +14,7 @@ from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.osc_server import AsyncIOOSCUDPServer
 
+from conftest import until
 from umsd_live.adapters.base import NullSink, now
 from umsd_live.adapters.vmc_codec import to_wire
 from umsd_live.adapters.vmc_io import VmcSenderSink
@@ -82,30 +83,39 @@ def test_vmc_sender_decoded_by_python_osc_server(bundle):
         server.sinks.insert(0, sink)
         await server.start()
         task = asyncio.get_running_loop().create_task(server.serve())
-        await asyncio.sleep(1.0)
+        await until(lambda: len(keep.frames) >= 120, what="120 published frames")  # ~2 s at 60 fps
         server.request_stop()
         await task
         await server.shutdown()
-        await asyncio.sleep(0.05)
+        # python-osc's server shares this loop: let it decode what is still queued in the socket
+        n = -1
+        while n != len(disp.log):
+            n = len(disp.log)
+            await asyncio.sleep(0.2)
         transport.close()
         return disp, keep, sink
 
     disp, keep, sink = asyncio.run(scenario())
     assert max(disp.sizes) <= 1500
     assert disp.bundles == (len(disp.sizes) if bundle else 0)
+    for a, args, tags in disp.log:
+        if a != "/VMC/Ext/OK":
+            assert set(tags[1:].lstrip("s")) == {"f"}, (a, tags)  # every number float32
+    # Loopback UDP loses datagrams when this loop (sender and receiver both) stalls on a loaded
+    # machine; a lost datagram leaves its frame short or merges two. A frame that arrived whole
+    # must be exact, and most must arrive whole (a sender that skipped a bone never would).
     frames = frames_of(disp.log)
-    assert len(frames) > 30
+    whole = [fr for fr in frames if [a for a, _, _ in fr].count("/VMC/Ext/T") == 1
+             and [a for a, _, _ in fr].count("/VMC/Ext/Root/Pos") == 1
+             and [args[0] for a, args, _ in fr if a == "/VMC/Ext/Bone/Pos"] == UNITY_NAMES]
+    print(json.dumps({"bundle": bundle, "published": len(keep.frames), "decoded": len(frames),
+                      "whole": len(whole)}))
+    assert len(whole) > 30 and len(whole) >= 0.8 * len(frames)
     rest = vrm.vrm_rest_offsets()
     published = {round(f.t - sink.t0, 4): f for f in keep.frames}
     checked = 0
-    for fr in frames:
-        addrs = [a for a, _, _ in fr]
-        assert addrs.count("/VMC/Ext/T") == 1 and addrs.count("/VMC/Ext/Root/Pos") == 1
+    for fr in whole:
         bones = [(args, tags) for a, args, tags in fr if a == "/VMC/Ext/Bone/Pos"]
-        assert [args[0] for args, _ in bones] == UNITY_NAMES  # all 21 mapped bones, once each
-        for a, args, tags in fr:
-            if a != "/VMC/Ext/OK":
-                assert set(tags[1:].lstrip("s")) == {"f"}, (a, tags)  # every number float32
         pos = np.array([args[1:4] for args, _ in bones])
         rot = np.array([args[4:8] for args, _ in bones])
         np.testing.assert_allclose(pos[1:], rest[1:], atol=1e-6)  # rest offsets, never zeros
@@ -133,7 +143,7 @@ def test_vmc_receiver_takes_a_performer_stream_back_to_canonical():
         await send_server.start()
         loop = asyncio.get_running_loop()
         tasks = [loop.create_task(recv_server.serve()), loop.create_task(send_server.serve())]
-        await asyncio.sleep(1.0)
+        await until(lambda: len(got.frames) >= 60, what="60 frames back through VMC")
         for srv in (send_server, recv_server):
             srv.request_stop()
         for t in tasks:

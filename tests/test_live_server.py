@@ -16,7 +16,7 @@ import zmq
 from pythonosc.osc_message_builder import OscMessageBuilder
 from websockets.asyncio.client import connect
 
-from umsd_live.adapters.base import NullSink, now
+from umsd_live.adapters.base import NullSink
 from umsd_live.adapters.demo import DemoWalk
 from umsd_live.adapters.pose_schema import encode_pose
 from umsd_live.model.motion.quat import quat_angle, quat_from_axis_angle, quat_mul
@@ -24,6 +24,7 @@ from umsd_live.runtime.live import build_server
 from umsd_live.runtime.passthrough import PassThroughStylizer
 from umsd_live.runtime.server import LiveConfig
 
+from conftest import until
 from floats import assert_same_bits
 
 STYLES = ("neutral", "old", "proud")
@@ -47,14 +48,6 @@ async def stop(server, task):
     server.request_stop()
     await task
     await server.shutdown()
-
-
-async def until(cond, timeout=10.0, what="condition"):
-    t_end = now() + timeout
-    while not cond():
-        if now() > t_end:
-            raise AssertionError(f"timed out waiting for {what}")
-        await asyncio.sleep(0.005)
 
 
 def pub_socket():

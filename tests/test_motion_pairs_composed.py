@@ -1,5 +1,5 @@
 """Styled -> styled transfer pairs composed through a normal take (model/motion/pairs.composed), on
-real dataset-2 walks in three styles, and the sampler's share of normal contents."""
+real dataset-2 walks in three styles, the sampler's share of normal contents and its style balance."""
 import numpy as np
 import pytest
 
@@ -51,3 +51,30 @@ def test_sampler_normal_anchor_share(three_styles):
     assert styled_to_styled.mean() > 0.2  # the composed pairs are drawn
     with pytest.raises(ValueError, match="normal_anchors"):
         PairSampler(ds, "train", 30, align="dtw", aligned=ap, normal_anchors=1.5)
+
+
+# dataset-2: two styles, three training takes each; dataset-1: one take in each of three styles
+MIXED = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly", "active") for k in (1, 2, 3)] + \
+    [f"dataset-1_walk_{s}_001.bvh" for s in ("normal", "proud", "angry", "sad")]
+
+
+def test_sampler_balances_target_styles_across_datasets(tmp_path):
+    root = link_walk_clips(tmp_path, MIXED)
+    ds = load_dataset(root, cache_dir=root / "cache", progress=False)
+    ap = AlignedPairs.build(ds, "train", cache_dir=root / "cache", progress=False)
+
+    def shares(balance: bool) -> dict[str, float]:
+        s = PairSampler(ds, "train", 30, seed=5, align="dtw", aligned=ap, compose=True, normal_anchors=1.0,
+                        balance_styles=balance)
+        b = s.sample(1000, kind="xfer")
+        target = [ds.styles[int(i)] for i in b.style_label]
+        return {st: target.count(st) / len(target) for st in sorted(set(target))}
+
+    by_anchor, balanced = shares(False), shares(True)
+    print(by_anchor, balanced)
+    assert set(balanced) == {"old", "active", "proud", "angry", "sad"}  # every style a normal take has
+    # by anchor, a dataset-1 style gets 1/4 * 1/3 of the windows (3 normal dataset-2 anchors with 2
+    # styles each, 1 dataset-1 anchor with 3) and a dataset-2 style 3/4 * 1/2; balanced, 1/5 each
+    assert max(by_anchor[s] for s in ("proud", "angry", "sad")) < 0.12
+    assert min(by_anchor["old"], by_anchor["active"]) > 0.3
+    assert all(abs(v - 0.2) < 0.04 for v in balanced.values()), balanced

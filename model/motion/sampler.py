@@ -106,7 +106,8 @@ class PairSampler(_Base):
     """Draws (content A, style B) pairs for L_dcc / L_dsc; `sample(B, kind)` -> PairBatch."""
 
     def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0, align: str = "linear",
-                 aligned=None, progress: bool = False, compose: bool = False, normal_anchors: float | None = None):
+                 aligned=None, progress: bool = False, compose: bool = False, normal_anchors: float | None = None,
+                 balance_styles: bool = False):
         super().__init__(ds, split, window, seed)
         if align not in ("linear", "dtw"):
             raise ValueError(f"align must be 'linear' or 'dtw', got {align!r}")
@@ -156,6 +157,14 @@ class PairSampler(_Base):
 
             normal = [a for a in self.xfer_anchors if clips[a].style == REFERENCE_STYLE]
             self._anchor_sets = (normal, [a for a in self.xfer_anchors if clips[a].style != REFERENCE_STYLE])
+        # balance_styles: xfer items draw the target style uniformly, then an anchor with a take of
+        # it, then one of those takes. Drawn by anchor, dataset-2's 8 takes per (content, style)
+        # make its 6 styles ~20x as frequent per style as dataset-1's (one take each), and the
+        # student all but forgot dataset-1's 8 own styles (docs/eval/paired_student.md).
+        self._by_style = None
+        if balance_styles:
+            sets = self._anchor_sets if normal_anchors is not None else (self.xfer_anchors,)
+            self._by_style = tuple(self._style_index(anchors) for anchors in sets)
 
     def _warped(self, a: int, a0: int, b: int):
         """B's frames on A's window timeline (see module doc): motion, contacts, mask."""
@@ -173,11 +182,28 @@ class PairSampler(_Base):
         motion[:, 84:87] *= r  # vx, vz, yaw rate per frame follow the warp (height does not)
         return motion, self.ds.contact_frames[rows + off], mask
 
+    def _style_index(self, anchors: list[int]) -> list[list[tuple[int, list[int]]]]:
+        """Per target style (sorted by label): [(anchor, its xfer partners of that style)]."""
+        index: dict[int, list[tuple[int, list[int]]]] = {}
+        for a in anchors:
+            by: dict[int, list[int]] = {}
+            for b in self.xfer_partners[a]:
+                by.setdefault(self._style[b], []).append(b)
+            for st, ps in by.items():
+                index.setdefault(st, []).append((a, ps))
+        return [index[st] for st in sorted(index)]
+
     def _pick(self, kind: int) -> tuple[int, int]:
         if kind == 2:
-            anchors = self.xfer_anchors
+            which, anchors = 0, self.xfer_anchors
             if self.normal_anchors is not None and all(self._anchor_sets):
-                anchors = self._anchor_sets[0 if self.rng.random() < self.normal_anchors else 1]
+                which = 0 if self.rng.random() < self.normal_anchors else 1
+                anchors = self._anchor_sets[which]
+            if self._by_style is not None and self._by_style[which]:
+                styles = self._by_style[which]
+                entries = styles[int(self.rng.integers(len(styles)))]
+                a, ps = entries[int(self.rng.integers(len(entries)))]
+                return a, ps[int(self.rng.integers(len(ps)))]
             a = anchors[int(self.rng.integers(len(anchors)))]
             ps = self.xfer_partners[a]
         elif kind == 1:

@@ -130,6 +130,9 @@ class DistillSettings:
                                           "style (target = the content)")
     paired_direct: bool = setting(False, action="store_true", help="paired windows from normal <-> styled pairs only, "
                                   "anchors drawn uniformly (no styled -> styled pairs composed through a normal take)")
+    paired_balance: bool = setting(False, action="store_true", help="paired transfer windows draw their target style "
+                                   "uniformly (then a take of it), so the styles with one take per content get as "
+                                   "many windows as those with eight")
 
 
 SETTINGS = DistillSettings
@@ -236,7 +239,7 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
         paired = torch.load(path, weights_only=True)
     else:
         paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main,
-                                   compose=not args.paired_direct)
+                                   compose=not args.paired_direct, balance_styles=args.paired_balance)
         if main:
             torch.save(paired, path)
     return paired if pool is None else merge_pools(pool, paired)
