@@ -390,7 +390,7 @@ def _run(args, env: "dist.DistEnv") -> int:
                         student=plan, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
-                                 "paired_direct": bool(args.paired_direct),
+                                 "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,
