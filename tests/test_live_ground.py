@@ -80,7 +80,9 @@ def test_live_grounds_a_walk_and_the_control_turns_it_off(tmp_path):
         assert len(off) > 150 and not any("contacts" in m for m in off)
         planted_off = _toe_planted_fraction(off)
         print(f"toe planted: grounding on {planted_on:.2f}, off {planted_off:.2f}")
-        assert planted_on > 0.7 and planted_off < 0.3
+        # the raw student (trained on real time-aligned takes) plants its toes about half the time
+        # by itself (the stages 1-2 student: 1-2 %); grounding plants the rest
+        assert planted_on > 0.7 and planted_on - planted_off > 0.2
     finally:
         proc.terminate()
         proc.wait(20)
