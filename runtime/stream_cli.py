@@ -7,7 +7,7 @@
 The file is fed to `Stylizer.step` `--chunk` frames at a time with its own timestamps
 (so a 60 or 120 Hz file goes through the resampler like a live feed), then flushed; the
 result is written at the input's frame rate. --png draws content, style example and result
-side by side (model/eval/viz.py, the picture `umsd transfer --png` draws for the teacher).
+side by side (model/motion/viz.py, the picture `umsd transfer --png` draws for the teacher).
 """
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def run(args) -> int:
     if args.png:
         from pathlib import Path
 
-        from umsd_live.model.eval.viz import plot_transfer
+        from umsd_live.model.motion.viz import plot_transfer
 
         plot_transfer(mo, example, result, args.png,
                       title=f"umsd stream: {Path(args.input).name} in the style of {Path(args.style).name} "

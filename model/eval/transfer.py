@@ -234,7 +234,7 @@ def run(args: argparse.Namespace) -> int:
           f"({content.num_frames / content.fps:.1f} s content, {args.steps} DDIM steps, {dt:.1f} s, "
           f"grounding {'on' if ground is not None else 'off'})")
     if args.png:
-        from .viz import plot_transfer
+        from umsd_live.model.motion.viz import plot_transfer
 
         plot_transfer(content, style, out, args.png,
                       title=f"{Path(args.content).name}  +  style of {Path(args.style).name}")
