@@ -159,8 +159,8 @@ class PairSampler(_Base):
             self._anchor_sets = (normal, [a for a in self.xfer_anchors if clips[a].style != REFERENCE_STYLE])
         # balance_styles: xfer items draw the target style uniformly, then an anchor with a take of
         # it, then one of those takes. Drawn by anchor, dataset-2's 8 takes per (content, style)
-        # make its 6 styles ~20x as frequent per style as dataset-1's (one take each), and the
-        # student all but forgot dataset-1's 8 own styles (docs/eval/paired_student.md).
+        # give each of its 6 styles ~14 % of the items and each of dataset-1's 8 own styles (one
+        # take each) ~1 % (docs/eval/paired_student.md, stage 5).
         self._by_style = None
         if balance_styles:
             sets = self._anchor_sets if normal_anchors is not None else (self.xfer_anchors,)
