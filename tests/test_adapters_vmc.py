@@ -104,10 +104,13 @@ def test_vmc_sender_decoded_by_python_osc_server(bundle):
     # Loopback UDP loses datagrams when this loop (sender and receiver both) stalls on a loaded
     # machine; a lost datagram leaves its frame short or merges two. A frame that arrived whole
     # must be exact, and most must arrive whole (a sender that skipped a bone never would).
+    def is_whole(fr) -> bool:  # one T, one root, all 21 mapped bones once each in order
+        addrs = [a for a, _, _ in fr]
+        bones = [args[0] for a, args, _ in fr if a == "/VMC/Ext/Bone/Pos"]
+        return addrs.count("/VMC/Ext/T") == 1 and addrs.count("/VMC/Ext/Root/Pos") == 1 and bones == UNITY_NAMES
+
     frames = frames_of(disp.log)
-    whole = [fr for fr in frames if [a for a, _, _ in fr].count("/VMC/Ext/T") == 1
-             and [a for a, _, _ in fr].count("/VMC/Ext/Root/Pos") == 1
-             and [args[0] for a, args, _ in fr if a == "/VMC/Ext/Bone/Pos"] == UNITY_NAMES]
+    whole = [fr for fr in frames if is_whole(fr)]
     print(json.dumps({"bundle": bundle, "published": len(keep.frames), "decoded": len(frames),
                       "whole": len(whole)}))
     assert len(whole) > 30 and len(whole) >= 0.8 * len(frames)

@@ -229,8 +229,6 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
     The paired rows are seeded, so every rank builds the same ones; saved beside pool.pt for --resume."""
     from .paired_pool import build_paired_pool, merge_pools, paired_rows
 
-    if not 0.0 <= args.paired_share <= 1.0:
-        raise ValueError(f"--paired-share must be in [0, 1], got {args.paired_share}")
     if args.paired_share == 0.0:
         return pool
     n = args.pool if pool is None else paired_rows(args.paired_share, pool["x0"].shape[0])
@@ -289,6 +287,8 @@ def _run(args, env: "dist.DistEnv") -> int:
 
     from umsd_live.model.motion.dataset import load_dataset
 
+    if not 0.0 <= args.paired_share <= 1.0:  # before the teacher pool, which takes minutes to build
+        raise ValueError(f"--paired-share must be in [0, 1], got {args.paired_share}")
     torch.manual_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
