@@ -403,8 +403,15 @@ def test_fuzz_zmq_input():
     res = asyncio.run(asyncio.wait_for(scenario(), 40))
     pub.close()
     assert_clean(res)
-    assert res["received"] == N_BAD + res["n_valid"] and res["dropped"] == N_BAD
-    assert res["valid_in"] == res["n_valid"] and res["z_out"] >= 0.95 * res["n_valid"]
+    # every message is counted once: parsed and taken, or dropped with its reason
+    assert res["received"] == N_BAD + res["n_valid"] == res["valid_in"] + res["dropped"]
+    # "budget" drops (the newest-first parse budget) are truthful only when this loop stalled for
+    # over ~0.2 s (a busy CI machine: 10 of 2200); every other message is judged on its contents
+    budget = res["reasons"].get("budget", 0)
+    assert budget <= 0.05 * res["received"], res["reasons"]
+    # a bad message taken as valid would push valid_in over n_valid (exact when budget == 0)
+    assert res["n_valid"] - budget <= res["valid_in"] <= res["n_valid"]
+    assert res["z_out"] >= 0.95 * res["n_valid"] - budget
 
 
 # -- WebSocket: bad frames, bad control messages; bad BVH files ------------------------------------------------

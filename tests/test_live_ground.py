@@ -18,14 +18,16 @@ from umsd_live.model.motion.skeleton import Motion
 WALK = CLIP.parent.parent / "dataset-2" / "dataset-2_walk_normal_008.bvh"
 
 
-def _collect(endpoint: str, seconds: float) -> list[dict]:
+def _collect(endpoint: str, n: int, timeout: float) -> list[dict]:
+    """The next `n` published poses (fewer if `timeout` s pass first: a busy machine drops frames,
+    and the server's stats count them; the callers assert how many came)."""
     ctx = zmq.Context()
     s = ctx.socket(zmq.SUB)
     s.setsockopt(zmq.LINGER, 0)
     s.setsockopt(zmq.SUBSCRIBE, b"pose.v1.")
     s.connect(endpoint)
-    got, t_end = [], time.monotonic() + seconds
-    while time.monotonic() < t_end:
+    got, t_end = [], time.monotonic() + timeout
+    while len(got) < n and time.monotonic() < t_end:
         if s.poll(100):
             got.append(msgpack.unpackb(s.recv_multipart()[1]))
     s.close()
@@ -39,7 +41,9 @@ def _toe_planted_fraction(msgs: list[dict]) -> float:
     fps = float(msgs[0]["fps"])
     P = Motion(rot, root, fps).positions()
     toe = P[:, [16, 20]]
-    v = np.hypot(*np.gradient(toe[..., [0, 2]], axis=0).transpose(2, 0, 1)) * fps
+    # speed over the time between received frames: under load the server drops frames (seq gaps)
+    t = np.array([m["seq"] for m in msgs], np.float64) / fps
+    v = np.hypot(*np.gradient(toe[..., [0, 2]], t, axis=0).transpose(2, 0, 1))
     return float(((v < 20) & (toe[..., 1] < np.percentile(toe[..., 1], 5) + 2.5)).any(1).mean())
 
 
@@ -60,14 +64,14 @@ def test_live_grounds_a_walk_and_the_control_turns_it_off(tmp_path):
     zport, hport = free_port(), free_port()
     endpoint = f"tcp://127.0.0.1:{zport}"
     log = tmp_path / "live.log"
-    proc = start_live(["--input", f"bvh:{WALK}", "--no-compile", "--duration", "40", "--zmq-pub", endpoint,
+    proc = start_live(["--input", f"bvh:{WALK}", "--no-compile", "--duration", "90", "--zmq-pub", endpoint,
                        "--http-port", str(hport), "--osc-control-port", "0", "--vmc-out", "off",
                        "--stats-every", "0", "--style", "old"], log)
     try:
         wait_for_text(log, "running", proc, 90)
         assert "grounding on" in log.read_text()
-        on = _collect(endpoint, 6.0)
-        assert len(on) > 150  # the clip replays at its own 30 fps
+        on = _collect(endpoint, 180, 15.0)  # the clip replays at its own 30 fps: 6 s
+        assert len(on) > 150
         flags = np.array([m["contacts"] for m in on if "contacts" in m])
         assert len(flags) == len(on) and flags.any(0).all()  # every foot joint plants during the walk
         planted_on = _toe_planted_fraction(on)
@@ -76,7 +80,7 @@ def test_live_grounds_a_walk_and_the_control_turns_it_off(tmp_path):
         bad = asyncio.run(_ws_control(hport, {"op": "ground", "avatar": "a0", "on": "no"}))
         assert bad["type"] == "error" and "'on' must be true or false" in bad["error"]
         time.sleep(0.5)
-        off = _collect(endpoint, 6.0)
+        off = _collect(endpoint, 180, 15.0)
         assert len(off) > 150 and not any("contacts" in m for m in off)
         planted_off = _toe_planted_fraction(off)
         print(f"toe planted: grounding on {planted_on:.2f}, off {planted_off:.2f}")
@@ -97,7 +101,7 @@ def test_no_ground_flag_prints_and_sends_no_contacts(tmp_path):
     try:
         wait_for_text(log, "running", proc, 90)
         assert "grounding off (--no-ground)" in log.read_text()
-        got = _collect(endpoint, 2.0)
+        got = _collect(endpoint, 60, 6.0)
         assert len(got) > 30 and not any("contacts" in m for m in got)
     finally:
         proc.terminate()
