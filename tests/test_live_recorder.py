@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from websockets.asyncio.client import connect
 
+from conftest import until
+
 from umsd_live.adapters.base import OutFrame
 from umsd_live.adapters.control import ControlError, command_from_osc, parse_json_command
 from umsd_live.adapters.demo import DemoWalk
@@ -108,8 +110,10 @@ def test_record_over_the_websocket_and_download(tmp_path):
             hello = json.loads(await ws.recv())
             assert hello["type"] == "hello" and hello["recording"] is None
             on = await call({"op": "record", "avatar": "a0", "on": True})
-            await asyncio.sleep(1.0)
+            # ~1 s of the 60 fps demo (counted, not timed: a busy machine publishes fewer per second)
+            await until(lambda: server.recorder.counters.frames >= 60, 15.0, "60 recorded frames")
             off = await call({"op": "record", "avatar": "a0", "on": False})
+            counted = server.recorder.counters.frames  # the sink counts nothing once stopped
             again = await call({"op": "record", "avatar": "a0", "on": False})
             nobody = await call({"op": "record", "avatar": "nobody", "on": True})
         got = await _http(port, off["url"])
@@ -119,11 +123,11 @@ def test_record_over_the_websocket_and_download(tmp_path):
         server.request_stop()
         await task
         await server.shutdown()
-        return on, off, again, nobody, got, traversal, encoded, foreign
+        return on, off, again, nobody, got, traversal, encoded, foreign, counted
 
-    on, off, again, nobody, got, traversal, encoded, foreign = asyncio.run(scenario())
+    on, off, again, nobody, got, traversal, encoded, foreign, counted = asyncio.run(scenario())
     assert on["type"] == "ack" and on["file"].startswith("a0_") and on["file"].endswith(".bvh")
-    assert off["type"] == "ack" and off["file"] == on["file"] and 40 <= off["frames"] <= 80  # 1 s at 60 fps
+    assert off["type"] == "ack" and off["file"] == on["file"] and off["frames"] == counted >= 60  # each frame once
     assert again["type"] == "error" and again["error"] == "not recording"
     assert nobody["type"] == "error" and "no avatar 'nobody'" in nobody["error"]
     head, body = got.split(b"\r\n\r\n", 1)

@@ -77,6 +77,7 @@ def test_unbounded_demo_rates_are_refused_at_add_avatar_over_websocket_and_osc(s
         await until(lambda: server.osc_control.counters.reasons.get("rejected", 0) == 1, 5.0, "OSC rejection")
         tx.close()
         n0 = server.avatars["d"].stats.frames_out
+        await until(lambda: server.avatars["d"].stats.frames_out - n0 >= 6, 5.0, "the other avatar's frames")
         await asyncio.sleep(0.3)
         res = {"reply": m, "avatars": sorted(server.avatars), "osc_error": server.osc_control.last_error,
                "d_out": server.avatars["d"].stats.frames_out - n0}
@@ -370,6 +371,7 @@ def test_an_oversized_zeromq_message_does_not_cut_the_input_off():
         for k in range(60):
             pub.send_multipart(valid("z", k + 20, rot, root))
             await asyncio.sleep(1 / 60)
+        await until(lambda: z.stats.frames_out - n0 >= 50, 10.0, "frames after the reconnect")
         await asyncio.sleep(2.2)  # one drop report period
         res = {"after": z.stats.frames_out - n0, "reasons": dict(z.source.counters.reasons),
                "logged": [line for line in logs if "disconnect" in line]}

@@ -448,6 +448,7 @@ def test_a_stream_that_breaks_the_stylizer_loses_only_its_own_frames(stylizer):
             far = root + np.array([9000.0, 0, 0], np.float32)
             pub.send_multipart(valid("z", k + 1, rot, far))
             await asyncio.sleep(1 / 60)
+        await until(lambda: z.stats.dropped > 10 and d.stats.frames_out > 20, 10.0, "drops and the other stream")
         await asyncio.sleep(0.1)
         res = {"z_dropped": z.stats.dropped, "z_out": z.stats.frames_out, "d_out": d.stats.frames_out,
                "logged": sum("stylizer rejected" in line for line in logs), "err": z.last_error}
