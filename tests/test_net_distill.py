@@ -126,8 +126,11 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     ds = load_dataset(teacher / "data", progress=False)
     pool = build_paired_pool(norm, ds, 24, 30, 0, dcc_share=0.5, bs=8, progress=False)
     assert {k: tuple(v.shape) for k, v in pool.items()} == {
-        "content": (24, 30, 88), "style": (24, 30, 63), "style_mask": (24, 30), "z": (24, 30, 88), "x0": (24, 30, 88)}
+        "content": (24, 30, 88), "style": (24, 30, 63), "style_mask": (24, 30), "z": (24, 30, 88), "x0": (24, 30, 88),
+        "style_label": (24,)}
     assert all(torch.isfinite(v.float()).all() for v in pool.values())
+    old, normal = ds.styles.index("old"), ds.styles.index("normal")  # the walks' two styles
+    assert set(pool["style_label"].tolist()) == {old, normal}
     same = (pool["x0"] == pool["content"]).flatten(1).all(1)  # (24,) dcc rows: the target is the content
     assert 4 <= int(same.sum()) <= 20
     xfer = ~same
@@ -137,6 +140,9 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     assert not (direct["x0"] == direct["content"]).flatten(1).all(1).any()  # no dcc rows asked for
     merged = merge_pools({k: v[:5] for k, v in pool.items()}, pool)
     assert merged["x0"].shape[0] == 29 and (merged["x0"][5:] == pool["x0"]).all()  # copied rows, teacher's first
+    teacher_rows = {k: v[:5] for k, v in pool.items() if k != "style_label"}  # a teacher sample has no label
+    labels = merge_pools(teacher_rows, pool)["style_label"]
+    assert (labels[:5] == -1).all() and (labels[5:] == pool["style_label"]).all()
     assert paired_rows(0.75, 100) == 300 and paired_rows(0.0, 100) == 0
     with pytest.raises(ValueError, match="paired-share"):
         paired_rows(1.0, 10)

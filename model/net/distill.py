@@ -53,6 +53,7 @@ from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, StudentConfig, sample_loop
 from .losses import match_teacher
 from .rollout import rollout_loss
+from .style_critic import critic_loss
 from .sample import guided_styles, guided_x0
 from ..settings import add_flags, setting
 
@@ -133,6 +134,12 @@ class DistillSettings:
     paired_balance: bool = setting(False, action="store_true", help="paired transfer windows draw their target style "
                                    "uniformly (then a take of it), so the styles with one take per content get as "
                                    "many windows as those with eight")
+    style_weight: float = setting(0.0, help="weight of a frozen style critic's cross-entropy on the student's output "
+                                            "(model/net/style_critic.py; paired rows only): the output should be "
+                                            "recognisable as the target style, not only close to the aligned take")
+    critic: str | None = setting(None, help="the style critic to use (a run's critic.pt); default: train one into "
+                                            "--out (about a minute), reused on --resume")
+    critic_steps: int = setting(1500, help="training steps of that critic")
 
 
 SETTINGS = DistillSettings
@@ -203,7 +210,8 @@ def build_style_bank(ds) -> dict[str, torch.Tensor]:
     return bank
 
 
-def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.random.Generator) -> tuple:
+def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.random.Generator,
+                 critic=None, style_weight: float = 0.0) -> tuple:
     B = batch["x0"].shape[0]
     ab = sched.alpha_bar
     plan = student_plan(sched.num_train_timesteps)
@@ -221,7 +229,35 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
     # joint velocities (m/s) against the teacher's among the terms: the streamed windows are
     # denoised block by block, and matching velocities is what keeps their joins smooth
     m = match_teacher(norm, pred, batch["x0"])
-    return m["feat"] + m["pos"] + m["vel"], {**{k: v.item() for k, v in m.items()}, "hop": hop, "lookahead": la}
+    loss = m["feat"] + m["pos"] + m["vel"]
+    if critic is not None and style_weight > 0:
+        m["style"] = critic_loss(critic, pred, batch["style_label"])
+        loss = loss + style_weight * m["style"]
+    return loss, {**{k: v.item() for k, v in m.items()}, "hop": hop, "lookahead": la}
+
+
+def _critic(args, ds, norm, pool: dict, out: Path, env: "dist.DistEnv"):
+    """The frozen style critic for --style-weight (None without it): --critic, else out/critic.pt
+    (rank 0 trains it; the other ranks read its file)."""
+    from .paired_pool import LABEL
+    from .style_critic import CriticConfig, load_critic, save_critic, train_critic
+
+    if args.style_weight <= 0:
+        return None
+    if args.rollout:
+        raise ValueError("--style-weight is for distillation; --rollout does not take it")
+    if LABEL not in pool or not bool((pool[LABEL] >= 0).any()):
+        raise ValueError("--style-weight needs paired rows with style labels (--paired-share > 0; a pool saved "
+                         "before labels were kept must be built again)")
+    path = Path(args.critic) if args.critic else out / "critic.pt"
+    if args.critic and not path.is_file():
+        raise ValueError(f"--critic {path}: no such file")
+    if env.main and not path.is_file():
+        net, report = train_critic(ds, norm, args.window, CriticConfig(n_styles=len(ds.styles), steps=args.critic_steps))
+        save_critic(path, net, report)
+        print(f"style critic: validation accuracy {report['val']['overall']} -> {path}")
+    dist.barrier(env)  # the other ranks read rank 0's file
+    return load_critic(path)
 
 
 def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True) -> dict:
@@ -257,7 +293,7 @@ def plot_curve(logs: list[tuple[str, Path]], png: Path) -> None:
         if not rows:  # fewer steps than one log row
             continue
         st = np.array([r["step"] for r in rows])
-        for k in ("loss", "feat", "pos", "vel", "acc"):
+        for k in ("loss", "feat", "pos", "vel", "acc", "style"):
             if k not in rows[0]:
                 continue
             y = np.array([r[k] for r in rows])
@@ -312,6 +348,9 @@ def _run(args, env: "dist.DistEnv") -> int:
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
         dist.barrier(env)  # the other ranks wait for this file (the branch above)
     pool = _with_paired(pool, args, norm, ds, out, env.main)
+    if args.style_weight < 0:
+        raise ValueError(f"--style-weight must be >= 0, got {args.style_weight}")
+    critic = _critic(args, ds, norm, pool, out, env)
     student = make_student(teacher, args.student_msm).train()
     if args.init:
         obj = torch.load(args.init, weights_only=True)
@@ -361,7 +400,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         if args.rollout:
             loss, terms = rollout_loss(student, norm, batch, plan, rng, args.acc_weight)
         else:
-            loss, terms = distill_loss(net, norm, batch, sched, rng)
+            loss, terms = distill_loss(net, norm, batch, sched, rng, critic, args.style_weight)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if args.rollout:
@@ -391,6 +430,7 @@ def _run(args, env: "dist.DistEnv") -> int:
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
+                                 "style_weight": args.style_weight,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,

@@ -17,7 +17,8 @@ and to "normalise" styled inputs whatever the example said (raw SRA on styled co
 content), so "restyle as your own style" stays the identity.
 
 Rows are the teacher pool's: content / x0 (W, 88) and style (W, 63) normalised, style_mask,
-z (W, 88) the per-window noise the K-step points are built from (model/net/distill.py).
+z (W, 88) the per-window noise the K-step points are built from (model/net/distill.py), plus
+style_label, the output's style (what --style-weight's critic is asked to recognise).
 Windows whose content or target runs past its clip's end (padding) are drawn again, so the
 loss never fits a repeated last frame.
 """
@@ -26,6 +27,7 @@ from __future__ import annotations
 import torch
 
 KEYS = ("content", "style", "style_mask", "z", "x0")
+LABEL = "style_label"  # (N,) long the output's style in ds.styles; -1 on teacher rows (the critic skips them)
 
 
 def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float = 0.2, bs: int = 64,
@@ -43,7 +45,7 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
     sampler = PairSampler(ds, "train", window, seed=seed + 29, align="dtw", progress=progress, compose=compose,
                           normal_anchors=normal_anchors if compose else None, balance_styles=balance_styles)
     g = torch.Generator().manual_seed(seed + 31)
-    parts: dict[str, list[torch.Tensor]] = {k: [] for k in KEYS}
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in KEYS + (LABEL,)}
     have = 0
     bar = tqdm(total=n, desc="paired pool", unit="window", disable=not progress)
     while have < n:
@@ -57,6 +59,7 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
                 torch.randn(content.shape, generator=g), norm.norm_motion(b.target[full].float()))
         for key, v in zip(KEYS, rows):
             parts[key].append(v)
+        parts[LABEL].append(b.style_label[full].long())
         have += k
         bar.update(min(k, n - (have - k)))
     bar.close()
@@ -64,8 +67,12 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
 
 
 def merge_pools(teacher: dict, paired: dict) -> dict:
-    """The rows of both pools, teacher rows first."""
-    return {k: torch.cat([teacher[k], paired[k]]) for k in KEYS}
+    """The rows of both pools, teacher rows first (style label -1: a teacher sample has none)."""
+    out = {k: torch.cat([teacher[k], paired[k]]) for k in KEYS}
+    if LABEL in paired:
+        none = torch.full((teacher["x0"].shape[0],), -1, dtype=torch.long)
+        out[LABEL] = torch.cat([teacher.get(LABEL, none), paired[LABEL]])
+    return out
 
 
 def paired_rows(share: float, teacher_rows: int) -> int:
@@ -75,4 +82,4 @@ def paired_rows(share: float, teacher_rows: int) -> int:
     return int(round(teacher_rows * share / (1.0 - share)))
 
 
-__all__ = ["KEYS", "build_paired_pool", "merge_pools", "paired_rows"]
+__all__ = ["KEYS", "LABEL", "build_paired_pool", "merge_pools", "paired_rows"]

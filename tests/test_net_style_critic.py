@@ -1,0 +1,82 @@
+"""The style critic of `umsd distill --style-weight` (model/net/style_critic.py) on real clips:
+it learns to tell the walks' two styles apart, is frozen, leaves unlabelled rows out, passes
+gradients to the student's output, and the distillation run that uses it logs and records it."""
+import argparse
+
+import pytest
+import torch
+
+from umsd_live.model.motion.dataset import load_dataset
+from umsd_live.model.motion.sampler import WindowSampler
+from umsd_live.model.net import distill
+from umsd_live.model.net.checkpoint import load_checkpoint
+from umsd_live.model.net.style_critic import (CriticConfig, critic_loss, load_critic, save_critic, style_weights,
+                                              train_critic)
+
+from test_net_distill import _distill, teacher  # noqa: F401  (the module's tiny teacher fixture)
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def trained(teacher):  # noqa: F811
+    _, _, norm = load_checkpoint(teacher / "teacher.pt")
+    ds = load_dataset(teacher / "data", progress=False)
+    cfg = CriticConfig(n_styles=len(ds.styles), width=32, steps=150, batch=16)
+    net, report = train_critic(ds, norm, 30, cfg, progress=False)
+    return ds, norm, net, report
+
+
+def test_the_critic_tells_old_from_normal_walks_and_is_frozen(trained, tmp_path):
+    ds, norm, net, report = trained
+    b = WindowSampler(ds, "train", 30, seed=3).sample(64)
+    keep = b.mask.all(1)
+    with torch.no_grad():
+        pred = net(norm.norm_motion(b.motion[keep])).argmax(-1)
+    acc = float((pred == b.style_label[keep]).float().mean())
+    print(f"critic accuracy on training windows: {acc:.2f}, validation: {report['val']}")
+    assert acc > 0.8  # two styles: chance is 0.5
+    assert set(pred.tolist()) <= {ds.styles.index("old"), ds.styles.index("normal")}
+    assert not any(p.requires_grad for p in net.parameters()) and not net.training
+    save_critic(tmp_path / "c.pt", net, report)
+    again = load_critic(tmp_path / "c.pt")
+    x = norm.norm_motion(b.motion[:4])
+    torch.testing.assert_close(again(x), net(x), rtol=1e-5, atol=1e-5)  # the same weights back
+    w = style_weights(ds)
+    assert w[ds.styles.index("old")] > 0 and w[ds.styles.index("normal")] > 0
+    assert int((w > 0).sum()) == 2  # styles without a training clip weigh nothing
+
+
+def test_critic_loss_skips_unlabelled_rows_and_reaches_the_output(trained):
+    ds, norm, net, _ = trained
+    b = WindowSampler(ds, "train", 30, seed=4).sample(6)
+    x = norm.norm_motion(b.motion).clone().requires_grad_(True)
+    lab = b.style_label.clone()
+    lab[:3] = -1  # teacher rows: no label
+    loss = critic_loss(net, x, lab)
+    loss.backward()
+    assert torch.isfinite(loss) and loss > 0
+    assert x.grad[:3].abs().sum() == 0 and x.grad[3:].abs().sum() > 0
+    torch.testing.assert_close(loss, torch.nn.functional.cross_entropy(net(x[3:]), lab[3:]))
+    none = critic_loss(net, x, torch.full((6,), -1))
+    assert float(none.detach()) == 0.0
+
+
+def test_distill_with_a_style_weight_logs_and_records_it(teacher, tmp_path):  # noqa: F811
+    import json
+
+    out = tmp_path / "s"
+    assert _distill(teacher, out, "--train-steps", "10", "--paired-share", "1", "--style-weight", "0.5",
+                    "--critic-steps", "20", "--export", str(tmp_path / "s.pt")) == 0
+    assert (out / "critic.pt").is_file()  # trained into --out, reused on --resume
+    rows = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    assert rows and all(r["style"] > 0 for r in rows)
+    obj = torch.load(tmp_path / "s.pt", weights_only=True)
+    assert obj["distill"]["style_weight"] == 0.5
+    with pytest.raises(ValueError, match="style-weight"):
+        _distill(teacher, tmp_path / "t", "--train-steps", "2", "--style-weight", "0.5")  # teacher rows only
+    with pytest.raises(ValueError, match="style-weight"):
+        _distill(teacher, tmp_path / "n", "--train-steps", "2", "--paired-share", "1", "--style-weight", "-1")
+    with pytest.raises(ValueError, match="no such file"):
+        _distill(teacher, tmp_path / "c", "--train-steps", "2", "--paired-share", "1", "--style-weight", "0.5",
+                 "--critic", str(tmp_path / "missing.pt"))
