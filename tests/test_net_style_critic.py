@@ -3,6 +3,7 @@ it learns to tell the walks' two styles apart, is frozen, leaves unlabelled rows
 gradients to the student's output, and the distillation run that uses it logs and records it."""
 import argparse
 
+import numpy as np
 import pytest
 import torch
 
@@ -80,3 +81,36 @@ def test_distill_with_a_style_weight_logs_and_records_it(teacher, tmp_path):  # 
     with pytest.raises(ValueError, match="no such file"):
         _distill(teacher, tmp_path / "c", "--train-steps", "2", "--paired-share", "1", "--style-weight", "0.5",
                  "--critic", str(tmp_path / "missing.pt"))
+
+
+def test_free_rows_pair_any_content_with_another_style_and_train(teacher, tmp_path):  # noqa: F811
+    """--free-share: unpaired rows hold the content as x0 (copied bits), a target style other than
+    the content's, flagged FREE; merged pools keep the flags; a run with them trains and exports."""
+    import json
+
+    from umsd_live.model.net.paired_pool import FREE, LABEL, build_free_rows, merge_pools
+
+    _, _, norm = load_checkpoint(teacher / "teacher.pt")
+    ds = load_dataset(teacher / "data", progress=False)
+    free = build_free_rows(norm, ds, 12, 30, 0)
+    assert free["x0"].shape == (12, 30, 88) and free[FREE].all() and (free["x0"] == free["content"]).all()
+    assert set(free[LABEL].tolist()) == {ds.styles.index("old"), ds.styles.index("normal")}
+    assert all(torch.isfinite(v.float()).all() for v in free.values())
+    # the content's clip is never of the target style: found by its first frame in the data
+    raw = norm.denorm_motion(free["content"][:, 0]).numpy()  # (12, 88)
+    for r, label in zip(raw, free[LABEL].tolist()):
+        frame = int(np.abs(ds.motion - r).max(1).argmin())
+        clip = int(np.searchsorted(ds.offsets, frame, side="right")) - 1
+        assert np.abs(ds.motion[frame] - r).max() < 1e-3 and ds.styles.index(ds.clips[clip].style) != label
+    merged = merge_pools({k: v[:3] for k, v in free.items() if k not in (FREE, LABEL)}, free)
+    assert merged[FREE].tolist() == [False] * 3 + [True] * 12 and merged[LABEL][:3].tolist() == [-1] * 3
+    out = tmp_path / "f"
+    assert _distill(teacher, out, "--train-steps", "10", "--paired-share", "1", "--style-weight", "0.5",
+                    "--critic-steps", "20", "--free-share", "0.5", "--export", str(tmp_path / "f.pt")) == 0
+    assert torch.load(out / "free_pool.pt", weights_only=True)[FREE].all()
+    rows = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    assert rows and all(r["style"] > 0 and r["feat"] > 0 for r in rows)
+    assert torch.load(tmp_path / "f.pt", weights_only=True)["distill"]["free_share"] == 0.5
+    for bad, why in ((("--free-share", "0.5"), "needs --style-weight"), (("--free-share", "1"), "free-share")):
+        with pytest.raises(ValueError, match=why):
+            _distill(teacher, tmp_path / "x", "--train-steps", "2", "--paired-share", "1", *bad)

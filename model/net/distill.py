@@ -140,6 +140,11 @@ class DistillSettings:
     critic: str | None = setting(None, help="the style critic to use (a run's critic.pt); default: train one into "
                                             "--out (about a minute), reused on --resume")
     critic_steps: int = setting(1500, help="training steps of that critic")
+    free_share: float = setting(0.0, help="share of the paired windows added as unpaired transfer rows "
+                                          "(paired_pool.build_free_rows: content and target style of any "
+                                          "combination, no take to match): the critic asks for the style there, "
+                                          "a --free-keep weighted L1 keeps the content; needs --style-weight")
+    free_keep: float = setting(0.3, help="weight of the content-keeping L1 on the unpaired rows")
 
 
 SETTINGS = DistillSettings
@@ -210,8 +215,21 @@ def build_style_bank(ds) -> dict[str, torch.Tensor]:
     return bank
 
 
+def _split_match(norm, pred: torch.Tensor, x0: torch.Tensor, free: torch.Tensor, keep: float) -> dict:
+    """match_teacher's terms over a batch with unpaired rows (free, (B,) bool): those rows' x0 is
+    the content, matched with weight `keep`; each term is the row-weighted mean over the batch."""
+    B, out = pred.shape[0], {}
+    for rows, w in ((~free, 1.0), (free, keep)):
+        if not bool(rows.any()):
+            continue
+        part = match_teacher(norm, pred[rows], x0[rows])
+        for k, v in part.items():
+            out[k] = out.get(k, 0.0) + v * (w * float(rows.sum()) / B)
+    return out
+
+
 def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.random.Generator,
-                 critic=None, style_weight: float = 0.0) -> tuple:
+                 critic=None, style_weight: float = 0.0, free_keep: float = 0.3) -> tuple:
     B = batch["x0"].shape[0]
     ab = sched.alpha_bar
     plan = student_plan(sched.num_train_timesteps)
@@ -228,7 +246,11 @@ def distill_loss(student, norm, batch: dict, sched: NoiseSchedule, rng: np.rando
     pred = student(x_t, t, batch["content"], batch["style"], hop=hop, lookahead=la, style_mask=batch["style_mask"])
     # joint velocities (m/s) against the teacher's among the terms: the streamed windows are
     # denoised block by block, and matching velocities is what keeps their joins smooth
-    m = match_teacher(norm, pred, batch["x0"])
+    free = batch.get("free")
+    if free is not None and bool(free.any()):
+        m = _split_match(norm, pred, batch["x0"], free, free_keep)
+    else:
+        m = match_teacher(norm, pred, batch["x0"])
     loss = m["feat"] + m["pos"] + m["vel"]
     if critic is not None and style_weight > 0:
         m["style"] = critic_loss(critic, pred, batch["style_label"])
@@ -263,7 +285,7 @@ def _critic(args, ds, norm, pool: dict, out: Path, env: "dist.DistEnv"):
 def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True) -> dict:
     """The teacher pool with --paired-share of real aligned pairs added (model/net/paired_pool.py).
     The paired rows are seeded, so every rank builds the same ones; saved beside pool.pt for --resume."""
-    from .paired_pool import build_paired_pool, merge_pools, paired_rows
+    from .paired_pool import build_free_rows, build_paired_pool, merge_pools, paired_rows
 
     if args.paired_share == 0.0:
         return pool
@@ -276,6 +298,16 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
                                    compose=not args.paired_direct, balance_styles=args.paired_balance)
         if main:
             torch.save(paired, path)
+    if args.free_share > 0:
+        free_path = out / "free_pool.pt"
+        if args.resume and free_path.is_file():
+            free = torch.load(free_path, weights_only=True)
+        else:
+            free = build_free_rows(norm, ds, paired_rows(args.free_share, paired["x0"].shape[0]), args.window,
+                                   args.seed)
+            if main:
+                torch.save(free, free_path)
+        paired = merge_pools(paired, free)
     return paired if pool is None else merge_pools(pool, paired)
 
 
@@ -325,6 +357,12 @@ def _run(args, env: "dist.DistEnv") -> int:
 
     if not 0.0 <= args.paired_share <= 1.0:  # before the teacher pool, which takes minutes to build
         raise ValueError(f"--paired-share must be in [0, 1], got {args.paired_share}")
+    if args.style_weight < 0:
+        raise ValueError(f"--style-weight must be >= 0, got {args.style_weight}")
+    if not 0.0 <= args.free_share < 1.0:
+        raise ValueError(f"--free-share must be in [0, 1), got {args.free_share}")
+    if args.free_share > 0 and args.style_weight <= 0:
+        raise ValueError("--free-share needs --style-weight: an unpaired row has no take, only the critic to ask")
     torch.manual_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -348,8 +386,6 @@ def _run(args, env: "dist.DistEnv") -> int:
         print(f"teacher pool: {args.pool} windows, DDIM-{args.teacher_steps}, {time.time() - t0:.0f} s")
         dist.barrier(env)  # the other ranks wait for this file (the branch above)
     pool = _with_paired(pool, args, norm, ds, out, env.main)
-    if args.style_weight < 0:
-        raise ValueError(f"--style-weight must be >= 0, got {args.style_weight}")
     critic = _critic(args, ds, norm, pool, out, env)
     student = make_student(teacher, args.student_msm).train()
     if args.init:
@@ -400,7 +436,7 @@ def _run(args, env: "dist.DistEnv") -> int:
         if args.rollout:
             loss, terms = rollout_loss(student, norm, batch, plan, rng, args.acc_weight)
         else:
-            loss, terms = distill_loss(net, norm, batch, sched, rng, critic, args.style_weight)
+            loss, terms = distill_loss(net, norm, batch, sched, rng, critic, args.style_weight, args.free_keep)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         if args.rollout:
@@ -430,7 +466,8 @@ def _run(args, env: "dist.DistEnv") -> int:
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
-                                 "style_weight": args.style_weight,
+                                 "style_weight": args.style_weight, "free_share": args.free_share,
+                                 "free_keep": args.free_keep,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,

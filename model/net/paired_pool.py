@@ -28,6 +28,7 @@ import torch
 
 KEYS = ("content", "style", "style_mask", "z", "x0")
 LABEL = "style_label"  # (N,) long the output's style in ds.styles; -1 on teacher rows (the critic skips them)
+FREE = "free"  # (N,) bool an unpaired row (build_free_rows): x0 is the content, no target take
 
 
 def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float = 0.2, bs: int = 64,
@@ -66,12 +67,57 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
     return {k: torch.cat(v)[:n] for k, v in parts.items()}
 
 
+def build_free_rows(norm, ds, n: int, window: int, seed: int) -> dict[str, torch.Tensor]:
+    """n unpaired transfer windows, the combinations no take answers (--free-share): a training
+    window of any content and style as content, the target style S drawn uniformly over the
+    styles the split has, the example a window of another S clip (of another content where there
+    is one). x0 holds the content: no target exists, so the loss keeps the content there with a
+    small weight and asks the style critic for S (model/net/distill.py). FREE marks these rows."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed + 37)
+    g = torch.Generator().manual_seed(seed + 41)
+    idx = ds.indices("train")
+    by_style: dict[int, list[int]] = {}
+    for i in idx:
+        by_style.setdefault(ds.styles.index(ds.clips[i].style), []).append(i)
+    styles = sorted(by_style)
+    if len(styles) < 2:
+        raise ValueError(f"free rows need two styles in the training split, found {len(styles)}")
+    rows: dict[str, list] = {k: [] for k in KEYS + (LABEL, FREE)}
+    while len(rows[LABEL]) < n:
+        S = styles[int(rng.integers(len(styles)))]
+        others = [i for i in idx if ds.clips[i].style != ds.styles[S]]
+        a = others[int(rng.integers(len(others)))]
+        ex = [i for i in by_style[S] if ds.clips[i].content != ds.clips[a].content] or by_style[S]
+        b = ex[int(rng.integers(len(ex)))]
+        motion, _, _, mask = ds.window(a, ds.random_start(a, window, rng), window)
+        _, spos, _, smask = ds.window(b, ds.random_start(b, window, rng), window)
+        if not mask.all():  # padded content: drawn again, as the paired rows are
+            continue
+        c = norm.norm_motion(torch.from_numpy(np.ascontiguousarray(motion)).float())
+        for key, v in zip(KEYS, (c, norm.norm_style(torch.from_numpy(np.ascontiguousarray(spos)).float()),
+                                 torch.from_numpy(smask.copy()).bool(), torch.randn(c.shape, generator=g), c)):
+            rows[key].append(v)
+        rows[LABEL].append(S)
+        rows[FREE].append(True)
+    out = {k: torch.stack(rows[k]) for k in KEYS}
+    out[LABEL] = torch.tensor(rows[LABEL], dtype=torch.long)
+    out[FREE] = torch.tensor(rows[FREE], dtype=torch.bool)
+    return out
+
+
 def merge_pools(teacher: dict, paired: dict) -> dict:
-    """The rows of both pools, teacher rows first (style label -1: a teacher sample has none)."""
+    """The rows of both pools, teacher rows first (style label -1: a teacher sample has none;
+    FREE false where a pool has no such column)."""
     out = {k: torch.cat([teacher[k], paired[k]]) for k in KEYS}
-    if LABEL in paired:
-        none = torch.full((teacher["x0"].shape[0],), -1, dtype=torch.long)
-        out[LABEL] = torch.cat([teacher.get(LABEL, none), paired[LABEL]])
+    na, nb = teacher["x0"].shape[0], paired["x0"].shape[0]
+    if LABEL in paired or LABEL in teacher:
+        out[LABEL] = torch.cat([teacher.get(LABEL, torch.full((na,), -1, dtype=torch.long)),
+                                paired.get(LABEL, torch.full((nb,), -1, dtype=torch.long))])
+    if FREE in paired or FREE in teacher:
+        out[FREE] = torch.cat([teacher.get(FREE, torch.zeros(na, dtype=torch.bool)),
+                               paired.get(FREE, torch.zeros(nb, dtype=torch.bool))])
     return out
 
 
@@ -82,4 +128,4 @@ def paired_rows(share: float, teacher_rows: int) -> int:
     return int(round(teacher_rows * share / (1.0 - share)))
 
 
-__all__ = ["KEYS", "LABEL", "build_paired_pool", "merge_pools", "paired_rows"]
+__all__ = ["FREE", "KEYS", "LABEL", "build_free_rows", "build_paired_pool", "merge_pools", "paired_rows"]
