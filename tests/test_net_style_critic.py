@@ -114,3 +114,29 @@ def test_free_rows_pair_any_content_with_another_style_and_train(teacher, tmp_pa
     for bad, why in ((("--free-share", "0.5"), "needs --style-weight"), (("--free-share", "1"), "free-share")):
         with pytest.raises(ValueError, match=why):
             _distill(teacher, tmp_path / "x", "--train-steps", "2", "--paired-share", "1", *bad)
+
+
+def test_free_rows_take_a_dataset_1_only_style_on_dataset_1_contents(teacher, tmp_path):  # noqa: F811
+    """same_dataset: `proud` has takes in dataset-1 only, so its unpaired rows get dataset-1
+    contents; `old` and `normal` (both datasets) get contents of either."""
+    from conftest import WALK_FILES, link_walk_clips
+    from umsd_live.model.net.paired_pool import LABEL, build_free_rows
+
+    d1 = ["dataset-1_walk_normal_001.bvh", "dataset-1_walk_proud_001.bvh", "dataset-1_run_proud_001.bvh",
+          "dataset-1_run_normal_001.bvh"]
+    link_walk_clips(tmp_path / "data", list(WALK_FILES) + d1)
+    _, _, norm = load_checkpoint(teacher / "teacher.pt")
+    ds = load_dataset(tmp_path / "data", progress=False)
+
+    def content_datasets(free) -> dict[str, set]:
+        raw = norm.denorm_motion(free["content"][:, 0]).numpy()
+        out: dict[str, set] = {}
+        for r, label in zip(raw, free[LABEL].tolist()):
+            clip = int(np.searchsorted(ds.offsets, int(np.abs(ds.motion - r).max(1).argmin()), side="right")) - 1
+            out.setdefault(ds.styles[label], set()).add(ds.clips[clip].dataset)
+        return out
+
+    same = content_datasets(build_free_rows(norm, ds, 60, 30, 0))
+    assert same["proud"] == {"dataset-1"} and same["normal"] == {"dataset-1", "dataset-2"}
+    mixed = content_datasets(build_free_rows(norm, ds, 60, 30, 0, same_dataset=False))
+    assert mixed["proud"] == {"dataset-1", "dataset-2"}

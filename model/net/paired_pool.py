@@ -67,12 +67,13 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
     return {k: torch.cat(v)[:n] for k, v in parts.items()}
 
 
-def build_free_rows(norm, ds, n: int, window: int, seed: int) -> dict[str, torch.Tensor]:
+def build_free_rows(norm, ds, n: int, window: int, seed: int, same_dataset: bool = True) -> dict[str, torch.Tensor]:
     """n unpaired transfer windows, the combinations no take answers (--free-share): a training
     window of any content and style as content, the target style S drawn uniformly over the
     styles the split has, the example a window of another S clip (of another content where there
-    is one). x0 holds the content: no target exists, so the loss keeps the content there with a
-    small weight and asks the style critic for S (model/net/distill.py). FREE marks these rows."""
+    is one), the content from a dataset that has takes of S (same_dataset). x0 holds the
+    content: no target exists, so the loss keeps the content there (weight --free-keep) and
+    asks the style critic for S (model/net/distill.py). FREE marks these rows."""
     import numpy as np
 
     rng = np.random.default_rng(seed + 37)
@@ -87,7 +88,11 @@ def build_free_rows(norm, ds, n: int, window: int, seed: int) -> dict[str, torch
     rows: dict[str, list] = {k: [] for k in KEYS + (LABEL, FREE)}
     while len(rows[LABEL]) < n:
         S = styles[int(rng.integers(len(styles)))]
-        others = [i for i in idx if ds.clips[i].style != ds.styles[S]]
+        # content from a dataset that records S: a dataset-2 walk asked for a dataset-1-only
+        # style pushed the output towards dataset-1's performers as much as towards the style
+        # (CRA 78 -> 62 %), since the critic cannot tell the two apart on those styles
+        where = {ds.clips[i].dataset for i in by_style[S]} if same_dataset else None
+        others = [i for i in idx if ds.clips[i].style != ds.styles[S] and (where is None or ds.clips[i].dataset in where)]
         a = others[int(rng.integers(len(others)))]
         ex = [i for i in by_style[S] if ds.clips[i].content != ds.clips[a].content] or by_style[S]
         b = ex[int(rng.integers(len(ex)))]
