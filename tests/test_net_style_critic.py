@@ -140,3 +140,22 @@ def test_free_rows_take_a_dataset_1_only_style_on_dataset_1_contents(teacher, tm
     assert same["proud"] == {"dataset-1"} and same["normal"] == {"dataset-1", "dataset-2"}
     mixed = content_datasets(build_free_rows(norm, ds, 60, 30, 0, same_dataset=False))
     assert mixed["proud"] == {"dataset-1", "dataset-2"}
+
+
+def test_an_upper_body_critic_ignores_the_legs_and_the_root_track():
+    """body="upper" (`--critic-body upper`): the logits depend on the 13 upper joints' rotations
+    only, so the critic asks for nothing that grounding replaces (legs, root path)."""
+    from umsd_live.model.net.style_critic import UPPER, StyleCritic
+
+    torch.manual_seed(0)
+    net = StyleCritic(CriticConfig(n_styles=3, width=16, body="upper")).eval()
+    x = torch.randn(2, 30, 88, requires_grad=True)
+    y = x.detach().clone()
+    y[..., UPPER:] += torch.randn(2, 30, 88 - UPPER)  # other legs and root track
+    torch.testing.assert_close(net(x), net(y))
+    net(x).sum().backward()
+    assert x.grad[..., UPPER:].abs().sum() == 0 and x.grad[..., :UPPER].abs().sum() > 0
+    full = StyleCritic(CriticConfig(n_styles=3, width=16)).eval()
+    assert not torch.allclose(full(x), full(y))
+    with pytest.raises(ValueError, match="'full' or 'upper'"):
+        CriticConfig(n_styles=3, body="legs")

@@ -140,6 +140,9 @@ class DistillSettings:
     critic: str | None = setting(None, help="the style critic to use (a run's critic.pt); default: train one into "
                                             "--out (about a minute), reused on --resume")
     critic_steps: int = setting(1500, help="training steps of that critic")
+    critic_body: str = setting("full", choices=("full", "upper"), help="what that critic sees: the whole body, or "
+                                                                      "the joints above the legs (what grounding "
+                                                                      "leaves as the model made it)")
     free_share: float = setting(0.0, help="share of the paired windows added as unpaired transfer rows "
                                           "(paired_pool.build_free_rows: content and target style of any "
                                           "combination, no take to match): the critic asks for the style there, "
@@ -275,7 +278,8 @@ def _critic(args, ds, norm, pool: dict, out: Path, env: "dist.DistEnv"):
     if args.critic and not path.is_file():
         raise ValueError(f"--critic {path}: no such file")
     if env.main and not path.is_file():
-        net, report = train_critic(ds, norm, args.window, CriticConfig(n_styles=len(ds.styles), steps=args.critic_steps))
+        net, report = train_critic(ds, norm, args.window, CriticConfig(n_styles=len(ds.styles), steps=args.critic_steps,
+                                                                  body=args.critic_body))
         save_critic(path, net, report)
         print(f"style critic: validation accuracy {report['val']['overall']} -> {path}")
     dist.barrier(env)  # the other ranks read rank 0's file

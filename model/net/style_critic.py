@@ -27,6 +27,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 D_IN = 88
+UPPER = 13 * 4  # the first 13 joints' quaternions (Hips .. Hand_R, skeleton.JOINTS): no legs, no root track
 
 
 @dataclass
@@ -40,24 +41,35 @@ class CriticConfig:
     dropout: float = 0.3
     noise: float = 0.05  # Gaussian noise on the normalised input: a margin, so small nudges do not flip it
     seed: int = 11
+    body: str = "full"  # "upper": the joints above the legs only, what grounding leaves as the model made it
+
+    def __post_init__(self):
+        if self.body not in ("full", "upper"):
+            raise ValueError(f"critic body must be 'full' or 'upper', got {self.body!r}")
+
+    @property
+    def d_in(self) -> int:
+        return D_IN if self.body == "full" else UPPER
 
 
 class StyleCritic(nn.Module):
-    """(B, W, 88) normalised motion -> (B, S) style logits."""
+    """(B, W, 88) normalised motion -> (B, S) style logits (from the upper body's channels only
+    with body="upper")."""
 
     def __init__(self, cfg: CriticConfig):
         super().__init__()
         self.cfg = cfg
         w = cfg.width
-        self.convs = nn.ModuleList([nn.Conv1d(2 * D_IN, w, 3, padding=1),
+        self.convs = nn.ModuleList([nn.Conv1d(2 * cfg.d_in, w, 3, padding=1),
                                     nn.Conv1d(w, w, 3, padding=2, dilation=2),
                                     nn.Conv1d(w, w, 3, padding=4, dilation=4)])
         self.drop = nn.Dropout(cfg.dropout)
         self.head = nn.Linear(2 * w, cfg.n_styles)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        d = torch.cat((x[:, 1:] - x[:, :-1], x[:, -1:] - x[:, -2:-1]), 1)  # (B, W, 88) frame differences
-        h = torch.cat((x, d * 10.0), -1).transpose(1, 2)  # (B, 176, W); differences scaled to the poses' size
+        x = x[..., :self.cfg.d_in]  # (B, W, C) C = 88, or 52 for the upper body
+        d = torch.cat((x[:, 1:] - x[:, :-1], x[:, -1:] - x[:, -2:-1]), 1)  # (B, W, C) frame differences
+        h = torch.cat((x, d * 10.0), -1).transpose(1, 2)  # (B, 2C, W); differences scaled to the poses' size
         for conv in self.convs:
             h = F.gelu(conv(h)) + (h if h.shape[1] == conv.out_channels else 0.0)
         pooled = torch.cat((h.mean(-1), h.amax(-1)), -1)  # (B, 2w)
