@@ -157,8 +157,13 @@ _HEAD_OFF = tuple(float(x) for x in OFFSETS[HEAD])
 
 def _lim_consts(lim: BodyLimits):
     if _LIM_CACHE[0] is not lim:  # identity, not equality: the limits are loaded once per stylizer
+        # the ball inside each joint's box (log map about its mean): a rotation of angle under
+        # r_in has every log component under r_in, so it is inside the box; cos(r_in / 2) is
+        # the |w| of conj(mean) * q it needs (a box that does not hold the mean: never, 2.0)
+        r_in = np.minimum(-lim.lo, lim.hi).min(-1) - 1e-9  # (J,) rad
+        ball = [math.cos(0.5 * r) if r > 0 else 2.0 for r in r_in.tolist()]
         _LIM_CACHE[0], _LIM_CACHE[1] = lim, (lim.mean.tolist(), lim.lo.tolist(), lim.hi.tolist(),
-                                             math.radians(float(lim.tilt_max)))
+                                             math.radians(float(lim.tilt_max)), ball)
     return _LIM_CACHE[1]
 
 
@@ -198,11 +203,13 @@ def _clip(r, lo, hi, ri):
 
 def _limits(q_in, q, lim: BodyLimits):
     """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list."""
-    mean, lo, hi, tilt_max = _lim_consts(lim)
+    mean, lo, hi, tilt_max, ball = _lim_consts(lim)
     out = list(q)
     for j in range(1, len(q)):
-        m = mean[j]
-        r0, r1, r2 = _qlog(_conj_mul(m, q[j]))
+        m, qj = mean[j], q[j]
+        if abs(m[0] * qj[0] + m[1] * qj[1] + m[2] * qj[2] + m[3] * qj[3]) > ball[j]:
+            continue  # inside the inscribed ball, so inside the box: no log map needed
+        r0, r1, r2 = _qlog(_conj_mul(m, qj))
         (l0, l1, l2), (h0, h1, h2) = lo[j], hi[j]
         if l0 <= r0 <= h0 and l1 <= r1 <= h1 and l2 <= r2 <= h2:
             continue  # inside the data's box, so inside its widening too: untouched, bit for bit
