@@ -24,6 +24,10 @@ Real pairs (--paired-share F, model/net/paired_pool.py): F of the pool's windows
 of a teacher sample, a real take of the target style time-aligned to the content by DTW (the
 live task with a real answer); the student fits those with the same loss. The teacher's
 guided samples keep little style, and a student learns only what its targets hold.
+A style critic (--style-weight W, model/net/style_critic.py): a frozen style recogniser, not the
+eval's classifier, whose cross-entropy on the student's x0 joins the loss on every labelled row;
+--free-share adds unpaired rows (any content, any target style, no take) where only the critic
+and a --free-keep weighted L1 to the content speak (tried, not adopted: docs/eval/paired_student.md).
 Under `torchrun --nproc_per_node N` (model/net/dist.py) rank 0 builds the pool and the N
 processes share it, each drawing batch_size / N rows a step with its own generator;
 DistributedDataParallel averages the gradients (--rollout, whose K-step chain calls the network
@@ -135,10 +139,11 @@ class DistillSettings:
                                    "uniformly (then a take of it), so the styles with one take per content get as "
                                    "many windows as those with eight")
     style_weight: float = setting(0.0, help="weight of a frozen style critic's cross-entropy on the student's output "
-                                            "(model/net/style_critic.py; paired rows only): the output should be "
-                                            "recognisable as the target style, not only close to the aligned take")
+                                            "(model/net/style_critic.py; the paired and --free-share rows): the "
+                                            "output should be recognisable as the target style, not only close to "
+                                            "the aligned take")
     critic: str | None = setting(None, help="the style critic to use (a run's critic.pt); default: train one into "
-                                            "--out (about a minute), reused on --resume")
+                                            "--out (about 3 min on one thread), reused on --resume")
     critic_steps: int = setting(1500, help="training steps of that critic")
     critic_body: str = setting("full", choices=("full", "upper"), help="what that critic sees: the whole body, or "
                                                                       "the joints above the legs (what grounding "

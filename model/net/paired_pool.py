@@ -85,14 +85,22 @@ def build_free_rows(norm, ds, n: int, window: int, seed: int, same_dataset: bool
     styles = sorted(by_style)
     if len(styles) < 2:
         raise ValueError(f"free rows need two styles in the training split, found {len(styles)}")
+    # the content clips for each target style S: another style, from a dataset that records S
+    # (same_dataset). A dataset-2 walk asked for a dataset-1-only style pushed the output towards
+    # dataset-1's performers as much as towards the style (CRA 78 -> 62 %), since the critic
+    # cannot tell the two apart on those styles
+    contents = {}
+    for S in styles:
+        where = {ds.clips[i].dataset for i in by_style[S]}
+        contents[S] = [i for i in idx if ds.clips[i].style != ds.styles[S]
+                       and (not same_dataset or ds.clips[i].dataset in where)]
+    styles = [S for S in styles if contents[S]]  # a style no other clip can be restyled into is left out
+    if not styles:
+        raise ValueError("free rows: no training clip has a style another clip could be restyled into")
     rows: dict[str, list] = {k: [] for k in KEYS + (LABEL, FREE)}
     while len(rows[LABEL]) < n:
         S = styles[int(rng.integers(len(styles)))]
-        # content from a dataset that records S: a dataset-2 walk asked for a dataset-1-only
-        # style pushed the output towards dataset-1's performers as much as towards the style
-        # (CRA 78 -> 62 %), since the critic cannot tell the two apart on those styles
-        where = {ds.clips[i].dataset for i in by_style[S]} if same_dataset else None
-        others = [i for i in idx if ds.clips[i].style != ds.styles[S] and (where is None or ds.clips[i].dataset in where)]
+        others = contents[S]
         a = others[int(rng.integers(len(others)))]
         ex = [i for i in by_style[S] if ds.clips[i].content != ds.clips[a].content] or by_style[S]
         b = ex[int(rng.integers(len(ex)))]
