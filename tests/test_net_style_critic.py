@@ -83,6 +83,16 @@ def test_distill_with_a_style_weight_logs_and_records_it(teacher, tmp_path):  # 
                  "--critic", str(tmp_path / "missing.pt"))
 
 
+def _content_clips(ds, norm, free) -> list[int]:
+    """The clip each free row's content window came from, found by its first frame in the data."""
+    out = []
+    for r in norm.denorm_motion(free["content"][:, 0]).numpy():  # (N, 88) raw first frames
+        frame = int(np.abs(ds.motion - r).max(1).argmin())
+        assert np.abs(ds.motion[frame] - r).max() < 1e-3  # a frame of the data, not a near miss
+        out.append(int(np.searchsorted(ds.offsets, frame, side="right")) - 1)
+    return out
+
+
 def test_free_rows_pair_any_content_with_another_style_and_train(teacher, tmp_path):  # noqa: F811
     """--free-share: unpaired rows hold the content as x0 (copied bits), a target style other than
     the content's, flagged FREE; merged pools keep the flags; a run with them trains and exports."""
@@ -96,12 +106,9 @@ def test_free_rows_pair_any_content_with_another_style_and_train(teacher, tmp_pa
     assert free["x0"].shape == (12, 30, 88) and free[FREE].all() and (free["x0"] == free["content"]).all()
     assert set(free[LABEL].tolist()) == {ds.styles.index("old"), ds.styles.index("normal")}
     assert all(torch.isfinite(v.float()).all() for v in free.values())
-    # the content's clip is never of the target style: found by its first frame in the data
-    raw = norm.denorm_motion(free["content"][:, 0]).numpy()  # (12, 88)
-    for r, label in zip(raw, free[LABEL].tolist()):
-        frame = int(np.abs(ds.motion - r).max(1).argmin())
-        clip = int(np.searchsorted(ds.offsets, frame, side="right")) - 1
-        assert np.abs(ds.motion[frame] - r).max() < 1e-3 and ds.styles.index(ds.clips[clip].style) != label
+    # the content's clip is never of the target style
+    for clip, label in zip(_content_clips(ds, norm, free), free[LABEL].tolist()):
+        assert ds.styles.index(ds.clips[clip].style) != label
     merged = merge_pools({k: v[:3] for k, v in free.items() if k not in (FREE, LABEL)}, free)
     assert merged[FREE].tolist() == [False] * 3 + [True] * 12 and merged[LABEL][:3].tolist() == [-1] * 3
     out = tmp_path / "f"
@@ -129,10 +136,8 @@ def test_free_rows_take_a_dataset_1_only_style_on_dataset_1_contents(teacher, tm
     ds = load_dataset(tmp_path / "data", progress=False)
 
     def content_datasets(free) -> dict[str, set]:
-        raw = norm.denorm_motion(free["content"][:, 0]).numpy()
         out: dict[str, set] = {}
-        for r, label in zip(raw, free[LABEL].tolist()):
-            clip = int(np.searchsorted(ds.offsets, int(np.abs(ds.motion - r).max(1).argmin()), side="right")) - 1
+        for clip, label in zip(_content_clips(ds, norm, free), free[LABEL].tolist()):
             out.setdefault(ds.styles[label], set()).add(ds.clips[clip].dataset)
         return out
 
