@@ -416,6 +416,36 @@ def load_dataset(root: str | os.PathLike | None = None, cache_dir: str | os.Path
     return ds
 
 
+HELD = "held"  # the split of clips a run holds out by style (hold_out_styles): in neither train nor val
+
+
+def held_styles(text: str | None) -> list[str]:
+    """--hold-out-styles "Angry, proud" -> ["angry", "proud"] (canonical names; empty: none)."""
+    return [canonical_style(x.strip().lower()) for x in (text or "").split(",") if x.strip()]
+
+
+def hold_out_styles(ds: MotionDataset, styles) -> MotionDataset:
+    """A copy of ds in which every clip of the given styles is in split HELD, so no training
+    path sees it (every sampler, pool and style bank draws from ds.indices("train")), with the
+    normalisation stats recomputed over the remaining training frames. For the unseen-styles
+    measure (`umsd distill --hold-out-styles`): a model trained on it has never seen those
+    styles, and is then asked for them from example clips alone."""
+    names = [canonical_style(s) for s in styles]
+    bad = [s for s, n in zip(styles, names) if n not in ds.styles]
+    if bad:
+        raise ValueError(f"hold-out styles: unknown style {bad[0]!r} (styles: {', '.join(ds.styles)})")
+    if "normal" in names:
+        raise ValueError("hold-out styles: 'normal' is every pair's anchor and cannot be held out")
+    held = set(names)
+    clips = [replace(c, split=HELD) if c.style in held else c for c in ds.clips]
+    rows = [np.arange(ds.offsets[i], ds.offsets[i + 1]) for i, c in enumerate(clips) if c.split == "train"]
+    if not rows:
+        raise ValueError(f"hold-out styles {sorted(held)}: no training clip is left")
+    rows = np.concatenate(rows)
+    return replace(ds, clips=clips, stats=NormStats.compute(ds.motion[rows], ds.style_pos[rows]), cache_status="off",
+                   cache_path=None)
+
+
 def clip_dict(c: ClipInfo, root: Path) -> dict:
     d = asdict(c)
     d["path"] = os.path.relpath(c.path, root)
@@ -427,6 +457,6 @@ from .sampler import PairBatch, PairSampler, WindowBatch, WindowSampler  # noqa:
 __all__ = [
     "DATA_ENV", "STD_FLOOR", "STYLE_ALIASES", "STYLES", "CONTENTS", "D1_GRID_CONTENTS", "VAL_TAKES_D2",
     "canonical_style", "canonical_content", "parse_name", "split_of", "data_root", "scan_bvh",
-    "ClipInfo", "NormStats", "ClipArrays", "convert_clip", "MotionDataset", "load_dataset",
+    "ClipInfo", "NormStats", "ClipArrays", "convert_clip", "MotionDataset", "load_dataset", "HELD", "held_styles", "hold_out_styles",
     "PairBatch", "PairSampler", "WindowBatch", "WindowSampler",
 ]

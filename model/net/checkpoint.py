@@ -156,6 +156,6 @@ def export_half(src: str | Path, dst: str | Path) -> dict:
     cfg = config_of(obj, src)
     model = UMSDNet(cfg)
     load_state(model, obj["model"], src)
-    keep = {k: obj[k] for k in ("elapsed_s", "train_summary") if k in obj}
+    keep = {k: obj[k] for k in ("elapsed_s", "train_summary", "hold_out_styles") if k in obj}
     save_checkpoint(dst, model, cfg, obj["stats"], obj["step"], half=True, **keep)
     return {"step": obj["step"], "bytes": Path(dst).stat().st_size, **keep}

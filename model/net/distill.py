@@ -52,7 +52,7 @@ import numpy as np
 import torch
 
 from . import dist
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import load_checkpoint, load_checkpoint_obj, save_checkpoint
 from .denoiser import UMSDNet
 from .diffusion import DDIMScheduler, NoiseSchedule, StudentConfig, sample_loop
 from .losses import match_teacher
@@ -153,6 +153,12 @@ class DistillSettings:
                                           "combination, no take to match): the critic asks for the style there, "
                                           "a --free-keep weighted L1 keeps the content; needs --style-weight")
     free_keep: float = setting(0.3, help="weight of the content-keeping L1 on the unpaired rows")
+    paired_mirror: bool = setting(False, action="store_true", help="add a left-right mirrored copy of every "
+                                  "dataset-1 training clip (model/motion/mirror.py) before the paired pool is built: "
+                                  "two takes of each of its (content, style) combinations instead of one")
+    hold_out_styles: str = setting("", metavar="S1,S2,...", help="train without any clip of these styles (the "
+                                   "unseen-styles measure, benchmarks/unseen_styles.py); needs a --teacher trained "
+                                   "with the same --hold-out-styles (umsd train), and no --init or --pool-from")
 
 
 SETTINGS = DistillSettings
@@ -362,7 +368,7 @@ def run(args) -> int:
 def _run(args, env: "dist.DistEnv") -> int:
     from tqdm import tqdm
 
-    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.motion.dataset import held_styles, load_dataset
 
     if not 0.0 <= args.paired_share <= 1.0:  # before the teacher pool, which takes minutes to build
         raise ValueError(f"--paired-share must be in [0, 1], got {args.paired_share}")
@@ -372,11 +378,29 @@ def _run(args, env: "dist.DistEnv") -> int:
         raise ValueError(f"--free-share must be in [0, 1), got {args.free_share}")
     if args.free_share > 0 and args.style_weight <= 0:
         raise ValueError("--free-share needs --style-weight: an unpaired row has no take, only the critic to ask")
+    held = held_styles(args.hold_out_styles)
+    if held and (args.init or args.pool_from):
+        raise ValueError("--hold-out-styles: --init and --pool-from bring weights or samples that saw every style")
     torch.manual_seed(args.seed)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    teacher, cfg, norm = load_checkpoint(args.teacher)
+    teacher, cfg, norm, tobj = load_checkpoint_obj(args.teacher)
+    if sorted(tobj.get("hold_out_styles") or []) != sorted(held):
+        raise ValueError(f"--hold-out-styles {','.join(held) or '(none)'}: the teacher {args.teacher or 'default'} "
+                         f"held out {','.join(tobj.get('hold_out_styles') or []) or 'none'}; train one with "
+                         f"`umsd train --hold-out-styles {','.join(held)}`")
     ds = load_dataset(args.data, progress=True)
+    if held:  # before any pool: no sampler, pool, critic or bank below sees these styles
+        from umsd_live.model.motion.dataset import HELD, hold_out_styles
+
+        ds = hold_out_styles(ds, held)
+        print(f"held out: {', '.join(held)} ({sum(c.split == HELD for c in ds.clips)} clips)")
+    bank_ds = ds  # the exported style bank holds recorded clips, never a mirrored copy
+    if args.paired_mirror:
+        from umsd_live.model.motion.mirror import with_mirrored
+
+        ds = with_mirrored(ds)
+        print(f"paired pool: {len(ds.clips) - len(bank_ds.clips)} mirrored dataset-1 training clips added")
     pool_path = out / "pool.pt"
     if args.pool_from:
         pool = torch.load(args.pool_from, weights_only=True)
@@ -469,14 +493,15 @@ def _run(args, env: "dist.DistEnv") -> int:
     plot_curve([("rollout fine-tuning" if args.rollout else "distillation", out / "log.jsonl")], out / "curve.png")
     if args.export:
         student.eval()
-        bank = build_style_bank(ds)
+        bank = build_style_bank(bank_ds)
         save_checkpoint(args.export, student, student.config, norm.to_dict(), step, half=True,
                         student=plan, style_bank=bank,
                         distill={"teacher_steps": args.teacher_steps, "guidance": args.guidance, "pool": n, "steps": step,
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
+                                 "paired_mirror": bool(args.paired_mirror),
                                  "style_weight": args.style_weight, "free_share": args.free_share,
-                                 "free_keep": args.free_keep,
+                                 "free_keep": args.free_keep, "hold_out_styles": held,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,

@@ -72,6 +72,8 @@ class TrainSettings:
     data: str | None = setting(None, help="dataset root (default: $UMSD_DATA or ../shared/data)")
     export: str | None = setting(None, help="after training, write the float16 default checkpoint here")
     no_progress: bool = setting(False, action="store_true")
+    hold_out_styles: str = setting("", metavar="S1,S2,...", help="train without any clip of these styles (the "
+                                   "unseen-styles measure: benchmarks/unseen_styles.py); recorded in the checkpoint")
 
 
 SETTINGS = TrainSettings
@@ -214,10 +216,14 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path, log_path = out / "last.pt", out / "log.jsonl"
 
-    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.motion.dataset import held_styles, hold_out_styles, load_dataset
     from umsd_live.model.motion.sampler import PairSampler
 
     ds = load_dataset(args.data)
+    held = held_styles(args.hold_out_styles)
+    if held:  # before the samplers: no batch draws these styles, and the stats leave them out
+
+        ds = hold_out_styles(ds, held)
     stats = ds.stats.to_dict()
     norm = Normalizer.from_dict(stats)
     sampler = PairSampler(ds, "train", c.window, seed=env.seed(args.seed), align=c.xfer_align,
@@ -303,7 +309,7 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
             return
         extra = {"rng_ranks": per_rank} if per_rank is not None else {}
         save_checkpoint(ckpt_path, model, c, stats, step, optimizer=opt.state_dict(), rng=rs,
-                        elapsed_s=elapsed, n_params=n_params, world_size=env.world, **extra)
+                        elapsed_s=elapsed, n_params=n_params, world_size=env.world, hold_out_styles=held, **extra)
         plot_curve(log_path, out / "curve.png")
 
     from tqdm import tqdm
@@ -375,7 +381,7 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
                        "elapsed_s": elapsed, "n_params": n_params}
         keep = {k: obj[k] for k in ("rng_ranks", "world_size") if k in obj}
         save_checkpoint(ckpt_path, model, c, stats, step, optimizer=obj["optimizer"], rng=obj["rng"],
-                        elapsed_s=elapsed, n_params=n_params, train_summary=obj_summary, **keep)
+                        elapsed_s=elapsed, n_params=n_params, train_summary=obj_summary, hold_out_styles=held, **keep)
         info = export_half(ckpt_path, args.export)
         exp = Path(args.export)
         exp.with_suffix(".json").write_text(json.dumps({"config": c.to_dict(), **obj_summary,
