@@ -82,3 +82,64 @@ def test_mirrored_takes_join_the_training_split_as_their_own_dataset(motion_data
     for a, b in candidate_pairs(m, "train"):
         assert (m.clips[a].dataset == "dataset-1-mirror") == (m.clips[b].dataset == "dataset-1-mirror")
     assert sum(m.clips[a].dataset == "dataset-1-mirror" for a, _ in candidate_pairs(m, "train")) > 100
+
+
+D1_WALKS = [f"dataset-1_walk_{s}_001.bvh" for s in ("normal", "old", "proud", "angry", "sad")] + [
+    f"dataset-2_walk_{s}_008.bvh" for s in ("normal", "elderly")]  # the teacher's validation batch
+TINY = """
+d_model = 16
+d_state = 4
+n_heads = 2
+d_time = 8
+window = 30
+batch_size = 4
+warmup = 5
+steps = 2
+log_every = 1
+hops = [8]
+lookaheads = [0]
+"""
+
+
+def test_distill_paired_mirror_draws_mirrored_takes_and_exports_recorded_ones(tmp_path, monkeypatch):
+    import argparse
+
+    from conftest import link_walk_clips
+
+    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.net import distill, train
+
+    monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
+    torch.set_num_threads(1)
+    data = link_walk_clips(tmp_path / "data", D1_WALKS)
+    (tmp_path / "tiny.toml").write_text(TINY)
+    p = argparse.ArgumentParser()
+    train.add_arguments(p)
+    assert train.run(p.parse_args(["--config", str(tmp_path / "tiny.toml"), "--out", str(tmp_path / "t"),
+                                   "--data", str(data), "--threads", "1", "--no-progress",
+                                   "--export", str(tmp_path / "teacher.pt")])) == 0
+    p = argparse.ArgumentParser()
+    distill.add_arguments(p)
+    assert distill.run(p.parse_args(["--teacher", str(tmp_path / "teacher.pt"), "--out", str(tmp_path / "s"),
+                                     "--data", str(data), "--window", "30", "--batch-size", "3", "--threads", "1",
+                                     "--pool", "48", "--paired-share", "1", "--paired-dcc", "0", "--paired-mirror",
+                                     "--train-steps", "1", "--export", str(tmp_path / "s.pt")])) == 0
+    ds = load_dataset(data, progress=False)
+    m = with_mirrored(ds)
+    assert len(m.clips) > len(ds.clips)
+    pool = torch.load(tmp_path / "s" / "paired_pool.pt", weights_only=True)
+    obj = torch.load(tmp_path / "s.pt", weights_only=True)
+    mean, std = (np.asarray(obj["stats"][k], np.float32) for k in ("motion_mean", "motion_std"))
+    first = pool["content"][:, 0].numpy() * std + mean  # (N, 88) each row's first content frame
+    owner = np.repeat(np.arange(len(m.clips)), np.diff(m.offsets))
+    kinds = []
+    for f in first:
+        hit = np.flatnonzero(np.abs(m.motion - f).max(1) < 1e-3)
+        assert hit.size  # every content window is a recorded or a mirrored take
+        kinds.append(m.clips[owner[hit[0]]].dataset)
+    assert {"dataset-1", "dataset-1-mirror"} <= set(kinds)
+    assert obj["distill"]["paired_mirror"] is True
+    for s, clip in obj["style_bank"].items():  # the bank holds recorded clips only
+        sp = clip.float().numpy()[0]
+        hit = np.flatnonzero(np.abs(m.style_pos - sp).max(1) < 0.25)  # fp16 cm: 0.125 steps above 128
+        assert hit.size and all(m.clips[owner[k]].dataset == "dataset-1" for k in hit), s
