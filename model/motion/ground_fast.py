@@ -220,10 +220,11 @@ def _limits(q_in, q, lim: BodyLimits):
         if c0 != r0 or c1 != r1 or c2 != r2:
             out[j] = _mul(m, _qexp((c0, c1, c2)))
     # torso tilt: turn the Hips about the horizontal axis until Hips -> Neck is within range
-    d_in, _ = _spine(q_in)
-    allowed = max(tilt_max, math.acos(min(max(d_in[1], -1.0), 1.0)))
     d, g = _spine(out)
-    if math.acos(min(max(d[1], -1.0), 1.0)) > allowed + 1e-9:
+    tilt = math.acos(min(max(d[1], -1.0), 1.0))
+    # the input's own tilt only widens the range, so it is needed only above the data's
+    allowed = tilt_max if tilt <= tilt_max + 1e-9 else max(tilt_max, math.acos(min(max(_spine(q_in)[0][1], -1.0), 1.0)))
+    if tilt > allowed + 1e-9:
         hx, _, hz = _unit((d[0], 0.0, d[2]), 1e-9)
         sa = math.sin(allowed)
         out[0] = _mul(_rot_between(d, (hx * sa, math.cos(allowed), hz * sa)), out[0])
