@@ -21,7 +21,7 @@ def table_rows(text: str) -> list[dict]:
     rows = []
     for line in text.splitlines():
         cells = [c.strip().strip("*") for c in line.strip().strip("|").split("|")]
-        if len(cells) != 6 or not re.fullmatch(r"[0-9.]+", cells[1]):
+        if len(cells) != 6 or not re.fullmatch(r"[0-9.]+", cells[1]) or any(c.count(" / ") != 3 for c in cells[2:4]):
             continue
         raw, gnd = ([float(v) for v in c.split(" / ")] for c in cells[2:4])
         rows.append({"name": cells[0], "min": float(cells[1]), "raw": raw, "grounded": gnd,
