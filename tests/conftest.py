@@ -59,6 +59,11 @@ def motion_dataset(data_dir, dataset_cache_dir):
     return load_dataset(data_dir, cache_dir=dataset_cache_dir, use_cache=True, progress=False)
 
 
+# the tiny network the training tests run (TOML for `umsd train --config`), and the teacher the
+# distillation tests train from it: seconds on one thread
+TINY_NET = "d_model = 16\nd_state = 4\nn_heads = 2\nd_time = 8\nwindow = 30\nbatch_size = 4\nlog_every = 1\n"
+TINY_TEACHER = TINY_NET + "warmup = 5\nsteps = 2\nhops = [8]\nlookaheads = [0]\n"
+
 WALK_FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 8)]
 
 

@@ -11,6 +11,8 @@ from umsd_live.model.motion.mirror import E, PARTNER, mirror_motion, mirror_rota
 from umsd_live.model.motion.pairs import candidate_pairs
 from umsd_live.model.motion.skeleton import JOINTS, OFFSETS, PARENTS
 
+from conftest import TINY_TEACHER, link_walk_clips
+
 M = np.array([-1.0, 1.0, 1.0])
 
 
@@ -86,25 +88,11 @@ def test_mirrored_takes_join_the_training_split_as_their_own_dataset(motion_data
 
 D1_WALKS = [f"dataset-1_walk_{s}_001.bvh" for s in ("normal", "old", "proud", "angry", "sad")] + [
     f"dataset-2_walk_{s}_008.bvh" for s in ("normal", "elderly")]  # the teacher's validation batch
-TINY = """
-d_model = 16
-d_state = 4
-n_heads = 2
-d_time = 8
-window = 30
-batch_size = 4
-warmup = 5
-steps = 2
-log_every = 1
-hops = [8]
-lookaheads = [0]
-"""
 
 
 def test_distill_paired_mirror_draws_mirrored_takes_and_exports_recorded_ones(tmp_path, monkeypatch):
     import argparse
 
-    from conftest import link_walk_clips
 
     from umsd_live.model.motion.dataset import load_dataset
     from umsd_live.model.net import distill, train
@@ -112,7 +100,7 @@ def test_distill_paired_mirror_draws_mirrored_takes_and_exports_recorded_ones(tm
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
     torch.set_num_threads(1)
     data = link_walk_clips(tmp_path / "data", D1_WALKS)
-    (tmp_path / "tiny.toml").write_text(TINY)
+    (tmp_path / "tiny.toml").write_text(TINY_TEACHER)
     p = argparse.ArgumentParser()
     train.add_arguments(p)
     assert train.run(p.parse_args(["--config", str(tmp_path / "tiny.toml"), "--out", str(tmp_path / "t"),

@@ -10,18 +10,11 @@ import torch
 
 from umsd_live.model.net import dist
 
-from conftest import link_walk_clips
+from conftest import TINY_NET, link_walk_clips
 
-TINY = """
-d_model = 16
-d_state = 4
-n_heads = 2
-d_time = 8
-window = 30
-batch_size = 4
+TINY = TINY_NET + """
 warmup = 2
 steps = 4
-log_every = 1
 hops = [8, 16]
 lookaheads = [0, 4]
 p_offline = 0.3

@@ -13,31 +13,18 @@ from umsd_live.model.net.denoiser import UMSDNet
 from umsd_live.model.net.diffusion import StudentConfig
 from umsd_live.model.net.distill import make_student
 
-from conftest import link_walk_clips
+from conftest import TINY_TEACHER, link_walk_clips
 
 from floats import assert_close_ulps, assert_same_bits
 
 torch.set_num_threads(1)
-TINY = """
-d_model = 16
-d_state = 4
-n_heads = 2
-d_time = 8
-window = 30
-batch_size = 4
-warmup = 5
-steps = 2
-log_every = 1
-hops = [8]
-lookaheads = [0]
-"""
 
 
 @pytest.fixture(scope="module")
 def teacher(tmp_path_factory):
     root = tmp_path_factory.mktemp("distill")
     link_walk_clips(root / "data")
-    (root / "tiny.toml").write_text(TINY)
+    (root / "tiny.toml").write_text(TINY_TEACHER)
     p = argparse.ArgumentParser()
     train.add_arguments(p)
     args = p.parse_args(["--config", str(root / "tiny.toml"), "--out", str(root / "t"), "--data", str(root / "data"),

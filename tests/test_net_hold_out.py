@@ -12,25 +12,12 @@ import torch
 from umsd_live.model.motion.dataset import HELD, held_styles, hold_out_styles, load_dataset
 from umsd_live.model.net import distill, train
 
-from conftest import link_walk_clips
+from conftest import TINY_TEACHER, link_walk_clips
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import unseen_styles  # noqa: E402
 
 torch.set_num_threads(1)
-TINY = """
-d_model = 16
-d_state = 4
-n_heads = 2
-d_time = 8
-window = 30
-batch_size = 4
-warmup = 5
-steps = 2
-log_every = 1
-hops = [8]
-lookaheads = [0]
-"""
 FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly", "feminine") for k in (1, 2, 8)]
 
 
@@ -38,7 +25,7 @@ FILES = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly", "femin
 def held_teacher(tmp_path_factory):
     root = tmp_path_factory.mktemp("hold_out")
     link_walk_clips(root / "data", FILES)
-    (root / "tiny.toml").write_text(TINY)
+    (root / "tiny.toml").write_text(TINY_TEACHER)
     p = argparse.ArgumentParser()
     train.add_arguments(p)
     args = p.parse_args(["--config", str(root / "tiny.toml"), "--out", str(root / "t"), "--data", str(root / "data"),

@@ -8,25 +8,12 @@ import torch
 from umsd_live.model.net import train
 from umsd_live.model.net.checkpoint import CheckpointError, load_checkpoint
 
-from conftest import link_walk_clips
+from conftest import TINY_NET, link_walk_clips
 
 from floats import assert_close_ulps
 
 torch.set_num_threads(1)
-TINY = """
-d_model = 16
-d_state = 4
-n_heads = 2
-d_time = 8
-window = 30
-batch_size = 4
-warmup = 50
-steps = 4
-log_every = 1
-hops = [8, 16]
-lookaheads = [0, 4]
-p_offline = 0.3
-"""
+TINY = TINY_NET + "warmup = 50\nsteps = 4\nhops = [8, 16]\nlookaheads = [0, 4]\np_offline = 0.3\n"
 
 
 @pytest.fixture(scope="module")
