@@ -58,9 +58,11 @@ def style_cases(ds, styles: list[str], seed: int = 0) -> list:
     return cases
 
 
-def score(name: str, outs: list[np.ndarray], ps, ds, models) -> dict:
-    """Outputs (T, 88) of ps.cases -> SRA / CRA / paired, overall and per target style."""
+def score(name: str, outs: list[np.ndarray], ps, ds, models, groups: dict | None = None) -> dict:
+    """Outputs (T, 88) of ps.cases -> SRA / CRA / paired, overall, per target style and per
+    group of styles (groups: name -> styles; the held-out ones and --also)."""
     from umsd_live.model.eval import metrics as M
+    from umsd_live.model.eval import paired as PR
 
     styles = np.array(ps.styles)
     pred_s = np.array(models.predict_style(outs))
@@ -74,6 +76,14 @@ def score(name: str, outs: list[np.ndarray], ps, ds, models) -> dict:
         row["by_style"][s] = {"n": int(k.sum()), "sra": 100.0 * float((pred_s[k] == s).mean()),
                               "cra": 100.0 * float((pred_c[k] == contents[k]).mean()),
                               "paired": pr["paired_by_style"][s]}
+    row["groups"] = {}
+    for g, members in (groups or {}).items():
+        k = np.isin(styles, members)
+        if k.any():
+            r = [PR.paired_ratio(M.body_frame(M.world_positions(outs[i])), M.body_frame(ps.in_pos[i]),
+                                 ps.aligned[i])[0] for i in np.flatnonzero(k)]
+            row["groups"][g] = {"n": int(k.sum()), "sra": 100.0 * float((pred_s[k] == styles[k]).mean()),
+                                "cra": 100.0 * float((pred_c[k] == contents[k]).mean()), "paired": float(np.mean(r))}
     return _rounded(row)
 
 
@@ -107,8 +117,9 @@ def main(argv=None) -> int:
     models = load_or_train(ds, progress=False)
     ps = PR.PairedSet(style_cases(ds, held + also, a.seed), ds, FPS)
     meta = {"held_out": held, "also": also, "cases": len(ps.cases)}
-    print(json.dumps({**score("identity", [np.asarray(x, np.float32) for x in ps.inputs], ps, ds, models), **meta}),
-          flush=True)
+    groups = {"held_out": held, "also": also}
+    print(json.dumps({**score("identity", [np.asarray(x, np.float32) for x in ps.inputs], ps, ds, models, groups),
+                      **meta}), flush=True)
     for spec in a.checkpoint:
         name, _, path = spec.rpartition("=")
         obj = torch.load(path, weights_only=True)
@@ -117,7 +128,7 @@ def main(argv=None) -> int:
         outs = [E._run_transfer(name or path, fn, x, E._style_input(ds, c.style, 240), ds.clips[c.content],
                                 ds.clips[c.style])
                 for c, x in tqdm(list(zip(ps.cases, ps.inputs)), desc=name or path)]
-        print(json.dumps({**score(name or path, outs, ps, ds, models), "checkpoint": path,
+        print(json.dumps({**score(name or path, outs, ps, ds, models, groups), "checkpoint": path,
                           "trained_without": trained_without, **meta}), flush=True)
     return 0
 
