@@ -251,10 +251,18 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         return rot, root, np.zeros((N, 4), bool), st
     out = np.array(rot, np.float64)  # a float64 copy of the styled pose: the stage writes into it
     if limits is not None:
-        q_in, q = np.asarray(in_rot).tolist(), out.tolist()
-        out[:] = [_limits(q_in[i], q[i], limits) for i in range(N)]
-    Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
-    Q = out[:, _J9].tolist()
+        q_in, q = np.asarray(in_rot).tolist(), out.tolist()  # (N, 21, 4) nested floats
+        for i in range(N):
+            qi = _limits(q_in[i], q[i], limits)
+            for j, (a, b) in enumerate(zip(qi, q[i])):
+                if a is not b:  # only the joints the limits moved go back into the array
+                    out[i, j] = a
+            q[i] = qi
+        Q_in = [[x[j] for j in _J9] for x in q_in]  # (N, 9, 4): the lists already made, not a second conversion
+        Q = [[x[j] for j in _J9] for x in q]
+    else:
+        Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
+        Q = out[:, _J9].tolist()
     P_in = np.asarray(in_root).tolist()  # (N, 3)
     P = np.asarray(root).tolist()
     T = np.asarray(t).tolist()
