@@ -206,15 +206,25 @@ def _limits(q_in, q, lim: BodyLimits):
     mean, lo, hi, tilt_max, ball = _lim_consts(lim)
     out = list(q)
     for j in range(1, len(q)):
-        m, qj = mean[j], q[j]
-        if abs(m[0] * qj[0] + m[1] * qj[1] + m[2] * qj[2] + m[3] * qj[3]) > ball[j]:
+        aw, ax, ay, az = mean[j]
+        bw, bx, by, bz = q[j]
+        w = aw * bw + ax * bx + ay * by + az * bz  # mean . q, the w of conj(mean) * q
+        if abs(w) > ball[j]:
             continue  # inside the inscribed ball, so inside the box: no log map needed
-        r0, r1, r2 = _qlog(_conj_mul(m, qj))
+        # _qlog(_conj_mul(mean, q)) written out: the calls cost more than their arithmetic here
+        x, y, z = aw * bx - ax * bw - ay * bz + az * by, aw * by + ax * bz - ay * bw - az * bx, \
+            aw * bz - ax * by + ay * bx - az * bw
+        if w < 0:
+            w, x, y, z = -w, -x, -y, -z
+        sv = math.sqrt(x * x + y * y + z * z)
+        k = 2.0 * math.atan2(sv, w) / sv if sv > 1e-12 else 2.0
+        r0, r1, r2 = x * k, y * k, z * k
         (l0, l1, l2), (h0, h1, h2) = lo[j], hi[j]
         if l0 <= r0 <= h0 and l1 <= r1 <= h1 and l2 <= r2 <= h2:
             continue  # inside the data's box, so inside its widening too: untouched, bit for bit
         # outside: the box widened to the performer's own pose, then clipped (only here is the
         # input's log map needed; at strength 2 most joints stay inside, and this halves the cost)
+        m = mean[j]
         i0, i1, i2 = _qlog(_conj_mul(m, q_in[j]))
         c0, c1, c2 = _clip(r0, l0, h0, i0), _clip(r1, l1, h1, i1), _clip(r2, l2, h2, i2)
         if c0 != r0 or c1 != r1 or c2 != r2:
