@@ -29,6 +29,8 @@ Split (deterministic, from the labels alone, never random):
     warns that style and performer are confounded). The normal-only contents (call, punch,
     slash, kick, dance-short, respond) hold out their second take where one exists.
   - any other dataset number: crc32("content/style/take") % 8 == 0 is validation.
+  - a run that holds styles out (`hold_out_styles`, the unseen-styles measure) moves every clip
+    of them into split HELD, in neither train nor val.
 
 Features: canonical_from_bvh -> (resample to fps if the file is not at it; Bandai is 30 =
 the model rate) -> features.encode; per frame the motion vector (D = 88), the style input
