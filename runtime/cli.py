@@ -31,6 +31,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# the training commands check their flags with ValueErrors (their tests expect them from run());
+# at the command line those become one line naming what was wrong
+ONE_LINE_ERRORS = ("train", "distill")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     top = argparse.ArgumentParser(prog="umsd", description="UMSD Live: real-time motion style transfer")
@@ -45,7 +50,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=f"umsd {name}", description=COMMANDS[name][1])
     mod.add_arguments(p)
     args = p.parse_args(argv[1:])
-    return int(mod.run(args) or 0)
+    if name not in ONE_LINE_ERRORS or os.environ.get("UMSD_DEBUG"):
+        return int(mod.run(args) or 0)
+    try:
+        return int(mod.run(args) or 0)
+    except ValueError as e:  # a bad flag, data folder or checkpoint: its message, not a traceback
+        print(f"umsd {name}: {e} (UMSD_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

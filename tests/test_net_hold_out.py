@@ -113,3 +113,15 @@ def test_unseen_style_cases_are_dataset1_takes_of_one_content(motion_dataset):
         assert ex.content != i.content and c.second == -1
     assert {ds.clips[c.target].style for c in cases} == {"angry", "proud"}
     assert unseen_styles.style_cases(ds, ["angry"], seed=0) == unseen_styles.style_cases(ds, ["angry"], seed=0)
+
+
+def test_the_command_line_says_what_was_wrong_in_one_line(tmp_path, capsys):
+    from umsd_live.runtime.cli import main
+
+    assert main(["train", "--hold-out-styles", "angry,bogus", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("umsd train: --hold-out-styles: unknown style 'bogus'")
+    assert main(["distill", "--hold-out-styles", "angry", "--paired-share", "1", "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "held out none" in err and "Traceback" not in err
+    assert not (tmp_path / "t" / "last.pt").exists() and not (tmp_path / "d" / "last.pt").exists()

@@ -423,7 +423,10 @@ HELD = "held"  # the split of clips a run holds out by style (hold_out_styles): 
 
 def held_styles(text: str | None) -> list[str]:
     """--hold-out-styles "Angry, proud" -> ["angry", "proud"] (canonical names; empty: none)."""
-    return [canonical_style(x.strip().lower()) for x in (text or "").split(",") if x.strip()]
+    try:
+        return [canonical_style(x.strip().lower()) for x in (text or "").split(",") if x.strip()]
+    except ValueError as e:
+        raise ValueError(f"--hold-out-styles: {e}") from None
 
 
 def hold_out_styles(ds: MotionDataset, styles) -> MotionDataset:

@@ -219,8 +219,8 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
     from umsd_live.model.motion.dataset import held_styles, hold_out_styles, load_dataset
     from umsd_live.model.motion.sampler import PairSampler
 
+    held = held_styles(args.hold_out_styles)  # a bad name fails before the data loads
     ds = load_dataset(args.data)
-    held = held_styles(args.hold_out_styles)
     if held:  # before the samplers: no batch draws these styles, and the stats leave them out
 
         ds = hold_out_styles(ds, held)
