@@ -92,6 +92,17 @@ def test_teacher_and_student_never_see_a_held_out_style(held_teacher, tmp_path, 
 
 def test_distill_refuses_a_teacher_that_held_out_other_styles(held_teacher, tmp_path, monkeypatch):
     monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
+    # umsd train: a resume keeps the held-out styles, and --init from weights that saw them is refused
+    p = argparse.ArgumentParser()
+    train.add_arguments(p)
+    base = ["--config", str(held_teacher / "tiny.toml"), "--data", str(held_teacher / "data"), "--threads", "1",
+            "--no-progress"]
+    with pytest.raises(ValueError, match="held out feminine, this run --hold-out-styles .none"):
+        train.run(p.parse_args(base + ["--out", str(held_teacher / "t"), "--resume"]))
+    assert train.run(p.parse_args(base + ["--out", str(tmp_path / "all"), "--export", str(tmp_path / "all.pt")])) == 0
+    with pytest.raises(ValueError, match="held out no style, this run --hold-out-styles feminine"):
+        train.run(p.parse_args(base + ["--out", str(tmp_path / "i"), "--init", str(tmp_path / "all.pt"),
+                                       "--hold-out-styles", "feminine"]))
     with pytest.raises(ValueError, match="held out feminine"):  # the teacher never saw feminine: say so
         _distill(held_teacher, tmp_path / "a", "--train-steps", "1", "--paired-share", "1")
     with pytest.raises(ValueError, match="held out feminine"):

@@ -222,7 +222,6 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
     held = held_styles(args.hold_out_styles)  # a bad name fails before the data loads
     ds = load_dataset(args.data)
     if held:  # before the samplers: no batch draws these styles, and the stats leave them out
-
         ds = hold_out_styles(ds, held)
     stats = ds.stats.to_dict()
     norm = Normalizer.from_dict(stats)
@@ -249,8 +248,16 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
         load_state(model, obj["model"], path)  # casts (an fp16 export into the fp32 model)
         return obj
 
+    def check_held(obj, path, what: str, exact: bool):
+        """A resumed run holds out what it held out; an --init may not have seen a style this run holds out."""
+        had = sorted(obj.get("hold_out_styles") or [])
+        if (had != sorted(held)) if exact else not set(held) <= set(had):
+            raise ValueError(f"{path}: cannot {what}: it held out {', '.join(had) or 'no style'}, this run "
+                             f"--hold-out-styles {', '.join(held) or '(none)'}")
+
     if args.resume and ckpt_path.is_file():
         obj = load_weights(ckpt_path, "resume")
+        check_held(obj, ckpt_path, "resume", exact=True)
         opt.load_state_dict(obj["optimizer"])
         step, elapsed = int(obj["step"]), float(obj.get("elapsed_s", 0.0))
         r = obj["rng"]
@@ -279,6 +286,7 @@ def _run(args, c: UMSDConfig, env: "dist.DistEnv", dev: torch.device) -> int:
             log_path.write_text("")
         if args.init:
             obj = load_weights(args.init, "initialise from it")
+            check_held(obj, args.init, "initialise from it", exact=False)
             if env.main:
                 print(f"umsd train: initialised from {args.init} (its step {obj.get('step')})", file=sys.stderr)
             if c.residual and not config_of(obj, args.init).residual:
