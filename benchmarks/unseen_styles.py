@@ -68,22 +68,16 @@ def score(name: str, outs: list[np.ndarray], ps, ds, models, groups: dict | None
     pred_s = np.array(models.predict_style(outs))
     pred_c = np.array(models.predict_content(outs))
     contents = np.array([ds.clips[c.content].content for c in ps.cases])
-    pr = ps.score([M.world_positions(o) for o in outs])
-    row = {"model": name, "n": len(outs), "sra": 100.0 * float((pred_s == styles).mean()),
-           "cra": 100.0 * float((pred_c == contents).mean()), "paired": pr["paired"], "by_style": {}}
-    for s in dict.fromkeys(ps.styles):
-        k = styles == s
-        row["by_style"][s] = {"n": int(k.sum()), "sra": 100.0 * float((pred_s[k] == s).mean()),
-                              "cra": 100.0 * float((pred_c[k] == contents[k]).mean()),
-                              "paired": pr["paired_by_style"][s]}
-    row["groups"] = {}
-    for g, members in (groups or {}).items():
-        k = np.isin(styles, members)
-        if k.any():
-            r = [PR.paired_ratio(M.body_frame(M.world_positions(outs[i])), M.body_frame(ps.in_pos[i]),
-                                 ps.aligned[i])[0] for i in np.flatnonzero(k)]
-            row["groups"][g] = {"n": int(k.sum()), "sra": 100.0 * float((pred_s[k] == styles[k]).mean()),
-                                "cra": 100.0 * float((pred_c[k] == contents[k]).mean()), "paired": float(np.mean(r))}
+    ratio = np.array([PR.paired_ratio(M.body_frame(M.world_positions(o)), M.body_frame(p), a)[0]
+                      for o, p, a in zip(outs, ps.in_pos, ps.aligned)])  # (cases,) paired.PairedSet's ratio
+
+    def cols(k):
+        return {"n": int(k.sum()), "sra": 100.0 * float((pred_s[k] == styles[k]).mean()),
+                "cra": 100.0 * float((pred_c[k] == contents[k]).mean()), "paired": float(ratio[k].mean())}
+
+    row = {"model": name, **cols(np.ones(len(outs), bool))}
+    row["by_style"] = {s: cols(styles == s) for s in dict.fromkeys(ps.styles)}
+    row["groups"] = {g: cols(np.isin(styles, m)) for g, m in (groups or {}).items() if np.isin(styles, m).any()}
     return _rounded(row)
 
 

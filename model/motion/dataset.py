@@ -59,7 +59,7 @@ from .bvh import BvhError, read_bvh
 from .contacts import foot_contacts
 from .features import D_MOTION, D_STYLE, MotionFeatures, encode, style_positions
 from .resample import MODEL_FPS, nominal_fps, resample_motion
-from .skeleton import JOINTS, NUM_JOINTS, SkeletonError, canonical_from_bvh
+from .skeleton import JOINTS, NUM_JOINTS, Motion, SkeletonError, canonical_from_bvh
 
 DATA_ENV = "UMSD_DATA"
 STD_FLOOR = 1e-2
@@ -219,10 +219,15 @@ def convert_clip(path: str | os.PathLike, fps: float = MODEL_FPS) -> ClipArrays:
     src = nominal_fps(mo.fps)
     # the file's rounded Frame Time (0.0333333) means the model rate: relabel, do not resample
     mo = resample_motion(mo, fps) if abs(src - fps) > 1e-9 else replace(mo, fps=float(fps))
+    return clip_arrays(mo)
+
+
+def clip_arrays(mo: Motion) -> ClipArrays:
+    """A clip on the canonical skeleton, at the model rate -> what the dataset stores of it."""
     feat = encode(mo)
     T = mo.num_frames
     sp = style_positions(feat).reshape(T, D_STYLE)
-    contacts = foot_contacts(mo.positions(), fps)
+    contacts = foot_contacts(mo.positions(), mo.fps)
     return ClipArrays(feat.vector(), sp.astype(np.float32), contacts, float(feat.init_yaw),
                       np.asarray(feat.init_xz, dtype=np.float64))
 
@@ -376,6 +381,12 @@ def _build(root: Path, files: list[Path], fps: float, progress: bool):
     return clips, arrays, skipped
 
 
+def _train_rows(clips: list[ClipInfo], offsets: np.ndarray) -> np.ndarray:
+    """The frame rows of the training split's clips (the normalisation stats' frames)."""
+    return np.concatenate([np.arange(offsets[i], offsets[i + 1]) for i, c in enumerate(clips)
+                           if c.split == "train"] or [np.zeros(0, np.int64)])
+
+
 def load_dataset(root: str | os.PathLike | None = None, cache_dir: str | os.PathLike | None = None,
                  use_cache: bool = True, progress: bool = True, fps: float = MODEL_FPS) -> MotionDataset:
     """Index, convert (or load from the cache) and normalise every clip under root."""
@@ -399,8 +410,7 @@ def load_dataset(root: str | os.PathLike | None = None, cache_dir: str | os.Path
     motion = cat([a.motion for a in arrays], (0, D_MOTION), np.float32)
     style = cat([a.style_pos for a in arrays], (0, D_STYLE), np.float32)
     contacts = cat([a.contacts for a in arrays], (0, 4), bool)
-    train_rows = np.concatenate([np.arange(offsets[i], offsets[i + 1]) for i, c in enumerate(clips)
-                                 if c.split == "train"] or [np.zeros(0, np.int64)])
+    train_rows = _train_rows(clips, offsets)
     if train_rows.size == 0:  # a folder without training clips: use every frame
         train_rows = np.arange(offsets[-1])
     stats = NormStats.compute(motion[train_rows], style[train_rows])
@@ -435,18 +445,13 @@ def hold_out_styles(ds: MotionDataset, styles) -> MotionDataset:
     normalisation stats recomputed over the remaining training frames. For the unseen-styles
     measure (`umsd distill --hold-out-styles`): a model trained on it has never seen those
     styles, and is then asked for them from example clips alone."""
-    names = [canonical_style(s) for s in styles]
-    bad = [s for s, n in zip(styles, names) if n not in ds.styles]
-    if bad:
-        raise ValueError(f"hold-out styles: unknown style {bad[0]!r} (styles: {', '.join(ds.styles)})")
-    if "normal" in names:
+    held = {canonical_style(s) for s in styles}  # an unknown name raises, naming it
+    if "normal" in held:
         raise ValueError("hold-out styles: 'normal' is every pair's anchor and cannot be held out")
-    held = set(names)
     clips = [replace(c, split=HELD) if c.style in held else c for c in ds.clips]
-    rows = [np.arange(ds.offsets[i], ds.offsets[i + 1]) for i, c in enumerate(clips) if c.split == "train"]
-    if not rows:
+    rows = _train_rows(clips, ds.offsets)
+    if not rows.size:
         raise ValueError(f"hold-out styles {sorted(held)}: no training clip is left")
-    rows = np.concatenate(rows)
     return replace(ds, clips=clips, stats=NormStats.compute(ds.motion[rows], ds.style_pos[rows]), cache_status="off",
                    cache_path=None)
 
@@ -462,6 +467,6 @@ from .sampler import PairBatch, PairSampler, WindowBatch, WindowSampler  # noqa:
 __all__ = [
     "DATA_ENV", "STD_FLOOR", "STYLE_ALIASES", "STYLES", "CONTENTS", "D1_GRID_CONTENTS", "VAL_TAKES_D2",
     "canonical_style", "canonical_content", "parse_name", "split_of", "data_root", "scan_bvh",
-    "ClipInfo", "NormStats", "ClipArrays", "convert_clip", "MotionDataset", "load_dataset", "HELD", "held_styles", "hold_out_styles",
+    "ClipInfo", "NormStats", "ClipArrays", "convert_clip", "MotionDataset", "load_dataset", "clip_arrays", "HELD", "held_styles", "hold_out_styles",
     "PairBatch", "PairSampler", "WindowBatch", "WindowSampler",
 ]

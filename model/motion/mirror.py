@@ -68,32 +68,25 @@ def with_mirrored(ds, datasets=("dataset-1",)):
     dataset-2 has seven training takes."""
     from dataclasses import replace
 
-    from .contacts import foot_contacts
-    from .features import decode, encode, style_positions
+    from .dataset import clip_arrays
+    from .features import decode
 
-    src = [i for i in ds.indices("train") if ds.clips[i].dataset in datasets]
-    clips, motion, style, contacts, yaw, xz = [], [], [], [], [], []
-    for i in src:
+    clips, arrays = [], []
+    for i in ds.indices("train"):
         c = ds.clips[i]
-        content = mirrored_content(c.content, ds.contents)
+        content = mirrored_content(c.content, ds.contents) if c.dataset in datasets else None
         if content is None:
             continue
-        mo = mirror_motion(decode(ds.features[i]))
-        f = encode(mo)
-        T = mo.num_frames
         clips.append(replace(c, path=c.path + "#mirror", dataset=c.dataset + "-mirror", content=content))
-        motion.append(f.vector())
-        style.append(style_positions(f).reshape(T, -1).astype(np.float32))
-        contacts.append(foot_contacts(mo.positions(), mo.fps))
-        yaw.append(float(f.init_yaw))
-        xz.append(np.asarray(f.init_xz, np.float64))
+        arrays.append(clip_arrays(mirror_motion(decode(ds.features[i]))))
     if not clips:
         return ds
-    offsets = np.concatenate([ds.offsets, ds.offsets[-1] + np.cumsum([len(m) for m in motion])])
-    return replace(ds, clips=ds.clips + clips, motion=np.concatenate([ds.motion] + motion),
-                   style_pos=np.concatenate([ds.style_pos] + style),
-                   contact_frames=np.concatenate([ds.contact_frames] + contacts), offsets=offsets,
-                   init_yaw=np.concatenate([ds.init_yaw, yaw]), init_xz=np.concatenate([ds.init_xz, np.array(xz)]),
+    cat = lambda old, key: np.concatenate([old] + [getattr(a, key) for a in arrays])  # noqa: E731
+    offsets = np.concatenate([ds.offsets, ds.offsets[-1] + np.cumsum([len(a.motion) for a in arrays])])
+    return replace(ds, clips=ds.clips + clips, motion=cat(ds.motion, "motion"), style_pos=cat(ds.style_pos, "style_pos"),
+                   contact_frames=cat(ds.contact_frames, "contacts"), offsets=offsets,
+                   init_yaw=np.concatenate([ds.init_yaw, [a.init_yaw for a in arrays]]),
+                   init_xz=np.concatenate([ds.init_xz, np.array([a.init_xz for a in arrays])]),
                    cache_status="off", cache_path=None)
 
 
