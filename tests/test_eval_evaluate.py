@@ -142,6 +142,16 @@ def test_evaluate_rows_and_baselines(tiny_models, motion_dataset):
     assert ident["cra"] == pytest.approx(100 * np.mean([a == ds.clips[p.content].content for a, p in zip(pc, pairs)]))
     ps = tiny_models.predict_style([crop(p.style) for p in pairs])
     assert copy["sra"] == pytest.approx(100 * np.mean([a == ds.clips[p.style].style for a, p in zip(ps, pairs)]))
+    assert copy["style_predicted"] == [str(a) for a in ps]
+    # SRA per (content dataset, style dataset): each group's own hit rate, weighted back to the whole
+    groups = [(ds.clips[p.content].dataset, ds.clips[p.style].dataset) for p in pairs]
+    by = copy["sra_by_datasets"]
+    assert set(by) == {f"{c} <- {s}" for c, s in groups}
+    n = {k: sum(f"{c} <- {s}" == k for c, s in groups) for k in by}
+    assert sum(by[k] * n[k] for k in by) / len(pairs) == pytest.approx(copy["sra"])
+    hits = [a == ds.clips[p.style].style for a, p in zip(ps, pairs)]
+    k0 = next(iter(by))
+    assert by[k0] == pytest.approx(100 * np.mean([h for h, (c, s) in zip(hits, groups) if f"{c} <- {s}" == k0]))
     # a style example of another content: the copy baseline cannot score on content
     assert copy["cra"] < ident["cra"] - 20
     assert ident["sra"] < copy["sra"]

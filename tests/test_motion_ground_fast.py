@@ -4,6 +4,8 @@ state, to rounding (float64 both: 1e-9 on unit quaternions and on cm is far belo
 frame shows, and far above the 1e-12 the two orders of operations differ by)."""
 from __future__ import annotations
 
+from dataclasses import FrozenInstanceError, fields
+
 import numpy as np
 import pytest
 
@@ -81,6 +83,12 @@ def test_fast_path_matches_the_reference_one_frame_per_call_with_body_limits(ban
         fast = ground_frames_fast(t[sl], m.rot[sl], m.root_pos[sl], rot[sl], root[sl], st_f, None, lim)
         _same(ref, fast)
         st_r, st_f = ref[3], fast[3]
+    # the fast path builds its state without the dataclass __init__ (ground_fast._state): still a
+    # frozen GroundState with every field, equal to one built the usual way
+    assert type(st_f) is G.GroundState and not hasattr(G.GroundState, "__post_init__")
+    assert st_f == G.GroundState(**{f.name: getattr(st_f, f.name) for f in fields(G.GroundState)})
+    with pytest.raises(FrozenInstanceError):
+        st_f.floor = 0.0
 
 
 def test_ground_frames_is_the_fast_path_and_disabled_returns_the_input(bandai_d2):
@@ -121,8 +129,13 @@ def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2)
 
     def both(pose, limits):
         ref = G.apply_limits(pose, rot, limits)
-        fast = np.array([_limits(a, b, limits) for a, b in zip(rot.tolist(), pose.tolist())])
+        poses = pose.tolist()
+        res = [_limits(a, b, limits) for a, b in zip(rot.tolist(), poses)]
+        fast = np.array([q for q, _ in res])
         assert np.abs(ref - fast).max() < TOL
+        # the joints it reports moved are exactly those it replaced (the only ones written back)
+        for (q, moved), p in zip(res, poses):
+            assert sorted(set(moved)) == [j for j in range(len(q)) if q[j] is not p[j]]
         return ref
 
     wild = qn.mul(rot, qn.mul(qn.conj(lim.mean), rot))

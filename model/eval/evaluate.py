@@ -226,6 +226,17 @@ def fmd_spread(feats: np.ndarray, ref: np.ndarray, n_boot: int = 50, seed: int =
     return float(np.std(vals))
 
 
+def sra_by_datasets(predicted: np.ndarray, target: np.ndarray, pairs: list[Pair], ds) -> dict[str, float]:
+    """SRA per (content clip's dataset, style example's dataset), keyed "content <- style".
+
+    Why: the style classifier learnt dataset-1's own styles (angry, proud, ...) from dataset-1's
+    performer alone, so on a dataset-2 content asked for one of them it must credit a motion
+    that keeps dataset-2's performer; the groups show how much of SRA that case holds."""
+    keys = [f"{ds.clips[p.content].dataset} <- {ds.clips[p.style].dataset}" for p in pairs]
+    return {k: 100.0 * float(np.mean([predicted[i] == target[i] for i, x in enumerate(keys) if x == k]))
+            for k in sorted(set(keys))}
+
+
 def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, models: EvalModels,
                   ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None,
                   inputs: list[np.ndarray] | None = None) -> dict:
@@ -239,7 +250,9 @@ def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, m
            "kmd": M.kernel_distance(feats, ref_feats), "diversity": M.diversity(feats),
            "cra": 100.0 * M.accuracy(pc, np.array([ds.clips[p.content].content for p in pairs])),
            "sra": 100.0 * M.accuracy(ps, target),
-           "sra_by_style": {s: 100.0 * float((ps[target == s] == s).mean()) for s in sorted(set(target))}}
+           "sra_by_style": {s: 100.0 * float((ps[target == s] == s).mean()) for s in sorted(set(target))},
+           "sra_by_datasets": sra_by_datasets(ps, target, pairs, ds),
+           "style_predicted": [str(x) for x in ps]}  # per pair, in the order of the JSON's "pairs"
     loco = [PR.is_locomotion(ds.clips[p.content].content) for p in pairs]
     row.update(_physical(outputs, fps, boundaries, inputs, loco))
     return row

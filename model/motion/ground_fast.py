@@ -134,6 +134,27 @@ def _leg_fk(q9, root):
     return legs
 
 
+def _state(**fields) -> GroundState:
+    """GroundState(**fields) with every field given, for a third of the cost: a frozen dataclass's
+    __init__ sets each field through object.__setattr__ (2 us a call, 2 % of the stage). A new
+    object either way; GroundState has no __post_init__ to skip (tests/test_motion_ground_fast.py)."""
+    st = object.__new__(GroundState)
+    st.__dict__.update(fields)
+    return st
+
+
+_OUT_INDEX = {}  # (N, J) -> the flat indices of out[:, _OUT] in an (N, J, 4) array, in out9's order
+
+
+def _out_index(N, J):
+    if (N, J) not in _OUT_INDEX:
+        if len(_OUT_INDEX) > 64:  # a few call sizes recur in a stream; never let odd ones pile up
+            _OUT_INDEX.clear()
+        _OUT_INDEX[N, J] = (np.arange(N)[:, None, None] * (J * 4) + np.array(_OUT)[None, :, None] * 4
+                            + np.arange(4)).ravel()
+    return _OUT_INDEX[N, J]
+
+
 def _soft_reach(d, L):
     a = SOFT * L
     w = L - a
@@ -162,8 +183,10 @@ def _lim_consts(lim: BodyLimits):
         # the |w| of conj(mean) * q it needs (a box that does not hold the mean: never, 2.0)
         r_in = np.minimum(-lim.lo, lim.hi).min(-1) - 1e-9  # (J,) rad
         ball = [math.cos(0.5 * r) if r > 0 else 2.0 for r in r_in.tolist()]
-        _LIM_CACHE[0], _LIM_CACHE[1] = lim, (lim.mean.tolist(), lim.lo.tolist(), lim.hi.tolist(),
-                                             math.radians(float(lim.tilt_max)), ball)
+        # per joint 1..J-1: (j, mean, ball, lo, hi) as tuples, zipped once, not indexed per frame
+        joints = tuple((j, tuple(m), b, tuple(l), tuple(h)) for j, m, b, l, h in
+                       zip(range(len(ball)), lim.mean.tolist(), ball, lim.lo.tolist(), lim.hi.tolist()))[1:]
+        _LIM_CACHE[0], _LIM_CACHE[1] = lim, (joints, math.radians(float(lim.tilt_max)))
     return _LIM_CACHE[1]
 
 
@@ -184,13 +207,20 @@ def _qexp(r):
 
 
 def _spine(q):
-    """ground._spine_dir: the unit Hips -> Neck direction of one frame's local rotations."""
-    g, px, py, pz = q[0], 0.0, 0.0, 0.0
+    """ground._spine_dir: the unit Hips -> Neck direction of one frame's local rotations.
+    _rot and _mul written out (as in _leg_fk): the limits run it on every frame."""
+    w, x, y, z = q[0]
+    px = py = pz = 0.0
     for j in (1, 2, 3):
-        o = _rot(g, _SPINE_OFFS[j - 1])
-        px, py, pz = px + o[0], py + o[1], pz + o[2]
-        g = _mul(g, q[j])
-    return _unit((px, py, pz), 1e-9), g  # and the Neck's world rotation
+        vx, vy, vz = _SPINE_OFFS[j - 1]
+        cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+        px += vx + 2.0 * (w * cx + (y * cz - z * cy))
+        py += vy + 2.0 * (w * cy + (z * cx - x * cz))
+        pz += vz + 2.0 * (w * cz + (x * cy - y * cx))
+        bw, bx, by, bz = q[j]
+        w, x, y, z = (w * bw - x * bx - y * by - z * bz, w * bx + x * bw + y * bz - z * by,
+                      w * by - x * bz + y * bw + z * bx, w * bz + x * by - y * bx + z * bw)
+    return _unit((px, py, pz), 1e-9), (w, x, y, z)  # and the Neck's world rotation
 
 
 def _clip(r, lo, hi, ri):
@@ -202,14 +232,14 @@ def _clip(r, lo, hi, ri):
 
 
 def _limits(q_in, q, lim: BodyLimits):
-    """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list."""
-    mean, lo, hi, tilt_max, ball = _lim_consts(lim)
-    out = list(q)
-    for j in range(1, len(q)):
-        aw, ax, ay, az = mean[j]
+    """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list and
+    the indices of the joints it changed (the caller writes back only those)."""
+    joints, tilt_max = _lim_consts(lim)
+    out, moved = list(q), []
+    for j, (aw, ax, ay, az), ball, (l0, l1, l2), (h0, h1, h2) in joints:
         bw, bx, by, bz = q[j]
         w = aw * bw + ax * bx + ay * by + az * bz  # mean . q, the w of conj(mean) * q
-        if abs(w) > ball[j]:
+        if w > ball or -w > ball:  # not abs(): a builtin call costs more than a compare here
             continue  # inside the inscribed ball, so inside the box: no log map needed
         # _qlog(_conj_mul(mean, q)) written out: the calls cost more than their arithmetic here
         x, y, z = aw * bx - ax * bw - ay * bz + az * by, aw * by + ax * bz - ay * bw - az * bx, \
@@ -219,16 +249,16 @@ def _limits(q_in, q, lim: BodyLimits):
         sv = math.sqrt(x * x + y * y + z * z)
         k = 2.0 * math.atan2(sv, w) / sv if sv > 1e-12 else 2.0
         r0, r1, r2 = x * k, y * k, z * k
-        (l0, l1, l2), (h0, h1, h2) = lo[j], hi[j]
         if l0 <= r0 <= h0 and l1 <= r1 <= h1 and l2 <= r2 <= h2:
             continue  # inside the data's box, so inside its widening too: untouched, bit for bit
         # outside: the box widened to the performer's own pose, then clipped (only here is the
         # input's log map needed; at strength 2 most joints stay inside, and this halves the cost)
-        m = mean[j]
+        m = (aw, ax, ay, az)
         i0, i1, i2 = _qlog(_conj_mul(m, q_in[j]))
         c0, c1, c2 = _clip(r0, l0, h0, i0), _clip(r1, l1, h1, i1), _clip(r2, l2, h2, i2)
         if c0 != r0 or c1 != r1 or c2 != r2:
             out[j] = _mul(m, _qexp((c0, c1, c2)))
+            moved.append(j)
     # torso tilt: turn the Hips about the horizontal axis until Hips -> Neck is within range
     d, g = _spine(out)
     tilt = math.acos(min(max(d[1], -1.0), 1.0))
@@ -238,6 +268,7 @@ def _limits(q_in, q, lim: BodyLimits):
         hx, _, hz = _unit((d[0], 0.0, d[2]), 1e-9)
         sa = math.sin(allowed)
         out[0] = _mul(_rot_between(d, (hx * sa, math.cos(allowed), hz * sa)), out[0])
+        moved.append(0)
         _, g = _spine(out)
     # head above neck: the Neck -> Head bone may not point below 0.2 of its length up
     hd = _rot(g, _HEAD_OFF)
@@ -248,7 +279,8 @@ def _limits(q_in, q, lim: BodyLimits):
         fix = _rot_between((hd[0] / n, hd[1] / n, hd[2] / n), (hx * k, 0.2, hz * k))
         gp = _mul(g, (out[NECK][0], -out[NECK][1], -out[NECK][2], -out[NECK][3]))  # the Neck's parent, world
         out[NECK] = _mul(_conj_mul(gp, _mul(fix, gp)), out[NECK])
-    return out
+        moved.append(NECK)
+    return out, moved
 
 
 def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
@@ -259,15 +291,13 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     N = len(t)
     if N == 0 or not s.enabled:
         return rot, root, np.zeros((N, 4), bool), st
-    out = np.array(rot, np.float64)  # a float64 copy of the styled pose: the stage writes into it
+    out = np.array(rot, np.float64, order="C")  # a float64 copy of the styled pose: the stage writes into it (flat view)
     if limits is not None:
         q_in, q = np.asarray(in_rot).tolist(), out.tolist()  # (N, 21, 4) nested floats
         for i in range(N):
-            qi = _limits(q_in[i], q[i], limits)
-            for j, (a, b) in enumerate(zip(qi, q[i])):
-                if a is not b:  # only the joints the limits moved go back into the array
-                    out[i, j] = a
-            q[i] = qi
+            q[i], moved = _limits(q_in[i], q[i], limits)
+            for j in moved:  # only the joints the limits moved go back into the array
+                out[i, j] = q[i][j]
         Q_in = [[x[j] for j in _J9] for x in q_in]  # (N, 9, 4): the lists already made, not a second conversion
         Q = [[x[j] for j in _J9] for x in q]
     else:
@@ -287,6 +317,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     swing = max(s.swing_height, 1e-6)
     reach = _REACH_SOFT if s.drop_reach <= 0 else (s.drop_reach * _LL[0], s.drop_reach * _LL[1])
     a_sp, share = s.speed_smooth_s, s.pole_style
+    c_h, c_v, r_h, r_v = s.contact_height, s.contact_speed, s.release_height, s.release_speed
     out9 = []  # (N * 6 * 4,) the written joints, flat
     drops, C = [], []
     for i in range(N):
@@ -325,10 +356,10 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
                 v = math.hypot(f[k][0] - prev_in[k][0], f[k][2] - prev_in[k][2]) / dt
                 speed[k] += a * (v - speed[k])
             height = f[k][1] - (floor + REST_L[k])
-            on = height < s.contact_height and speed[k] < s.contact_speed
+            on = height < c_h and speed[k] < c_v
             if on and not contact[k]:
                 lock[k] = (f[k][0] + ox, floor + REST_L[k], f[k][2] + oz)
-            contact[k] = (contact[k] or on) and not (height > s.release_height or speed[k] > s.release_speed)
+            contact[k] = (contact[k] or on) and not (height > r_h or speed[k] > r_v)
             ramp[k] = min(ramp[k] + rate_in, 1.0) if contact[k] else max(ramp[k] - rate_out, 0.0)
         C.append(list(contact))
         W = [r * r * (3.0 - 2.0 * r) for r in ramp]
@@ -376,7 +407,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             hip, knee, ankle = (sp[0][0], sp[0][1] - drop, sp[0][2]), (sp[1][0], sp[1][1] - drop, sp[1][2]), \
                 (sp[2][0], sp[2][1] - drop, sp[2][2])
             if share >= 1.0:  # the twin's 0 * u_in + u_s, exactly
-                pole = _unit(_pole(*sp), 1e-9)  # the drop moves all four joints alike: the pole keeps
+                pole = _unit(_pole(sp[0], sp[1], sp[2], sp[3]), 1e-9)  # the drop moves all four joints alike: the pole keeps
             elif share > 0:
                 u_in, u_s = _unit(_pole(*ip), 1e-9), _unit(_pole(*sp), 1e-9)
                 pole = ((1.0 - share) * u_in[0] + share * u_s[0], (1.0 - share) * u_in[1] + share * u_s[1],
@@ -420,15 +451,14 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
                 foot = _mul(_rot_between(toe_v, dv), foot)
             res += (*_conj_mul(hips_w, thigh), *_conj_mul(thigh, shin), *_conj_mul(shin, foot))
         out9 += res
-    out[:, _OUT] = np.array(out9).reshape(N, 6, 4)  # a flat list converts fastest
+    out.reshape(-1)[_out_index(N, out.shape[1])] = out9  # a flat list into flat indices: 1 us, against 4 for out[:, _OUT] = ...
     root = np.array(root, np.float64)
     if N == 1:
         root[0, 1] -= drop
     else:
         root[:, 1] -= drops
-    # every field given: dataclasses.replace costs more than the whole stage's arithmetic here
-    new = GroundState(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=tuple(speed), contact=tuple(contact),
-                      lock=tuple(lock), ramp=tuple(ramp), drop=drop, stance=tuple(stance))
+    new = _state(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=tuple(speed), contact=tuple(contact),
+                 lock=tuple(lock), ramp=tuple(ramp), drop=drop, stance=tuple(stance))
     return out, root, np.array(C, bool).reshape(N, 4), new
 
 
