@@ -27,7 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "stream": ("umsd_live.runtime.stream_cli", "run a BVH through the streaming path (windows, recurrent state, K steps)"),
     "eval-stream": ("umsd_live.runtime.stream_eval", "umsd eval on the output of the real streaming path (student, windows)"),
     "bench": ("umsd_live.runtime.bench", "benchmark the streaming stylizer (per-window cost, latency, streams sustained)"),
-    "transfer": ("umsd_live.model.eval.transfer", "offline style transfer of a BVH: --content C.bvh --style S.bvh --out O.bvh"),
+    "transfer": ("umsd_live.runtime.transfer_cli", "restyle a whole BVH offline: --content C.bvh --style S.bvh --out O.bvh"),
 }
 
 

@@ -52,13 +52,33 @@ def add_arguments(p) -> None:
     add_flags(p, StreamCommandSettings, toml=False)
 
 
+def stream_clip(sty, state, motion, chunk: int = 1, name: str = ""):
+    """A canonical clip through `Stylizer.step`, `chunk` frames a call with the file's own
+    timestamps (a 60 or 120 Hz file goes through the resampler like a live feed), then flushed
+    -> the result (Motion) at the clip's rate. `umsd stream` and `umsd transfer` with a student."""
+    from umsd_live.model.motion.frames import PoseFrames
+    from umsd_live.model.motion.resample import nominal_fps
+    from umsd_live.model.motion.skeleton import Motion
+
+    fps = nominal_fps(motion.fps)  # Bandai's 0.0333333 s frame time means 30 Hz
+    T = motion.num_frames
+    frames = PoseFrames(np.arange(T) / fps, motion.rot.astype(np.float32), motion.root_pos.astype(np.float32))
+    outs = []
+    for a in range(0, T, max(1, chunk)):
+        o, state = sty.step(frames.slice(a, a + chunk), state)
+        outs.append(o)
+    o, state = sty.flush(state)
+    outs.append(o)
+    out = PoseFrames.concat(outs)
+    return Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64), motion.fps, name)
+
+
 def run(args) -> int:
     import torch
 
     from umsd_live.model.motion.bvh import write_bvh
-    from umsd_live.model.motion.frames import PoseFrames
     from umsd_live.model.motion.reader import read_canonical
-    from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
+    from umsd_live.model.motion.skeleton import canonical_to_bvh
 
     from .stream import StreamSettings, Stylizer
 
@@ -81,21 +101,10 @@ def run(args) -> int:
     except (ValueError, OSError) as e:  # TransferError, CheckpointError, bad style: all ValueErrors
         print(f"umsd stream: {e}")
         return 2
-    from umsd_live.model.motion.resample import nominal_fps
-
-    fps = nominal_fps(mo.fps)  # Bandai's 0.0333333 s frame time means 30 Hz
     T = mo.num_frames
-    frames = PoseFrames(np.arange(T) / fps, mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
-    outs = []
     t0 = time.perf_counter()
-    for a in range(0, T, max(1, args.chunk)):
-        o, st = sty.step(frames.slice(a, a + args.chunk), st)
-        outs.append(o)
-    o, st = sty.flush(st)
-    outs.append(o)
+    result = stream_clip(sty, st, mo, args.chunk, name=args.out)
     dt = time.perf_counter() - t0
-    out = PoseFrames.concat(outs)
-    result = Motion(out.rot.astype(np.float64), out.root_pos.astype(np.float64), mo.fps, args.out)
     write_bvh(args.out, canonical_to_bvh(result))
     if args.png:
         from pathlib import Path
@@ -106,7 +115,7 @@ def run(args) -> int:
                       title=f"umsd stream: {Path(args.input).name} in the style of {Path(args.style).name} "
                             f"(K={settings.steps}, hop {settings.hop}, lookahead {settings.lookahead}"
                             f"{', grounded' if not args.no_ground else ''})")
-    summary = {"input": args.input, "style": style, "out": args.out, "frames_in": T, "frames_out": len(out),
+    summary = {"input": args.input, "style": style, "out": args.out, "frames_in": T, "frames_out": result.num_frames,
                "fps": mo.fps, "steps": settings.steps, "hop": settings.hop, "lookahead": settings.lookahead,
                "checkpoint": sty.checkpoint_path, "distilled": sty.distilled, "ground": not args.no_ground,
                "png": args.png, "seconds": round(dt, 3), "ms_per_frame": round(1000 * dt / max(T, 1), 3),

@@ -50,7 +50,8 @@ def test_transfer_cli_bvh_opens_in_bvhio_and_keeps_the_path(tiny_ckpt, bandai_d1
     rc = main(["transfer", "--content", str(bandai_d2 / WALK), "--style", str(bandai_d1 / OLD), "--out", str(out),
                "--sampling-steps", "2", "--checkpoint", str(tiny_ckpt), "--png", str(png)])
     assert rc == 0, capsys.readouterr().err
-    assert "255 frames at 30 fps" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "255 frames at 30 fps" in said and "the offline teacher, 2 DDIM steps" in said  # a teacher checkpoint
     names, n, hips = _bvhio_frames(out)
     assert n == 255 and len(names) == 21 and names[0] == "Hips"
     content = read_canonical(bandai_d2 / WALK)

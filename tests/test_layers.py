@@ -8,10 +8,11 @@ model imports neither. So, for every .py file under the three package folders, e
 - runtime/ imports nothing from model/eval (the live path reads BVH through model.motion.reader);
 - model/ imports nothing from runtime/ or adapters/.
 
-One exception, named here: runtime/stream_eval.py is the `umsd eval-stream` command, which
-scores the runtime's own output with model/eval's classifiers and metrics. It is an evaluation
-command beside the runtime, not on the live path: the test also checks that no other runtime or
-adapters module imports it.
+Two exceptions, named here. runtime/stream_eval.py is the `umsd eval-stream` command, which
+scores the runtime's own output with model/eval's classifiers and metrics; runtime/transfer_cli.py
+is `umsd transfer`, which runs a student through the runtime's stylizer or a teacher through
+model/eval/transfer.py. Both are commands beside the runtime, not on the live path: the test
+also checks that no other runtime or adapters module imports them.
 """
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ FORBIDDEN = {
     "runtime": ("umsd_live.model.eval",),
     "model": ("umsd_live.runtime", "umsd_live.adapters"),
 }
-ALLOWED = {("runtime/stream_eval.py", "umsd_live.model.eval")}  # the module docstring says why
+ALLOWED = {("runtime/stream_eval.py", "umsd_live.model.eval"),  # the module docstring says why
+           ("runtime/transfer_cli.py", "umsd_live.model.eval")}
 
 
 def _module_of(path: Path) -> str:
@@ -86,7 +88,7 @@ def test_the_eval_stream_exception_is_used_by_nothing_else():
     for folder in ("adapters", "runtime"):
         for p in _files(folder):
             mods = {m for _, names in imports_of(p) for m in names}
-            assert "umsd_live.runtime.stream_eval" not in mods, p
+            assert "umsd_live.runtime.stream_eval" not in mods and "umsd_live.runtime.transfer_cli" not in mods, p
 
 
 def test_the_checker_sees_relative_nested_and_from_package_imports(tmp_path, monkeypatch):

@@ -1,8 +1,10 @@
-"""Offline style transfer of BVH files with a trained UMSD checkpoint: `umsd transfer`.
+"""Offline style transfer of BVH files with the UMSD teacher: `umsd transfer --checkpoint TEACHER.pt`.
 
-    umsd transfer --content C.bvh --style S.bvh --out O.bvh [--sampling-steps K] [--checkpoint P] [--png F]
+    umsd transfer --content C.bvh --style S.bvh --out O.bvh --checkpoint model/checkpoints/default.pt [--png F]
 
-Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
+`umsd transfer` itself is runtime/transfer_cli.py: by default it runs the committed streaming
+student over the whole clip (its output moves: this teacher's upper body is nearly still,
+docs/eval/README.md), and this module's `run` when the checkpoint is a teacher. Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
 through model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
 model.net.sample.sample_clip (DDIM, the whole clip as one bidirectional span) -> decode
 from the content's start pose -> back to the content file's rate -> BVH (canonical rig).
@@ -185,16 +187,18 @@ class TransferSettings:
     content: str | None = setting(None, required=True, help="content BVH (what to do)")
     style: str | None = setting(None, required=True, help="style example BVH (how to do it)")
     out: str | None = setting(None, required=True, help="output BVH (canonical 21-joint rig)")
-    steps: int = setting(DEFAULT_STEPS, flag="--sampling-steps", renamed=("--steps",), metavar="K",
-                         help=f"DDIM sampling steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
-    checkpoint: str | None = setting(None, help="model checkpoint (default: model/checkpoints/default.pt or "
-                                                "$UMSD_CHECKPOINT)")
+    steps: int | None = setting(None, flag="--sampling-steps", renamed=("--steps",), metavar="K",
+                                help=f"sampling steps: the student's K in {{1, 2, 4}} (default 2), the teacher's "
+                                     f"DDIM steps (default {DEFAULT_STEPS}: a 10 s clip within 30 s on 2 CPU cores)")
+    checkpoint: str | None = setting(None, help="a distilled student (default: model/checkpoints/student.pt or "
+                                                "$UMSD_STUDENT) or the offline diffusion teacher "
+                                                "(model/checkpoints/default.pt): the checkpoint says which")
     png: str | None = setting(None, help="also draw content, style example and result side by side into this PNG")
     root: str = setting("content", choices=ROOT_MODES,
                         help="trajectory: the content's path (default) or the model's own root track")
     seed: int = setting(0, help="sampler noise seed")
-    guidance: float = setting(DEFAULT_GUIDANCE, help=f"style guidance weight w (model/net/sample.py; default "
-                                                     f"{DEFAULT_GUIDANCE}, 0 = off)")
+    guidance: float | None = setting(None, help=f"the teacher's style guidance weight w (model/net/sample.py; "
+                                                f"default {DEFAULT_GUIDANCE}, 0 = off)")
     fps: float | None = setting(None, help="output frame rate (default: the content file's)")
     no_ground: bool = setting(False, action="store_true",
                               help="skip the grounding stage (the content's foot plants, leg IK, the floor; on by "
@@ -211,6 +215,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """`umsd transfer` with the offline teacher (runtime/transfer_cli.py picks it for a teacher checkpoint)."""
+    steps = DEFAULT_STEPS if args.steps is None else args.steps
+    guidance = DEFAULT_GUIDANCE if args.guidance is None else args.guidance
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     try:
@@ -222,8 +229,7 @@ def run(args: argparse.Namespace) -> int:
 
         # grounding locks the content's plants in world space: it needs the content's root path
         ground = None if args.no_ground or args.root != "content" else GroundSettings()
-        out = transfer_motion(model, stats, content, style, args.steps, args.seed, args.root, args.fps,
-                              args.guidance, ground)
+        out = transfer_motion(model, stats, content, style, steps, args.seed, args.root, args.fps, guidance, ground)
         dt = time.perf_counter() - t0
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_bvh(args.out, canonical_to_bvh(out))
@@ -231,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"umsd transfer: {e}", file=sys.stderr)
         return 2
     print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps "
-          f"({content.num_frames / content.fps:.1f} s content, {args.steps} DDIM steps, {dt:.1f} s, "
+          f"({content.num_frames / content.fps:.1f} s content, the offline teacher, {steps} DDIM steps, {dt:.1f} s, "
           f"grounding {'on' if ground is not None else 'off'})")
     if args.png:
         from umsd_live.model.motion.viz import plot_transfer
