@@ -62,9 +62,10 @@ def transfer_fn(model: str, checkpoint: str | None = None):
     return ModelTransfer(net, stats, DEFAULT_STEPS, 0, "content", None, 0, guidance=DEFAULT_GUIDANCE)
 
 
-def raw_outputs(model: str, cache: Path, ds, pairs, paired, checkpoint: str | None = None) -> tuple[list, list, list, list]:
+def raw_outputs(model: str, cache: Path, ds, pairs, paired, checkpoint: str | None = None,
+                example_dataset: str | None = None) -> tuple[list, list, list, list]:
     """(outputs, inputs) on the pairs, then on the paired cases: raw (T, 88) each, cached (keyed
-    by the checkpoint file's sha1)."""
+    by the checkpoint file's sha1 and where the paired cases' examples come from)."""
     import hashlib
 
     from umsd_live.model.eval import evaluate as E
@@ -77,7 +78,8 @@ def raw_outputs(model: str, cache: Path, ds, pairs, paired, checkpoint: str | No
     else:
         checkpoint_file = Path(checkpoint)
     tag = "_" + hashlib.sha1(Path(checkpoint_file).read_bytes()).hexdigest()[:12]
-    path = cache / f"raw_{model}{tag}_{len(pairs)}_{len(paired.cases)}.npz"
+    ex = "" if example_dataset is None else f"_ex-{example_dataset}"
+    path = cache / f"raw_{model}{tag}_{len(pairs)}_{len(paired.cases)}{ex}.npz"
     if not path.exists():
         fn = transfer_fn(model, checkpoint)
         jobs = [(E.centre_crop(ds.features[p.content].vector(), 240), p.style, p.content) for p in pairs]
@@ -110,6 +112,8 @@ def main(argv=None) -> int:
     p.add_argument("--variants", default="raw,default")
     p.add_argument("--pairs", type=int, default=64)
     p.add_argument("--paired", type=int, default=24)
+    p.add_argument("--paired-examples", metavar="DATASET",
+                   help="the paired cases' style examples only from this dataset (dataset-1: another performer)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=str(Path.home() / ".cache" / "umsd" / "ground_ablation"))
     p.add_argument("--data")
@@ -127,8 +131,8 @@ def main(argv=None) -> int:
     ds = load_dataset(a.data, progress=False)
     models = load_or_train(ds, progress=False)
     pairs = E.make_pairs(ds, a.pairs, a.seed)
-    ps = PR.PairedSet(PR.make_paired_cases(ds, a.paired, a.seed), ds, FPS)
-    outs, ins, p_outs, p_ins = raw_outputs(a.model, Path(a.cache), ds, pairs, ps, a.checkpoint)
+    ps = PR.PairedSet(PR.make_paired_cases(ds, a.paired, a.seed, a.paired_examples), ds, FPS)
+    outs, ins, p_outs, p_ins = raw_outputs(a.model, Path(a.cache), ds, pairs, ps, a.checkpoint, a.paired_examples)
     ref = models.features([E.centre_crop(ds.features[q.reference].vector(), 240) for q in pairs])
     for name, s in variants:
         row = E.score_outputs(name, reground(outs, ins, s), pairs, ds, models, ref, inputs=ins)

@@ -98,14 +98,7 @@ def run(args) -> int:
         write_bvh(args.out, canonical_to_bvh(out))
     except (ValueError, OSError) as e:  # the reader's MotionReadError, a bad checkpoint or style: all name the file
         return _fail(str(e))
-    print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps ({content.num_frames / content.fps:.1f} s "
-          f"content, the streaming student, K={steps}, {dt:.1f} s, grounding {'off' if args.no_ground else 'on'})")
-    if args.png:
-        from umsd_live.model.motion.viz import plot_transfer
-
-        plot_transfer(content, style, out, args.png,
-                      title=f"{Path(args.content).name}  +  style of {Path(args.style).name}  (streaming student, K={steps})")
-        print(f"wrote {args.png}")
+    teacher.report(args, content, style, out, f"the streaming student, K={steps}", dt, not args.no_ground)
     return 0
 
 

@@ -78,3 +78,31 @@ def test_sampler_balances_target_styles_across_datasets(tmp_path):
     assert max(by_anchor[s] for s in ("proud", "angry", "sad")) < 0.12
     assert min(by_anchor["old"], by_anchor["active"]) > 0.3
     assert all(abs(v - 0.2) < 0.04 for v in balanced.values()), balanced
+
+
+# dataset-2 walks, normal and elderly, and elderly runs (no normal run: examples only); one
+# dataset-1 "old" clip of another content
+EXAMPLES = [f"dataset-2_{c}_{s}_{k:03d}.bvh" for c, s in (("walk", "normal"), ("walk", "elderly"), ("run", "elderly"))
+            for k in (1, 2, 3)] + ["dataset-1_dash_old_001.bvh"]
+
+
+def test_sampler_balances_the_examples_dataset(tmp_path):
+    """--paired-example-balance: an xfer item's example comes from each dataset that records the
+    style equally often. Here every elderly walk's example is an "old" clip of another content:
+    three dataset-2 runs and one dataset-1 dash, so 1/4 dataset-1 drawn by clip, 1/2 balanced."""
+    root = link_walk_clips(tmp_path, EXAMPLES)
+    ds = load_dataset(root, cache_dir=root / "cache", progress=False)
+    assert set(ds.indices("train")) == set(range(len(ds.clips)))
+    ap = AlignedPairs.build(ds, "train", cache_dir=root / "cache", progress=False)
+
+    def share_d1(balance: bool) -> float:
+        s = PairSampler(ds, "train", 30, seed=3, align="dtw", aligned=ap, compose=True, normal_anchors=1.0,
+                        balance_styles=True, balance_examples=balance)
+        b = s.sample(800, kind="xfer")
+        ex = [ds.clips[int(i)] for i in b.style_clip]
+        assert all(e.style == "old" and e.content != "walk" for e in ex)  # the target's style, another content
+        assert all(ds.clips[int(i)].content == "walk" for i in b.content_clip)
+        return float(np.mean([e.dataset == "dataset-1" for e in ex]))
+
+    by_clip, balanced = share_d1(False), share_d1(True)
+    assert abs(by_clip - 0.25) < 0.05 and abs(balanced - 0.5) < 0.05, (by_clip, balanced)

@@ -134,11 +134,11 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     with pytest.raises(ValueError, match="paired-share"):
         paired_rows(1.0, 10)
     # a run on real pairs only (no teacher pool) and a mixed one both train and export
-    assert _distill(teacher, tmp_path / "p", "--train-steps", "2", "--paired-share", "1",
+    assert _distill(teacher, tmp_path / "p", "--train-steps", "2", "--paired-share", "1", "--paired-example-balance",
                     "--export", str(tmp_path / "ps.pt")) == 0
     assert not (tmp_path / "p" / "pool.pt").exists()
     obj = torch.load(tmp_path / "ps.pt", weights_only=True)
-    assert obj["distill"]["paired_share"] == 1.0
+    assert obj["distill"]["paired_share"] == 1.0 and obj["distill"]["paired_example_balance"] is True
     with pytest.raises(ValueError, match="paired-share"):
         _distill(teacher, tmp_path / "bad", "--train-steps", "2", "--paired-share", "1.5")
     assert _distill(teacher, tmp_path / "m", "--train-steps", "2", "--paired-share", "0.5") == 0

@@ -179,11 +179,13 @@ class PairedCase:
                 "content": ds.clips[self.content].content, "target_style": ds.clips[self.target].style}
 
 
-def make_paired_cases(ds, n: int, seed: int = 0) -> list[PairedCase]:
+def make_paired_cases(ds, n: int, seed: int = 0, example_dataset: str | None = None) -> list[PairedCase]:
     """Up to n deterministic cases, balanced over the target styles (round robin, each style's
     contents in a seeded order). The input is a validation dataset-2 normal take; the target
     is the validation take of (content, style) where one exists; the style example is a
-    validation clip of the style, of another content where one exists."""
+    validation clip of the style, of another content where one exists. example_dataset: the
+    example only from that dataset's validation clips (dataset-1: an example recorded by
+    another performer than the input's); a style it has no validation clip of is left out."""
     if n <= 0:
         return []
     rng = np.random.default_rng(seed)
@@ -206,7 +208,8 @@ def make_paired_cases(ds, n: int, seed: int = 0) -> list[PairedCase]:
             by_style.setdefault(s, []).append((c, target, second))
     val_of_style: dict[str, list[int]] = {}
     for i in val:
-        val_of_style.setdefault(ds.clips[i].style, []).append(i)
+        if example_dataset is None or ds.clips[i].dataset == example_dataset:
+            val_of_style.setdefault(ds.clips[i].style, []).append(i)
     cases: list[PairedCase] = []
     for k in range(max((len(v) for v in by_style.values()), default=0)):
         for s in styles:

@@ -236,17 +236,21 @@ def run(args: argparse.Namespace) -> int:
     except (TransferError, MotionReadError, OSError) as e:
         print(f"umsd transfer: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps "
-          f"({content.num_frames / content.fps:.1f} s content, the offline teacher, {steps} DDIM steps, {dt:.1f} s, "
-          f"grounding {'on' if ground is not None else 'off'})")
+    report(args, content, style, out, f"the offline teacher, {steps} DDIM steps", dt, ground is not None)
+    return 0
+
+
+def report(args, content: Motion, style: Motion, out: Motion, model: str, seconds: float, grounded: bool) -> None:
+    """`umsd transfer`'s summary line and, with --png, its picture (both models' runs)."""
+    print(f"wrote {args.out}: {out.num_frames} frames at {out.fps:g} fps ({content.num_frames / content.fps:.1f} s "
+          f"content, {model}, {seconds:.1f} s, grounding {'on' if grounded else 'off'})")
     if args.png:
         from umsd_live.model.motion.viz import plot_transfer
 
         plot_transfer(content, style, out, args.png,
-                      title=f"{Path(args.content).name}  +  style of {Path(args.style).name}")
+                      title=f"{Path(args.content).name}  +  style of {Path(args.style).name}  ({model})")
         print(f"wrote {args.png}")
-    return 0
 
 
 __all__ = ["DEFAULT_STEPS", "MIN_STYLE_FRAMES", "ROOT_MODES", "TransferError", "pad_frames", "load_model", "apply_root",
-           "sample_features", "ModelTransfer", "transfer_motion", "add_arguments", "run"]
+           "sample_features", "ModelTransfer", "transfer_motion", "add_arguments", "report", "run"]

@@ -107,7 +107,7 @@ class PairSampler(_Base):
 
     def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0, align: str = "linear",
                  aligned=None, progress: bool = False, compose: bool = False, normal_anchors: float | None = None,
-                 balance_styles: bool = False):
+                 balance_styles: bool = False, balance_examples: bool = False):
         super().__init__(ds, split, window, seed)
         if align not in ("linear", "dtw"):
             raise ValueError(f"align must be 'linear' or 'dtw', got {align!r}")
@@ -161,6 +161,19 @@ class PairSampler(_Base):
         # it, then one of those takes. Drawn by anchor, dataset-2's 8 takes per (content, style)
         # give each of its 6 styles ~14 % of the items and each of dataset-1's 8 own styles (one
         # take each) ~1 % (docs/eval/paired_student.md, stage 5).
+        # balance_examples: an xfer item's style example comes from each dataset that records the
+        # style equally often (then a clip of it, of another content where there is one). Drawn
+        # uniformly over the clips, a dataset-2 target's example was a dataset-1 clip one time in
+        # eight, and the student, given one at run time, barely restyled (paired 0.96 with
+        # dataset-1 examples against 0.76 with the cases' own: docs/eval/paired_student.md)
+        self._example_sets = None
+        if balance_examples:
+            self._example_sets = {}
+            for i, cands in self.dcc_partners.items():
+                by_ds: dict[str, list[int]] = {}
+                for j in cands:
+                    by_ds.setdefault(clips[j].dataset, []).append(j)
+                self._example_sets[i] = [by_ds[k] for k in sorted(by_ds)]
         self._by_style = None
         if balance_styles:
             sets = self._anchor_sets if normal_anchors is not None else (self.xfer_anchors,)
@@ -248,6 +261,9 @@ class PairSampler(_Base):
             if kinds[k] == 2:  # xfer: target B warped onto A's window, style from example C
                 sm[k], scon[k], tmask[k] = self._warped(a, a0, b)
                 cands = self.dcc_partners[b]  # b's style, another content where there is one
+                if self._example_sets is not None:
+                    sets = self._example_sets[b]
+                    cands = sets[int(self.rng.integers(len(sets)))]
                 c = cands[int(self.rng.integers(len(cands)))]
                 b0, _, sp[k], _, smask[k] = self._crop(c)
                 meta[:, k] = (self._content[a], self._style[b], a, c, a0, b0)

@@ -138,6 +138,9 @@ class DistillSettings:
     paired_balance: bool = setting(False, action="store_true", help="paired transfer windows draw their target style "
                                    "uniformly (then a take of it), so the styles with one take per content get as "
                                    "many windows as those with eight")
+    paired_example_balance: bool = setting(False, action="store_true", help="paired transfer windows draw their "
+                                           "style example from each dataset that records the style equally often, "
+                                           "so a dataset-2 target also learns from another performer's example")
     style_weight: float = setting(0.0, help="weight of a frozen style critic's cross-entropy on the student's output "
                                             "(model/net/style_critic.py; the paired and --free-share rows): the "
                                             "output should be recognisable as the target style, not only close to "
@@ -310,7 +313,8 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
         paired = torch.load(path, weights_only=True)
     else:
         paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main,
-                                   compose=not args.paired_direct, balance_styles=args.paired_balance)
+                                   compose=not args.paired_direct, balance_styles=args.paired_balance,
+                                   balance_examples=args.paired_example_balance)
         if main:
             torch.save(paired, path)
     if args.free_share > 0:
@@ -500,6 +504,7 @@ def _run(args, env: "dist.DistEnv") -> int:
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
                                  "paired_mirror": bool(args.paired_mirror),
+                                 "paired_example_balance": bool(args.paired_example_balance),
                                  "style_weight": args.style_weight, "free_share": args.free_share,
                                  "free_keep": args.free_keep, "hold_out_styles": held,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
