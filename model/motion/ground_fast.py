@@ -155,12 +155,6 @@ def _out_index(N, J):
     return _OUT_INDEX[N, J]
 
 
-def _soft_reach(d, L):
-    a = SOFT * L
-    w = L - a
-    return a + w * (1.0 - math.exp(-(d - a) / w)) if d > a else d
-
-
 def _pole(hip, knee, ankle, toe):
     """ground.knee_pole."""
     return ((knee[0] - 0.5 * (hip[0] + ankle[0])) + 0.2 * (toe[0] - ankle[0]),
@@ -407,7 +401,15 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             hip, knee, ankle = (sp[0][0], sp[0][1] - drop, sp[0][2]), (sp[1][0], sp[1][1] - drop, sp[1][2]), \
                 (sp[2][0], sp[2][1] - drop, sp[2][2])
             if share >= 1.0:  # the twin's 0 * u_in + u_s, exactly
-                pole = _unit(_pole(sp[0], sp[1], sp[2], sp[3]), 1e-9)  # the drop moves all four joints alike: the pole keeps
+                # _unit(_pole(*sp), 1e-9) written out: the drop moves all four joints alike, so the pole keeps
+                (h0, h1, h2), (k0, k1, k2), (a0, a1, a2), (t0, t1, t2) = sp
+                p0 = (k0 - 0.5 * (h0 + a0)) + 0.2 * (t0 - a0)
+                p1 = (k1 - 0.5 * (h1 + a1)) + 0.2 * (t1 - a1)
+                p2 = (k2 - 0.5 * (h2 + a2)) + 0.2 * (t2 - a2)
+                pn = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+                if pn < 1e-9:
+                    pn = 1e-9
+                pole = (p0 / pn, p1 / pn, p2 / pn)
             elif share > 0:
                 u_in, u_s = _unit(_pole(*ip), 1e-9), _unit(_pole(*sp), 1e-9)
                 pole = ((1.0 - share) * u_in[0] + share * u_s[0], (1.0 - share) * u_in[1] + share * u_s[1],
@@ -420,7 +422,11 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             d = math.sqrt(D[0] * D[0] + D[1] * D[1] + D[2] * D[2])
             dd = max(d, 1e-9)
             u = (D[0] / dd, D[1] / dd, D[2] / dd)
-            d = _soft_reach(max(d, abs(l1 - l2) + 1e-3), l1 + l2)
+            d = max(d, abs(l1 - l2) + 1e-3)
+            if d > SOFT * (l1 + l2):  # _soft_reach written out: past SOFT of the leg, approach its length smoothly
+                a_s = SOFT * (l1 + l2)
+                w_s = (l1 + l2) - a_s
+                d = a_s + w_s * (1.0 - math.exp(-(d - a_s) / w_s))
             pu = pole[0] * u[0] + pole[1] * u[1] + pole[2] * u[2]
             n = _unit((pole[0] - pu * u[0], pole[1] - pu * u[1], pole[2] - pu * u[2]), 1e-9)
             a_ = (l1 * l1 - l2 * l2 + d * d) / (2 * d)
