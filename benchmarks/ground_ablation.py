@@ -105,6 +105,23 @@ def reground(outs: list, ins: list, settings) -> list:
     return [GroundedTransfer(lambda *_, o=o: o, settings, FPS)(x, None, None, None) for x, o in zip(ins, outs)]
 
 
+def blend(outs: list, ins: list, a: float) -> list:
+    """Each output's rotations slerped from its input's by a (0: the input, 1: the output), its
+    hips height mixed alike, the input's root path: how a score moves along the restyle."""
+    from umsd_live.model.motion import quat_np as qn
+    from umsd_live.model.motion.features import D_ROT
+
+    res = []
+    for x, y in zip(ins, outs):
+        T = min(len(x), len(y))
+        z = np.array(x[:T], np.float32)
+        q = qn.slerp(x[:T, :D_ROT].reshape(T, -1, 4).astype(np.float64), y[:T, :D_ROT].reshape(T, -1, 4).astype(np.float64), a)
+        z[:, :D_ROT] = q.reshape(T, -1)
+        z[:, D_ROT + 3] = (1 - a) * x[:T, D_ROT + 3] + a * y[:T, D_ROT + 3]
+        res.append(z)
+    return res
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", choices=("student", "teacher"), default="student")
@@ -114,6 +131,8 @@ def main(argv=None) -> int:
     p.add_argument("--paired", type=int, default=24)
     p.add_argument("--paired-examples", metavar="DATASET",
                    help="the paired cases' style examples only from this dataset (dataset-1: another performer)")
+    p.add_argument("--blend", type=float, nargs="+", metavar="A",
+                   help="also score each variant's outputs slerped from the input by A (0 = the input, 1 = the output)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=str(Path.home() / ".cache" / "umsd" / "ground_ablation"))
     p.add_argument("--data")
@@ -134,13 +153,16 @@ def main(argv=None) -> int:
     ps = PR.PairedSet(PR.make_paired_cases(ds, a.paired, a.seed, a.paired_examples), ds, FPS)
     outs, ins, p_outs, p_ins = raw_outputs(a.model, Path(a.cache), ds, pairs, ps, a.checkpoint, a.paired_examples)
     ref = models.features([E.centre_crop(ds.features[q.reference].vector(), 240) for q in pairs])
-    for name, s in variants:
-        row = E.score_outputs(name, reground(outs, ins, s), pairs, ds, models, ref, inputs=ins)
-        out = {"model": a.model, "checkpoint": a.checkpoint, "variant": name}
+    runs = [(name, s, None) for name, s in variants]
+    runs += [(name, s, b) for name, s in variants for b in (a.blend or [])]
+    for name, s, b in runs:
+        mix = (lambda o, i: o) if b is None else (lambda o, i, b=b: blend(o, i, b))  # noqa: E731
+        row = E.score_outputs(name, mix(reground(outs, ins, s), ins), pairs, ds, models, ref, inputs=ins)
+        out = {"model": a.model, "checkpoint": a.checkpoint, "variant": name, "blend": b}
         out.update({k: None if row.get(k) is None else round(float(row[k]), 3) for k in KEYS})
         out["sra_by_style"] = {k: round(float(v), 1) for k, v in row["sra_by_style"].items()}
         out["sra_by_datasets"] = {k: round(float(v), 1) for k, v in row["sra_by_datasets"].items()}
-        pr = ps.score([M.world_positions(x) for x in reground(p_outs, p_ins, s)])
+        pr = ps.score([M.world_positions(x) for x in mix(reground(p_outs, p_ins, s), p_ins)])
         out["paired"] = round(pr["paired"], 3)
         out["paired_by_style"] = {k: round(v, 3) for k, v in pr["paired_by_style"].items()}
         print(json.dumps(out), flush=True)
