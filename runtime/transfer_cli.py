@@ -13,7 +13,7 @@ validation pairs, both grounded, the student's paired error is 0.760 against the
 1.001 (1 = copying the input) and its hands keep 0.91 of the performer's swing against 0.66;
 on the validation walk restyled "old" the teacher's hands move 1.5-2.0 cm (input 14-15 cm,
 the real elderly take 5-6 cm), a still upper body. The teacher scores higher on SRA (35.9 %
-against 29.7) and FMD (17.86 against 20.39), which a still pose of the right posture can pass.
+against 29.7) and FMD (17.86 against 20.30), which a still pose of the right posture can pass.
 Numbers and commands: docs/eval/README.md.
 
 This is a command beside the runtime, like runtime/stream_eval.py: the one runtime module

@@ -4,7 +4,9 @@
 
 `umsd transfer` itself is runtime/transfer_cli.py: by default it runs the committed streaming
 student over the whole clip (its output moves: this teacher's upper body is nearly still,
-docs/eval/README.md), and this module's `run` when the checkpoint is a teacher. Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
+docs/eval/README.md), and this module's `run` when the checkpoint is a teacher.
+
+Pipeline: BVH -> canonical skeleton (model/motion/reader.py: canonical_from_bvh; other humanoid rigs
 through model.retarget.retarget_to_canonical) -> the model rate (30 fps, slerp) -> features ->
 model.net.sample.sample_clip (DDIM, the whole clip as one bidirectional span) -> decode
 from the content's start pose -> back to the content file's rate -> BVH (canonical rig).
