@@ -162,6 +162,7 @@ def main(argv=None) -> int:
         out.update({k: None if row.get(k) is None else round(float(row[k]), 3) for k in KEYS})
         out["sra_by_style"] = {k: round(float(v), 1) for k, v in row["sra_by_style"].items()}
         out["sra_by_datasets"] = {k: round(float(v), 1) for k, v in row["sra_by_datasets"].items()}
+        out["sra_judgeable"], out["n_judgeable"] = round(row["sra_judgeable"], 1), row["n_judgeable"]
         pr = ps.score([M.world_positions(x) for x in mix(reground(p_outs, p_ins, s), p_ins)])
         out["paired"] = round(pr["paired"], 3)
         out["paired_by_style"] = {k: round(v, 3) for k, v in pr["paired_by_style"].items()}

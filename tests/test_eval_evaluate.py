@@ -151,6 +151,13 @@ def test_evaluate_rows_and_baselines(tiny_models, motion_dataset):
     assert sum(by[k] * n[k] for k in by) / len(pairs) == pytest.approx(copy["sra"])
     hits = [a == ds.clips[p.style].style for a, p in zip(ps, pairs)]
     k0 = next(iter(by))
+    # judgeable pairs: the content's dataset records the target style in the training split
+    ok = E.judgeable(pairs, ds)
+    seen = {(ds.clips[i].dataset, ds.clips[i].style) for i in ds.indices("train")}
+    assert ok.tolist() == [(ds.clips[p.content].dataset, ds.clips[p.style].style) in seen for p in pairs]
+    assert copy["n_judgeable"] == int(ok.sum()) > 0
+    assert copy["sra_judgeable"] == pytest.approx(100 * np.mean([h for h, k in zip(
+        [a == ds.clips[p.style].style for a, p in zip(ps, pairs)], ok) if k]))
     assert by[k0] == pytest.approx(100 * np.mean([h for h, (c, s) in zip(hits, groups) if f"{c} <- {s}" == k0]))
     # a style example of another content: the copy baseline cannot score on content
     assert copy["cra"] < ident["cra"] - 20

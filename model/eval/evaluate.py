@@ -67,7 +67,8 @@ from .transfer import DEFAULT_STEPS, ROOT_MODES
 TransferFn = Callable[[np.ndarray, np.ndarray, object, object], np.ndarray]
 FPS = 30.0  # the dataset's (and the model's) rate
 COLUMNS = [("fmd", "FMD", "{:.2f}"), ("fmd_std", "FMD+-", "{:.2f}"), ("kmd", "KMD", "{:.3f}"), ("diversity", "Div", "{:.2f}"),
-           ("cra", "CRA%", "{:.1f}"), ("sra", "SRA%", "{:.1f}"), ("foot_skate", "skate cm/s", "{:.2f}"),
+           ("cra", "CRA%", "{:.1f}"), ("sra", "SRA%", "{:.1f}"), ("sra_judgeable", "SRA judg.%", "{:.1f}"),
+           ("foot_skate", "skate cm/s", "{:.2f}"),
            ("jerk", "jerk m/s3", "{:.1f}"), ("seam_jerk", "seam", "{:.2f}"), ("sec_per_pair", "s/pair", "{:.2f}")]
 # the grounding table (metrics.pool_foot_stats) and the paired one's liveliness (paired.PairedSet.score)
 GROUND_COLUMNS = [("planted_ratio", "plant", "{:.2f}"), ("planted_ratio_loco", "plant loco", "{:.2f}"),
@@ -237,6 +238,16 @@ def sra_by_datasets(predicted: np.ndarray, target: np.ndarray, pairs: list[Pair]
             for k in sorted(set(keys))}
 
 
+def judgeable(pairs: list[Pair], ds) -> np.ndarray:
+    """(n,) bool: the training split has a clip of the pair's target style recorded in its
+    content's dataset, so the style classifier has seen that performer in that style. The
+    others ask a dataset-2 performer for a style only dataset-1 records, which the classifier
+    seldom credits on dataset-2's performer even for a full motion analogy
+    (benchmarks/style_analogy_probe.py): SRA there rewards becoming another performer."""
+    seen = {(ds.clips[i].dataset, ds.clips[i].style) for i in ds.indices("train")}
+    return np.array([(ds.clips[p.content].dataset, ds.clips[p.style].style) in seen for p in pairs], bool)
+
+
 def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, models: EvalModels,
                   ref_feats: np.ndarray, fps: float = FPS, boundaries: list[int] | None = None,
                   inputs: list[np.ndarray] | None = None) -> dict:
@@ -245,6 +256,7 @@ def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, m
     pc = np.array(models.predict_content(outputs))
     ps = np.array(models.predict_style(outputs))
     target = np.array([ds.clips[p.style].style for p in pairs])
+    ok = judgeable(pairs, ds)  # (n,) bool: pairs the style classifier can credit (judgeable's docstring)
     row = {"name": name, "n": len(outputs),
            "fmd": M.frechet_distance(feats, ref_feats), "fmd_std": fmd_spread(feats, ref_feats),
            "kmd": M.kernel_distance(feats, ref_feats), "diversity": M.diversity(feats),
@@ -252,6 +264,7 @@ def score_outputs(name: str, outputs: list[np.ndarray], pairs: list[Pair], ds, m
            "sra": 100.0 * M.accuracy(ps, target),
            "sra_by_style": {s: 100.0 * float((ps[target == s] == s).mean()) for s in sorted(set(target))},
            "sra_by_datasets": sra_by_datasets(ps, target, pairs, ds),
+           "sra_judgeable": 100.0 * M.accuracy(ps[ok], target[ok]) if ok.any() else None, "n_judgeable": int(ok.sum()),
            "style_predicted": [str(x) for x in ps]}  # per pair, in the order of the JSON's "pairs"
     loco = [PR.is_locomotion(ds.clips[p.content].content) for p in pairs]
     row.update(_physical(outputs, fps, boundaries, inputs, loco))
