@@ -144,3 +144,31 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     assert _distill(teacher, tmp_path / "m", "--train-steps", "2", "--paired-share", "0.5") == 0
     assert torch.load(tmp_path / "m" / "paired_pool.pt", weights_only=True)["x0"].shape[0] == 6
     assert all(np.isfinite(v.float().numpy()).all() for v in obj["model"].values())
+
+
+def test_style_bank_takes_the_walk_of_the_dataset_recording_the_style_most(tmp_path):
+    """build_style_bank: for a style both datasets record, the example is a walk of the one with
+    more training clips of it (dataset-2's 8 takes per content), whatever the clip order; a
+    style only one dataset records keeps that dataset's walk."""
+    from conftest import link_walk_clips
+    from umsd_live.model.motion.dataset import load_dataset
+    from umsd_live.model.net.distill import BANK_FRAMES, build_style_bank
+
+    files = [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2, 3)] + \
+        [f"dataset-1_walk_{s}_001.bvh" for s in ("normal", "old", "proud")]
+    root = link_walk_clips(tmp_path, files)
+    ds = load_dataset(root, cache_dir=root / "cache", progress=False)
+    assert set(ds.indices("train")) == set(range(len(ds.clips)))
+    bank = build_style_bank(ds)
+    assert set(bank) == {"normal", "old", "proud"}
+
+    def source(style):  # the clip whose middle BANK_FRAMES frames the bank holds
+        for i, c in enumerate(ds.clips):
+            _, pos = ds.clip_tensors(i)
+            a = max(0, (pos.shape[0] - BANK_FRAMES) // 2)
+            if c.style == style and pos[a:a + BANK_FRAMES].shape == bank[style].shape and \
+                    torch.allclose(torch.as_tensor(pos[a:a + BANK_FRAMES]).half().float(), bank[style].float()):
+                return c.path.rsplit("/", 1)[-1]
+    assert source("old") == "dataset-2_walk_elderly_001.bvh"  # not dataset-1's, first in clip order
+    assert source("normal") == "dataset-2_walk_normal_001.bvh"
+    assert source("proud") == "dataset-1_walk_proud_001.bvh"

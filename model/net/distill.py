@@ -217,13 +217,23 @@ def build_pool(model, norm, ds, n: int, window: int, steps: int, seed: int, bs: 
 
 
 def build_style_bank(ds) -> dict[str, torch.Tensor]:
-    """One example clip per style (training split, preferring a walk), BANK_FRAMES frames, fp16."""
+    """One example clip per style (training split, preferring a walk of the dataset that records
+    the style most often), BANK_FRAMES frames, fp16.
+
+    Why that dataset: the paired training draws most of a style's examples from it, and the
+    student reads those best. On the 24 paired cases, with each style's first training walk as
+    the example, dataset-2's walks give paired 0.716 and dataset-1's 0.819 (old 0.578 against
+    0.732, masculine 0.697 against 0.998; docs/eval/paired_student.md)."""
     bank = {}
     train = ds.indices("train")
     for s in ds.styles:
         cands = [i for i in train if ds.clips[i].style == s]
         if not cands:
             continue
+        count: dict[str, int] = {}
+        for i in cands:
+            count[ds.clips[i].dataset] = count.get(ds.clips[i].dataset, 0) + 1
+        cands = sorted(cands, key=lambda i: -count[ds.clips[i].dataset])  # stable: clip order within a dataset
         walks = [i for i in cands if ds.clips[i].content == "walk" and ds.clips[i].num_frames >= BANK_FRAMES]
         i = (walks or sorted(cands, key=lambda i: -ds.clips[i].num_frames))[0]
         _, pos = ds.clip_tensors(i)
