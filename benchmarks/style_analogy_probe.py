@@ -32,22 +32,6 @@ import sys
 import numpy as np
 
 
-def _at(ds, b: int, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Clip b's rotations (T, J, 4) and root (T, 4) at fractional frames j (quaternions lerped, renormalised)."""
-    from umsd_live.model.motion.features import D_ROT
-
-    Tb, off = int(ds.offsets[b + 1] - ds.offsets[b]), int(ds.offsets[b])
-    j = np.clip(j.astype(np.float64), 0, Tb - 1)
-    j0 = np.floor(j).astype(np.int64)
-    j1 = np.minimum(j0 + 1, Tb - 1)
-    f = (j - j0)[:, None]
-    m0, m1 = ds.motion[j0 + off].astype(np.float64), ds.motion[j1 + off].astype(np.float64)
-    q0, q1 = m0[:, :D_ROT].reshape(len(j), -1, 4), m1[:, :D_ROT].reshape(len(j), -1, 4)
-    q1 = np.where((q0 * q1).sum(-1, keepdims=True) < 0, -q1, q1)
-    q = q0 * (1 - f[..., None]) + q1 * f[..., None]
-    return q / np.linalg.norm(q, axis=-1, keepdims=True), m0[:, D_ROT:] * (1 - f) + m1[:, D_ROT:] * f
-
-
 def analogy(ds, aligned, a: int, n: int, s: int) -> np.ndarray:
     """Take a with the style delta of s against n (module docstring) -> (T_a, 88) raw features."""
     from umsd_live.model.motion import pairs as P
@@ -59,8 +43,10 @@ def analogy(ds, aligned, a: int, n: int, s: int) -> np.ndarray:
     k, _ = P.align_pair(ds, a, n)  # (Ta,) n's frame for each frame of a
     ns = aligned.maps[(n, s)]
     m = np.interp(k, np.arange(len(ns)), ns)  # s's frame for each frame of a, through n
-    q_n, r_n = _at(ds, n, k)
-    q_s, r_s = _at(ds, s, m)
+    # n and s on a's timeline, as the paired pool warps its targets (only rotations and height used)
+    x_n, x_s = (P.warp_window(ds, jmap, b, 0, Ta, Ta)[0].astype(np.float64) for jmap, b in ((k, n), (m, s)))
+    q_n, q_s = x_n[:, :D_ROT].reshape(Ta, -1, 4), x_s[:, :D_ROT].reshape(Ta, -1, 4)
+    r_n, r_s = x_n[:, D_ROT:], x_s[:, D_ROT:]
     q = qn.mul(qn.mul(q_s, qn.conj(q_n)), xa[:, :D_ROT].reshape(Ta, -1, 4))
     q = np.where(q[..., :1] < 0, -q, q)
     root = xa[:, D_ROT:].copy()

@@ -62,6 +62,12 @@ def student_checkpoint_path() -> Path:
     return Path(env) if env else default_checkpoint_path().with_name("student.pt")
 
 
+def default_stream_checkpoint() -> Path:
+    """The student when there is one (a checkout may lack it), else the default checkpoint."""
+    p = student_checkpoint_path()
+    return p if p.is_file() else default_checkpoint_path()
+
+
 @dataclass
 class StreamSettings:
     hop: int = 1  # model frames per window (30 fps)
@@ -181,9 +187,7 @@ class Stylizer:
         """The distilled student when it exists (student.pt), else the default checkpoint."""
         settings = settings or StreamSettings()
         if path is None:
-            path = student_checkpoint_path()
-            if not Path(path).is_file():
-                path = default_checkpoint_path()
+            path = default_stream_checkpoint()
         model, cfg, stats, obj = load_checkpoint_obj(path)
         bank = {k: v.float() for k, v in (obj.get("style_bank") or {}).items()}
         plan = student_config_of(obj, path)  # None for a teacher; an older student's extras converted

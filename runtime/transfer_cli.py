@@ -37,15 +37,10 @@ def _fail(msg: str) -> int:
 
 
 def resolve_checkpoint(path: str | None) -> Path:
-    """--checkpoint, else the committed student, else (a checkout without one) the teacher."""
-    from umsd_live.model.net.checkpoint import default_checkpoint_path
+    """--checkpoint, else what the runtime runs (the committed student, else the teacher)."""
+    from .stream import default_stream_checkpoint
 
-    from .stream import student_checkpoint_path
-
-    if path is not None:
-        return Path(path)
-    p = student_checkpoint_path()
-    return p if p.is_file() else default_checkpoint_path()
+    return Path(path) if path is not None else default_stream_checkpoint()
 
 
 def run(args) -> int:
