@@ -130,12 +130,13 @@ def test_fast_body_limits_match_the_reference_where_every_branch_acts(bandai_d2)
     def both(pose, limits):
         ref = G.apply_limits(pose, rot, limits)
         poses = pose.tolist()
-        res = [_limits(a, b, limits) for a, b in zip(rot.tolist(), poses)]
-        fast = np.array([q for q, _ in res])
+        outs = [list(p) for p in poses]  # _limits changes its list in place
+        moved = [_limits(a, o, limits) for a, o in zip(rot, outs)]  # the input as the array rows it is given
+        fast = np.array(outs)
         assert np.abs(ref - fast).max() < TOL
         # the joints it reports moved are exactly those it replaced (the only ones written back)
-        for (q, moved), p in zip(res, poses):
-            assert sorted(set(moved)) == [j for j in range(len(q)) if q[j] is not p[j]]
+        for mv, q, p in zip(moved, outs, poses):
+            assert sorted(set(mv)) == [j for j in range(len(q)) if q[j] is not p[j]]
         return ref
 
     wild = qn.mul(rot, qn.mul(qn.conj(lim.mean), rot))

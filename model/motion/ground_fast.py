@@ -25,6 +25,7 @@ from .ground import (ANKLE_REST, HEAD, LEGS, NECK, REST_L, SOFT, TOE_REST, BodyL
 from .skeleton import LEFT_HIP, OFFSETS, RIGHT_HIP
 
 _J9 = [0] + [j for leg in LEGS for j in leg]  # Hips, then each leg's hip, knee, ankle, toe
+_J9_IDX = np.array(_J9)  # as an index array: ndarray.take with it is 1.2 us, a fancy index with the list 3.4
 _OUT = [j for leg in LEGS for j in leg[:3]]  # the joints the stage writes: hip, knee, ankle per leg
 _OFF = [[tuple(float(x) for x in _LEG_OFFS[L, i]) for i in range(4)] for L in range(2)]  # (L, 4) offsets
 _L1S, _L2S = [float(x) for x in _L1], [float(x) for x in _L2]
@@ -225,11 +226,14 @@ def _clip(r, lo, hi, ri):
     return c if c <= b else b
 
 
-def _limits(q_in, q, lim: BodyLimits):
-    """ground.apply_limits for one frame: local rotations (J, 4) nested floats -> a new list and
-    the indices of the joints it changed (the caller writes back only those)."""
+def _limits(q_in, out, lim: BodyLimits):
+    """ground.apply_limits for one frame: the input's local rotations (J, 4) as an array, the
+    styled ones as nested floats, changed in place (a list the caller made for this call) -> the
+    indices of the joints it changed (the caller writes back only those). The input's rotations
+    are read only for a joint outside the data's box or a tilt above its range: rarely, so they
+    are not converted to floats up front."""
     joints, tilt_max = _lim_consts(lim)
-    out, moved = list(q), []
+    q, moved = out, []
     for j, (aw, ax, ay, az), ball, (l0, l1, l2), (h0, h1, h2) in joints:
         bw, bx, by, bz = q[j]
         w = aw * bw + ax * bx + ay * by + az * bz  # mean . q, the w of conj(mean) * q
@@ -248,7 +252,7 @@ def _limits(q_in, q, lim: BodyLimits):
         # outside: the box widened to the performer's own pose, then clipped (only here is the
         # input's log map needed; at strength 2 most joints stay inside, and this halves the cost)
         m = (aw, ax, ay, az)
-        i0, i1, i2 = _qlog(_conj_mul(m, q_in[j]))
+        i0, i1, i2 = _qlog(_conj_mul(m, q_in[j].tolist()))
         c0, c1, c2 = _clip(r0, l0, h0, i0), _clip(r1, l1, h1, i1), _clip(r2, l2, h2, i2)
         if c0 != r0 or c1 != r1 or c2 != r2:
             out[j] = _mul(m, _qexp((c0, c1, c2)))
@@ -257,7 +261,7 @@ def _limits(q_in, q, lim: BodyLimits):
     d, g = _spine(out)
     tilt = math.acos(min(max(d[1], -1.0), 1.0))
     # the input's own tilt only widens the range, so it is needed only above the data's
-    allowed = tilt_max if tilt <= tilt_max + 1e-9 else max(tilt_max, math.acos(min(max(_spine(q_in)[0][1], -1.0), 1.0)))
+    allowed = tilt_max if tilt <= tilt_max + 1e-9 else max(tilt_max, math.acos(min(max(_spine(q_in.tolist())[0][1], -1.0), 1.0)))
     if tilt > allowed + 1e-9:
         hx, _, hz = _unit((d[0], 0.0, d[2]), 1e-9)
         sa = math.sin(allowed)
@@ -274,7 +278,7 @@ def _limits(q_in, q, lim: BodyLimits):
         gp = _mul(g, (out[NECK][0], -out[NECK][1], -out[NECK][2], -out[NECK][3]))  # the Neck's parent, world
         out[NECK] = _mul(_conj_mul(gp, _mul(fix, gp)), out[NECK])
         moved.append(NECK)
-    return out, moved
+    return moved
 
 
 def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root: np.ndarray,
@@ -286,17 +290,15 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
     if N == 0 or not s.enabled:
         return rot, root, np.zeros((N, 4), bool), st
     out = np.array(rot, np.float64, order="C")  # a float64 copy of the styled pose: the stage writes into it (flat view)
+    in_rot = np.asarray(in_rot)
     if limits is not None:
-        q_in, q = np.asarray(in_rot).tolist(), out.tolist()  # (N, 21, 4) nested floats
+        q = out.tolist()  # (N, 21, 4) nested floats
         for i in range(N):
-            q[i], moved = _limits(q_in[i], q[i], limits)
+            moved = _limits(in_rot[i], q[i], limits)
             for j in moved:  # only the joints the limits moved go back into the array
                 out[i, j] = q[i][j]
-        Q_in = [[x[j] for j in _J9] for x in q_in]  # (N, 9, 4): the lists already made, not a second conversion
-        Q = [[x[j] for j in _J9] for x in q]
-    else:
-        Q_in = np.asarray(in_rot)[:, _J9].tolist()  # (N, 9, 4) nested floats
-        Q = out[:, _J9].tolist()
+    Q_in = in_rot.take(_J9_IDX, 1).tolist()  # (N, 9, 4) nested floats
+    Q = out.take(_J9_IDX, 1).tolist()
     P_in = np.asarray(in_root).tolist()  # (N, 3)
     P = np.asarray(root).tolist()
     T = np.asarray(t).tolist()
@@ -465,7 +467,7 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         root[:, 1] -= drops
     new = _state(floor=floor, prev_t=prev_t, prev_in=prev_in, speed=tuple(speed), contact=tuple(contact),
                  lock=tuple(lock), ramp=tuple(ramp), drop=drop, stance=tuple(stance))
-    return out, root, np.array(C, bool).reshape(N, 4), new
+    return out, root, np.array(C, bool), new  # C is (N, 4): N > 0 here
 
 
 __all__ = ["ground_frames_fast"]
