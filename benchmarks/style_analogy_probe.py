@@ -4,13 +4,8 @@ with motion analogies, printed as JSON.
 Half the evaluation's pairs restyle a dataset-2 content with a dataset-1 example, and there the
 student's SRA is 6 % (docs/eval/README.md, "SRA by where the content and the example come
 from"). No real take holds a dataset-2 performer in a dataset-1-only style, so this builds the
-nearest thing: an analogy. For a performer's take A and a normal take N and a styled take S of
-the same content, A's motion gets, frame by frame, S's style delta against N:
-
-    q_out(i) = [q_S(m(k(i))) * q_N(k(i))^-1] * q_A(i)   per joint (the runtime's offset convention)
-    hips height + (h_S - h_N), A's own root path
-
-k: A -> N and m: N -> S by the paired measure's DTW (model/motion/pairs.py). Two readings:
+nearest thing: an analogy (model/motion/analogy.py: a take A with a styled take S's delta
+against a normal take N of the same content, time-aligned by DTW). Two readings:
 
 1. dataset-2's own analogies (N, S: training takes of the content, A: each paired case's
    input) scored by the paired error against the real styled take: how good an analogy is as a
@@ -32,28 +27,6 @@ import sys
 import numpy as np
 
 
-def analogy(ds, aligned, a: int, n: int, s: int) -> np.ndarray:
-    """Take a with the style delta of s against n (module docstring) -> (T_a, 88) raw features."""
-    from umsd_live.model.motion import pairs as P
-    from umsd_live.model.motion import quat_np as qn
-    from umsd_live.model.motion.features import D_ROT
-
-    off, Ta = int(ds.offsets[a]), int(ds.offsets[a + 1] - ds.offsets[a])
-    xa = ds.motion[off:off + Ta].astype(np.float64)
-    k, _ = P.align_pair(ds, a, n)  # (Ta,) n's frame for each frame of a
-    ns = aligned.maps[(n, s)]
-    m = np.interp(k, np.arange(len(ns)), ns)  # s's frame for each frame of a, through n
-    # n and s on a's timeline, as the paired pool warps its targets (only rotations and height used)
-    x_n, x_s = (P.warp_window(ds, jmap, b, 0, Ta, Ta)[0].astype(np.float64) for jmap, b in ((k, n), (m, s)))
-    q_n, q_s = x_n[:, :D_ROT].reshape(Ta, -1, 4), x_s[:, :D_ROT].reshape(Ta, -1, 4)
-    r_n, r_s = x_n[:, D_ROT:], x_s[:, D_ROT:]
-    q = qn.mul(qn.mul(q_s, qn.conj(q_n)), xa[:, :D_ROT].reshape(Ta, -1, 4))
-    q = np.where(q[..., :1] < 0, -q, q)
-    root = xa[:, D_ROT:].copy()
-    root[:, 3] += r_s[:, 3] - r_n[:, 3]  # the hips' height change; the path stays a's
-    return np.concatenate([q.reshape(Ta, -1), root], 1).astype(np.float32)
-
-
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json")
@@ -64,6 +37,7 @@ def main(argv=None) -> int:
     from umsd_live.model.eval import paired as PR
     from umsd_live.model.eval.classifiers import load_or_train
     from umsd_live.model.motion import pairs as P
+    from umsd_live.model.motion.analogy import analogy
     from umsd_live.model.motion.dataset import load_dataset
 
     ds = load_dataset(a.data, progress=False)

@@ -146,6 +146,28 @@ def test_paired_pool_rows_are_real_takes_on_the_content_timeline(teacher, tmp_pa
     assert all(np.isfinite(v.float().numpy()).all() for v in obj["model"].values())
 
 
+def test_analogy_rows_join_the_paired_pool_and_the_run_exports(teacher, tmp_path, monkeypatch):
+    """--analogy-share: rows that put one dataset's style delta on the other's performer
+    (paired_pool.build_analogy_rows, tested on their own in test_motion_analogy.py) are that share
+    of the paired pool, saved for --resume and recorded in the export; bad uses are one-line errors."""
+    monkeypatch.setenv("UMSD_CACHE", str(tmp_path / "cache"))
+    with pytest.raises(ValueError, match="analogy-share needs --paired-share"):
+        _distill(teacher, tmp_path / "a", "--train-steps", "1", "--analogy-share", "0.25")
+    with pytest.raises(ValueError, match="analogy-share must be in"):
+        _distill(teacher, tmp_path / "b", "--train-steps", "1", "--paired-share", "1", "--analogy-share", "1")
+    with pytest.raises(ValueError, match="analogy rows: no normal take"):  # the fixture's walks are dataset-2's only
+        _distill(teacher, tmp_path / "c", "--train-steps", "1", "--paired-share", "1", "--analogy-share", "0.25")
+    data = link_walk_clips(tmp_path / "two", ["dataset-1_walk_normal_001.bvh", "dataset-1_walk_old_001.bvh",
+                                              "dataset-1_run_old_001.bvh"] +
+                           [f"dataset-2_walk_{s}_{k:03d}.bvh" for s in ("normal", "elderly") for k in (1, 2)])
+    assert _distill(teacher, tmp_path / "d", "--train-steps", "2", "--paired-share", "1", "--analogy-share", "0.5",
+                    "--data", str(data), "--export", str(tmp_path / "d.pt")) == 0
+    paired = torch.load(tmp_path / "d" / "paired_pool.pt", weights_only=True)
+    an = torch.load(tmp_path / "d" / "analogy_pool.pt", weights_only=True)
+    assert an["x0"].shape[0] == paired["x0"].shape[0] == 6  # half of the merged pool
+    assert torch.load(tmp_path / "d.pt", weights_only=True)["distill"]["analogy_share"] == 0.5
+
+
 def test_style_bank_takes_the_walk_of_the_dataset_recording_the_style_most(tmp_path):
     """build_style_bank: for a style both datasets record, the example is a walk of the one with
     more training clips of it (dataset-2's 8 takes per content), whatever the clip order; a

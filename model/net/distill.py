@@ -156,6 +156,13 @@ class DistillSettings:
                                           "combination, no take to match): the critic asks for the style there, "
                                           "a --free-keep weighted L1 keeps the content; needs --style-weight")
     free_keep: float = setting(0.3, help="weight of the content-keeping L1 on the unpaired rows")
+    analogy_share: float = setting(0.0, help="share of the paired windows added as analogy rows "
+                                             "(paired_pool.build_analogy_rows: one dataset's normal take restyled "
+                                             "by the other dataset's style delta, with an example from that "
+                                             "dataset), so an example from another performer moves the style, "
+                                             "not the performer")
+    analogy_unrecorded: bool = setting(False, action="store_true", help="analogy rows only for the styles the "
+                                       "content's dataset does not record (no real pair of them exists)")
     paired_mirror: bool = setting(False, action="store_true", help="add a left-right mirrored copy of every "
                                   "dataset-1 training clip (model/motion/mirror.py) before the paired pool is built: "
                                   "two takes of each of its (content, style) combinations instead of one")
@@ -310,33 +317,35 @@ def _critic(args, ds, norm, pool: dict, out: Path, env: "dist.DistEnv"):
     return load_critic(path)
 
 
+def _saved_rows(path: Path, resume: bool, main: bool, build) -> dict:
+    """Pool rows read back from path on --resume, else built (seeded: every rank builds the same)
+    and saved there by the main rank."""
+    if resume and path.is_file():
+        return torch.load(path, weights_only=True)
+    rows = build()
+    if main:
+        torch.save(rows, path)
+    return rows
+
+
 def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True) -> dict:
     """The teacher pool with --paired-share of real aligned pairs added (model/net/paired_pool.py).
     The paired rows are seeded, so every rank builds the same ones; saved beside pool.pt for --resume."""
-    from .paired_pool import build_free_rows, build_paired_pool, merge_pools, paired_rows
+    from .paired_pool import build_analogy_rows, build_free_rows, build_paired_pool, merge_pools, paired_rows
 
     if args.paired_share == 0.0:
         return pool
     n = args.pool if pool is None else paired_rows(args.paired_share, pool["x0"].shape[0])
-    path = out / "paired_pool.pt"
-    if args.resume and path.is_file():
-        paired = torch.load(path, weights_only=True)
-    else:
-        paired = build_paired_pool(norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main,
-                                   compose=not args.paired_direct, balance_styles=args.paired_balance,
-                                   balance_examples=args.paired_example_balance)
-        if main:
-            torch.save(paired, path)
-    if args.free_share > 0:
-        free_path = out / "free_pool.pt"
-        if args.resume and free_path.is_file():
-            free = torch.load(free_path, weights_only=True)
-        else:
-            free = build_free_rows(norm, ds, paired_rows(args.free_share, paired["x0"].shape[0]), args.window,
-                                   args.seed)
-            if main:
-                torch.save(free, free_path)
-        paired = merge_pools(paired, free)
+    paired = _saved_rows(out / "paired_pool.pt", args.resume, main, lambda: build_paired_pool(
+        norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main, compose=not args.paired_direct,
+        balance_styles=args.paired_balance, balance_examples=args.paired_example_balance))
+    for share, name, build in ((args.free_share, "free_pool.pt", build_free_rows),
+                               (args.analogy_share, "analogy_pool.pt",
+                                lambda *a: build_analogy_rows(*a, unrecorded_only=args.analogy_unrecorded))):
+        if share > 0:  # rows added as that share of the paired ones (each count taken after the rows before it)
+            rows = paired_rows(share, paired["x0"].shape[0])
+            paired = merge_pools(paired, _saved_rows(out / name, args.resume, main,
+                                                     lambda b=build, r=rows: b(norm, ds, r, args.window, args.seed)))
     return paired if pool is None else merge_pools(pool, paired)
 
 
@@ -390,6 +399,10 @@ def _run(args, env: "dist.DistEnv") -> int:
         raise ValueError(f"--style-weight must be >= 0, got {args.style_weight}")
     if not 0.0 <= args.free_share < 1.0:
         raise ValueError(f"--free-share must be in [0, 1), got {args.free_share}")
+    if not 0.0 <= args.analogy_share < 1.0:
+        raise ValueError(f"--analogy-share must be in [0, 1), got {args.analogy_share}")
+    if args.analogy_share > 0 and args.paired_share == 0.0:
+        raise ValueError("--analogy-share needs --paired-share > 0: the analogy rows are a share of the paired ones")
     if args.free_share > 0 and args.style_weight <= 0:
         raise ValueError("--free-share needs --style-weight: an unpaired row has no take, only the critic to ask")
     held = held_styles(args.hold_out_styles)
@@ -516,7 +529,8 @@ def _run(args, env: "dist.DistEnv") -> int:
                                  "paired_mirror": bool(args.paired_mirror),
                                  "paired_example_balance": bool(args.paired_example_balance),
                                  "style_weight": args.style_weight, "free_share": args.free_share,
-                                 "free_keep": args.free_keep, "hold_out_styles": held,
+                                 "free_keep": args.free_keep, "analogy_share": args.analogy_share,
+                                 "analogy_unrecorded": bool(args.analogy_unrecorded), "hold_out_styles": held,
                                  "rollout": bool(args.rollout), "acc_weight": args.acc_weight if args.rollout else None,
                                  "init": args.init,
                                  "student_msm": student.config.n_msm, "teacher_msm": cfg.n_msm,

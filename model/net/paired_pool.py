@@ -122,6 +122,69 @@ def build_free_rows(norm, ds, n: int, window: int, seed: int, same_dataset: bool
     return out
 
 
+def build_analogy_rows(norm, ds, n: int, window: int, seed: int, aligned=None,
+                       unrecorded_only: bool = False) -> dict[str, torch.Tensor]:
+    """n transfer windows that restyle one dataset's performer with the other dataset's style
+    (--analogy-share): the content a normal take a, the target the analogy of a with a styled
+    take s against a normal take n of the same content in the other dataset
+    (model/motion/analogy.py), the example another clip of s's style from s's dataset (of another
+    content where there is one), as a user's example comes from another performer. The target
+    style is drawn uniformly, then the content's dataset, then a triple. A real answer exists for none of these
+    combinations; the analogy keeps a's timing, root path and plants and takes only the style's
+    delta from the other performer, so the student learns to move the style, not the performer.
+    unrecorded_only: only the styles the content's dataset has no take of (where no real pair
+    can speak), so a style with real pairs keeps their targets alone."""
+    import numpy as np
+
+    from umsd_live.model.motion.analogy import analogy, cross_triples
+    from umsd_live.model.motion.pairs import AlignedPairs
+
+    aligned = aligned if aligned is not None else AlignedPairs.build(ds, "train", progress=False)
+    clips = ds.clips
+    length = lambda i: int(ds.offsets[i + 1] - ds.offsets[i])  # noqa: E731
+    # per target style, per dataset of the content: a style both datasets record gets half its
+    # rows on each dataset's performers (drawn by triple, dataset-1's single normal take would
+    # take 7 in 8 of them, against dataset-2's seven normal takes of each shared style's delta)
+    by_style: dict[str, dict[str, list[tuple[int, int, int]]]] = {}
+    recorded = {(clips[i].dataset, clips[i].style) for i in ds.indices("train")}
+    for t in cross_triples(ds, aligned, "train"):
+        if unrecorded_only and (clips[t[0]].dataset, clips[t[2]].style) in recorded:
+            continue
+        if length(t[0]) >= window:  # a shorter content would need padding, which the loss must not fit
+            by_style.setdefault(clips[t[2]].style, {}).setdefault(clips[t[0]].dataset, []).append(t)
+    if not by_style:
+        raise ValueError(f"analogy rows: no normal take of {window}+ frames shares its content with a normal and a "
+                         "styled take of another dataset in the training split")
+    styles = sorted(by_style)
+    train = ds.indices("train")
+    rng = np.random.default_rng(seed + 43)
+    g = torch.Generator().manual_seed(seed + 47)
+    cache: dict[tuple[int, int, int], np.ndarray] = {}
+    rows: dict[str, list] = {k: [] for k in KEYS + (LABEL,)}
+    for _ in range(n):
+        S = styles[int(rng.integers(len(styles)))]
+        where = sorted(by_style[S])
+        ts = by_style[S][where[int(rng.integers(len(where)))]]
+        a, nn, s = t = ts[int(rng.integers(len(ts)))]
+        if t not in cache:
+            cache[t] = analogy(ds, aligned, a, nn, s)
+        same = [i for i in train if clips[i].style == S and clips[i].dataset == clips[s].dataset]
+        ex = [i for i in same if clips[i].content != clips[a].content] or same
+        b = ex[int(rng.integers(len(ex)))]
+        a0 = ds.random_start(a, window, rng)
+        motion, _, _, _ = ds.window(a, a0, window)
+        _, spos, _, smask = ds.window(b, ds.random_start(b, window, rng), window)
+        c = norm.norm_motion(torch.from_numpy(np.ascontiguousarray(motion)).float())
+        x0 = norm.norm_motion(torch.from_numpy(np.ascontiguousarray(cache[t][a0:a0 + window])).float())
+        for key, v in zip(KEYS, (c, norm.norm_style(torch.from_numpy(np.ascontiguousarray(spos)).float()),
+                                 torch.from_numpy(smask.copy()).bool(), torch.randn(c.shape, generator=g), x0)):
+            rows[key].append(v)
+        rows[LABEL].append(ds.styles.index(S))
+    out = {k: torch.stack(rows[k]) for k in KEYS}
+    out[LABEL] = torch.tensor(rows[LABEL], dtype=torch.long)
+    return out
+
+
 def merge_pools(teacher: dict, paired: dict) -> dict:
     """The rows of both pools, teacher rows first (style label -1: a teacher sample has none;
     FREE false where a pool has no such column)."""
@@ -143,4 +206,4 @@ def paired_rows(share: float, teacher_rows: int) -> int:
     return int(round(teacher_rows * share / (1.0 - share)))
 
 
-__all__ = ["FREE", "KEYS", "LABEL", "build_free_rows", "build_paired_pool", "merge_pools", "paired_rows"]
+__all__ = ["FREE", "KEYS", "LABEL", "build_analogy_rows", "build_free_rows", "build_paired_pool", "merge_pools", "paired_rows"]
