@@ -164,3 +164,29 @@ def _world(rot):
     from umsd_live.model.motion.skeleton import Motion
 
     return Motion(rot, np.zeros((len(rot), 3)), FPS).positions()
+
+
+def test_inner_box_lies_inside_each_joints_box_and_spares_most_log_maps():
+    """ground_fast._inner_box: every rotation it accepts has its log map inside the data's box
+    (the committed limits, rotations drawn about each joint's mean out to and past its box), and
+    it accepts most of those inside the box but outside the inscribed ball (the hinges and toes)."""
+    from umsd_live.model.motion.ground_fast import _lim_consts
+
+    lim = G.load_limits()
+    joints, _ = _lim_consts(lim)
+    rng = np.random.default_rng(0)
+    accepted = in_box = 0
+    for j, mean, ball, lo, hi, (w_in, *LH) in joints:
+        lo, hi, L, H = np.array(lo), np.array(hi), np.array(LH[:3]), np.array(LH[3:])
+        r = rng.uniform(1.3 * np.minimum(lo, 0), 1.3 * np.maximum(hi, 0), (4000, 3))  # (n, 3) rad, about the mean
+        q = qn.mul(np.array(mean)[None], G.qexp(r))  # (n, 4) unit
+        p = qn.mul(qn.conj(np.array(mean))[None], q)
+        p = np.where(p[:, :1] < 0, -p, p)
+        inner = (p[:, 0] >= w_in) & (p[:, 1:] >= L).all(1) & (p[:, 1:] <= H).all(1)
+        exact = G.qlog(p)
+        inside = (exact >= lo).all(1) & (exact <= hi).all(1)
+        assert not (inner & ~inside).any(), f"joint {j}: the inner box accepts a rotation outside the box"
+        outside_ball = np.abs(p[:, 0]) <= ball
+        accepted += int((inner & inside & outside_ball).sum())
+        in_box += int((inside & outside_ball).sum())
+    assert accepted > 0.5 * in_box, (accepted, in_box)

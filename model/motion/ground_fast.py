@@ -178,11 +178,30 @@ def _lim_consts(lim: BodyLimits):
         # the |w| of conj(mean) * q it needs (a box that does not hold the mean: never, 2.0)
         r_in = np.minimum(-lim.lo, lim.hi).min(-1) - 1e-9  # (J,) rad
         ball = [math.cos(0.5 * r) if r > 0 else 2.0 for r in r_in.tolist()]
-        # per joint 1..J-1: (j, mean, ball, lo, hi) as tuples, zipped once, not indexed per frame
-        joints = tuple((j, tuple(m), b, tuple(l), tuple(h)) for j, m, b, l, h in
+        # per joint 1..J-1: (j, mean, ball, lo, hi, inner) as tuples, zipped once, not indexed per frame
+        joints = tuple((j, tuple(m), b, tuple(l), tuple(h), _inner_box(l, h)) for j, m, b, l, h in
                        zip(range(len(ball)), lim.mean.tolist(), ball, lim.lo.tolist(), lim.hi.tolist()))[1:]
         _LIM_CACHE[0], _LIM_CACHE[1] = lim, (joints, math.radians(float(lim.tilt_max)))
     return _LIM_CACHE[1]
+
+
+def _inner_box(lo, hi):
+    """A box on the vector part v of p = conj(mean) * q (w >= 0) that lies inside the data's box
+    on log(p), and the |w| it needs: (w_min, L0, L1, L2, H0, H1, H2); w_min 2.0 where there is none.
+
+    Why: 9-10 of the 20 joints a frame fail the inscribed ball (hinges and toes: a box a few
+    degrees wide on one axis), and the log map (a sqrt, an atan2, a division) costs more than this
+    test. log(p) = k v with k = theta / sin(theta / 2), which grows from 2 with the angle theta.
+    The box reaches at most theta_far (its far corner's length), so |w| >= cos(theta_far / 2)
+    bounds k by k_far, and each r_i = k v_i lies between 2 v_i and k_far v_i; with lo <= 0 <= hi
+    both ends are inside [lo, hi] when lo / k_far <= v_i <= hi / k_far. Unit quaternions assumed,
+    as the stage's FK assumes them: the 1e-6 margins cover float32 rounding of the norm (4e-8)."""
+    far = math.sqrt(sum(max(-a, b) ** 2 for a, b in zip(lo, hi)))
+    if not 0 < far < math.pi or not all(a <= 0.0 <= b for a, b in zip(lo, hi)):
+        return (2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    k_far = far / math.sin(0.5 * far)
+    m = (1.0 - 1e-6) / k_far
+    return (math.cos(0.5 * far) + 1e-6, *(a * m for a in lo), *(b * m for b in hi))
 
 
 def _qlog(q):
@@ -234,7 +253,7 @@ def _limits(q_in, out, lim: BodyLimits):
     are not converted to floats up front."""
     joints, tilt_max = _lim_consts(lim)
     q, moved = out, []
-    for j, (aw, ax, ay, az), ball, (l0, l1, l2), (h0, h1, h2) in joints:
+    for j, (aw, ax, ay, az), ball, (l0, l1, l2), (h0, h1, h2), (w_in, L0, L1, L2, H0, H1, H2) in joints:
         bw, bx, by, bz = q[j]
         w = aw * bw + ax * bx + ay * by + az * bz  # mean . q, the w of conj(mean) * q
         if w > ball or -w > ball:  # not abs(): a builtin call costs more than a compare here
@@ -244,6 +263,8 @@ def _limits(q_in, out, lim: BodyLimits):
             aw * bz - ax * by + ay * bx - az * bw
         if w < 0:
             w, x, y, z = -w, -x, -y, -z
+        if w >= w_in and L0 <= x <= H0 and L1 <= y <= H1 and L2 <= z <= H2:
+            continue  # inside the inner box (_inner_box), so inside the data's: still no log map
         sv = math.sqrt(x * x + y * y + z * z)
         k = 2.0 * math.atan2(sv, w) / sv if sv > 1e-12 else 2.0
         r0, r1, r2 = x * k, y * k, z * k
