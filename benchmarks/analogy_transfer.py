@@ -31,7 +31,7 @@ import numpy as np
 
 
 def cases(ds, aligned):
-    """[(input clip, example clip, analogy (T, 88), style)] (module docstring)."""
+    """[(input clip, example clip, analogy (T, 88), style, (n, s))] (module docstring)."""
     from umsd_live.model.motion.analogy import analogy
 
     clips = ds.clips
@@ -50,7 +50,7 @@ def cases(ds, aligned):
                             key=lambda i: (clips[i].split != "val", i))
                 if not ex:
                     continue
-                out += [(a, ex[0], analogy(ds, aligned, a, n, s), S) for a in inputs]
+                out += [(a, ex[0], analogy(ds, aligned, a, n, s), S, (n, s)) for a in inputs]
     return out
 
 
@@ -59,6 +59,9 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", nargs="+", required=True)
     p.add_argument("--json")
     p.add_argument("--data")
+    p.add_argument("--example", choices=("clip", "analogy"), default="clip",
+                   help="clip: a dataset-1 clip of the style (the default); analogy: a dataset-2 training normal "
+                        "take of the content with the same dataset-1 delta (what a style bank could hold)")
     a = p.parse_args(argv)
     import torch
     from tqdm import tqdm
@@ -75,22 +78,33 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     ds = load_dataset(a.data, progress=False)
     models = load_or_train(ds, progress=False)
-    cs = cases(ds, P.AlignedPairs.build(ds, "train", progress=False))
+    aligned = P.AlignedPairs.build(ds, "train", progress=False)
+    cs = cases(ds, aligned)
     d2_styles = {c.style for c in ds.clips if c.dataset == "dataset-2"}
-    only1 = np.array([S not in d2_styles for *_, S in cs])
+    only1 = np.array([c[3] not in d2_styles for c in cs])
+    examples = [ds.style_pos[int(ds.offsets[c[1]]):int(ds.offsets[c[1] + 1])] for c in cs]
+    if a.example == "analogy":
+        from umsd_live.model.motion.analogy import analogy
+        from umsd_live.model.motion.features import local_positions
+
+        for k, (i, _, _, _, (n, s)) in enumerate(cs):
+            src = next(j for j in ds.indices("train") if ds.clips[j].dataset == ds.clips[i].dataset
+                       and ds.clips[j].content == ds.clips[i].content and ds.clips[j].style == "normal")
+            x = torch.from_numpy(analogy(ds, aligned, src, n, s).astype(np.float64))
+            rot = x[:, :84].reshape(-1, 21, 4)
+            examples[k] = local_positions(rot / rot.norm(dim=-1, keepdim=True), x[:, 87]).reshape(len(x), 63).float().numpy()
     body = lambda x: M.body_frame(M.world_positions(x))  # noqa: E731
-    styles = np.array([S for *_, S in cs])
-    t_hit = np.array(models.predict_style([E.centre_crop(t, 240) for *_, t, _ in cs])) == styles
-    result = {"cases": len(cs), "dataset1_only_cases": int(only1.sum()),
+    styles = np.array([c[3] for c in cs])
+    t_hit = np.array(models.predict_style([E.centre_crop(c[2], 240) for c in cs])) == styles
+    result = {"cases": len(cs), "dataset1_only_cases": int(only1.sum()), "example": a.example,
               "analogy_targets": {"sra": round(100 * float(t_hit.mean()), 1),
                                   "sra_dataset1_only": round(100 * float(t_hit[only1].mean()), 1)},
               "checkpoints": {}}
     for ck in a.checkpoint:
         fn = StreamTransfer(Stylizer.from_checkpoint(ck), 0)
         ratios, outs = [], []
-        for i, b, target, S in tqdm(cs, desc=ck, unit="case", leave=False):
+        for (i, _, target, _, _), spos in tqdm(list(zip(cs, examples)), desc=ck, unit="case", leave=False):
             x = ds.motion[int(ds.offsets[i]):int(ds.offsets[i + 1])]
-            spos = ds.style_pos[int(ds.offsets[b]):int(ds.offsets[b + 1])]
             y = fn(x, spos)
             ratios.append(PR.paired_ratio(body(y), body(x), body(target))[0])
             outs.append(E.centre_crop(y, 240))
