@@ -92,7 +92,8 @@ def main(argv=None) -> int:
                        and ds.clips[j].content == ds.clips[i].content and ds.clips[j].style == "normal")
             x = torch.from_numpy(analogy(ds, aligned, src, n, s).astype(np.float64))
             rot = x[:, :84].reshape(-1, 21, 4)
-            examples[k] = local_positions(rot / rot.norm(dim=-1, keepdim=True), x[:, 87]).reshape(len(x), 63).float().numpy()
+            pos = local_positions(rot / rot.norm(dim=-1, keepdim=True), x[:, 87])  # (T, J, 3) the example's style input
+            examples[k] = pos.reshape(len(x), 63).float().numpy()
     body = lambda x: M.body_frame(M.world_positions(x))  # noqa: E731
     styles = np.array([c[3] for c in cs])
     t_hit = np.array(models.predict_style([E.centre_crop(c[2], 240) for c in cs])) == styles

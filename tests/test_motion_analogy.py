@@ -41,7 +41,8 @@ def test_cross_triples_pair_each_datasets_performer_with_the_others_style(two_da
     got = {(c[a].dataset, c[s].style) for a, _, s in triples}
     # dataset-2's two normal walks with dataset-1's old and proud walk; dataset-1's with dataset-2's elderly
     assert got == {("dataset-2", "old"), ("dataset-2", "proud"), ("dataset-1", "old")}
-    assert len(triples) == 2 * 2 + 2 * 2  # (2 anchors x 2 styles) + (1 anchor x 2 normals x 2 elderly takes); the run and the bow have no normal take
+    # (2 anchors x 2 styles) + (1 anchor x 2 normals x 2 elderly takes); the run and the bow have no normal take
+    assert len(triples) == 2 * 2 + 2 * 2
 
 
 def test_an_analogy_on_the_reference_take_itself_is_the_aligned_styled_take(two_datasets):

@@ -282,7 +282,8 @@ def _limits(q_in, out, lim: BodyLimits):
     d, g = _spine(out)
     tilt = math.acos(min(max(d[1], -1.0), 1.0))
     # the input's own tilt only widens the range, so it is needed only above the data's
-    allowed = tilt_max if tilt <= tilt_max + 1e-9 else max(tilt_max, math.acos(min(max(_spine(q_in.tolist())[0][1], -1.0), 1.0)))
+    allowed = tilt_max if tilt <= tilt_max + 1e-9 else \
+        max(tilt_max, math.acos(min(max(_spine(q_in.tolist())[0][1], -1.0), 1.0)))
     if tilt > allowed + 1e-9:
         hx, _, hz = _unit((d[0], 0.0, d[2]), 1e-9)
         sa = math.sin(allowed)

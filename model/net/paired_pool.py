@@ -129,9 +129,10 @@ def build_analogy_rows(norm, ds, n: int, window: int, seed: int, aligned=None,
     take s against a normal take n of the same content in the other dataset
     (model/motion/analogy.py), the example another clip of s's style from s's dataset (of another
     content where there is one), as a user's example comes from another performer. The target
-    style is drawn uniformly, then the content's dataset, then a triple. A real answer exists for none of these
-    combinations; the analogy keeps a's timing, root path and plants and takes only the style's
-    delta from the other performer, so the student learns to move the style, not the performer.
+    style is drawn uniformly, then the content's dataset, then a triple. A real answer exists for
+    none of these combinations; the analogy keeps a's timing, root path and plants and takes only
+    the style's delta from the other performer, so the student learns to move the style, not the
+    performer.
     unrecorded_only: only the styles the content's dataset has no take of (where no real pair
     can speak), so a style with real pairs keeps their targets alone."""
     import numpy as np
@@ -156,7 +157,9 @@ def build_analogy_rows(norm, ds, n: int, window: int, seed: int, aligned=None,
         raise ValueError(f"analogy rows: no normal take of {window}+ frames shares its content with a normal and a "
                          "styled take of another dataset in the training split")
     styles = sorted(by_style)
-    train = ds.indices("train")
+    same: dict[tuple[str, str], list[int]] = {}  # (style, dataset) -> its training clips, the examples' pool
+    for i in ds.indices("train"):
+        same.setdefault((clips[i].style, clips[i].dataset), []).append(i)
     rng = np.random.default_rng(seed + 43)
     g = torch.Generator().manual_seed(seed + 47)
     cache: dict[tuple[int, int, int], np.ndarray] = {}
@@ -168,8 +171,8 @@ def build_analogy_rows(norm, ds, n: int, window: int, seed: int, aligned=None,
         a, nn, s = t = ts[int(rng.integers(len(ts)))]
         if t not in cache:
             cache[t] = analogy(ds, aligned, a, nn, s)
-        same = [i for i in train if clips[i].style == S and clips[i].dataset == clips[s].dataset]
-        ex = [i for i in same if clips[i].content != clips[a].content] or same
+        pool = same[(S, clips[s].dataset)]
+        ex = [i for i in pool if clips[i].content != clips[a].content] or pool
         b = ex[int(rng.integers(len(ex)))]
         a0 = ds.random_start(a, window, rng)
         motion, _, _, _ = ds.window(a, a0, window)
