@@ -5,7 +5,9 @@ The case a user meets: the performer on stage is dataset-2's, the example clip d
 a style dataset-2 may never record. No real take answers it; the analogy does
 (model/motion/analogy.py: the performer's take with the example dataset's styled take's delta
 against its normal take of the same content, time-aligned by DTW). For each dataset-2
-validation normal walk and run, and each style dataset-1 records for that content:
+validation normal walk and run, and each style dataset-1 records for that content (where
+dataset-1's normal take is within the transfer pairs' warp of the input: the walk; its run
+is a third of dataset-2's length):
 
 - input: the dataset-2 take (validation: never a training content);
 - example: a dataset-1 clip of the style of another content (validation split first), as
@@ -33,8 +35,10 @@ import numpy as np
 def cases(ds, aligned):
     """[(input clip, example clip, analogy (T, 88), style, (n, s))] (module docstring)."""
     from umsd_live.model.motion.analogy import analogy
+    from umsd_live.model.motion.sampler import MAX_WARP
 
     clips = ds.clips
+    length = lambda i: int(ds.offsets[i + 1] - ds.offsets[i])  # noqa: E731
     out = []
     for content in sorted({c.content for c in clips if c.dataset == "dataset-1"} &
                           {c.content for c in clips if c.dataset == "dataset-2"}):
@@ -43,6 +47,9 @@ def cases(ds, aligned):
         normal = [i for i in ds.indices("train") if clips[i].dataset == "dataset-1" and clips[i].content == content
                   and clips[i].style == "normal"]
         for n in normal[:1]:
+            # the analogies' own rule (analogy.cross_triples): a reference take within the transfer
+            # pairs' warp of the input, else the target loses the gait's phase (dataset-1's run)
+            near = [a for a in inputs if 1 / MAX_WARP <= length(n) / length(a) <= MAX_WARP]
             for s in aligned.partners.get(n, []):
                 S = clips[s].style
                 ex = sorted((i for i in range(len(clips)) if clips[i].dataset == "dataset-1" and clips[i].style == S
@@ -50,7 +57,7 @@ def cases(ds, aligned):
                             key=lambda i: (clips[i].split != "val", i))
                 if not ex:
                     continue
-                out += [(a, ex[0], analogy(ds, aligned, a, n, s), S, (n, s)) for a in inputs]
+                out += [(a, ex[0], analogy(ds, aligned, a, n, s), S, (n, s)) for a in near]
     return out
 
 

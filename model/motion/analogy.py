@@ -50,8 +50,16 @@ def analogy(ds, aligned, a: int, n: int, s: int) -> np.ndarray:
 def cross_triples(ds, aligned, split: str = "train") -> list[tuple[int, int, int]]:
     """Every (a, n, s) of the split with a a normal take of one dataset, n a normal take of the
     same content in another dataset and s a styled take aligned to n (aligned.partners):
-    the analogies that put one dataset's styles on the other's performers, both directions."""
+    the analogies that put one dataset's styles on the other's performers, both directions.
+
+    n must be within the transfer pairs' warp (sampler.MAX_WARP) of a's length: dataset-1's
+    normal run is 24 frames against dataset-2's 68-80, and aligned to one of those its gait
+    phase is lost (the analogy's hands then follow the input's fore-aft swing with a correlation
+    of 0.17 in the worst tenth, against 0.74 for real dataset-2 pairs)."""
+    from .sampler import MAX_WARP
+
     clips, idx = ds.clips, ds.indices(split)
+    length = lambda i: int(ds.offsets[i + 1] - ds.offsets[i])  # noqa: E731
     normal: dict[tuple[str, str], list[int]] = {}
     for i in idx:
         if clips[i].style == REFERENCE_STYLE:
@@ -62,9 +70,10 @@ def cross_triples(ds, aligned, split: str = "train") -> list[tuple[int, int, int
             if c2 != c or d2 == d:
                 continue
             for n in refs:
+                near = [a for a in anchors if 1 / MAX_WARP <= length(n) / length(a) <= MAX_WARP]
                 for s in aligned.partners.get(n, []):
                     if clips[s].style != REFERENCE_STYLE and clips[s].dataset == d2:
-                        out += [(a, n, s) for a in anchors]
+                        out += [(a, n, s) for a in near]
     return out
 
 
