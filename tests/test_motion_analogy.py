@@ -23,6 +23,12 @@ def two_datasets(tmp_path_factory):
     return ds, AlignedPairs.build(ds, "train", cache_dir=tmp_path_factory.mktemp("align"), progress=False)
 
 
+def _same(a, b) -> bool:
+    """Two windows of frames are the same frames: within 1e-6 (cm / quaternion units), where
+    consecutive mocap frames differ by far more, so only the window a row was cut from matches."""
+    return a.shape == b.shape and np.allclose(a, b, rtol=0.0, atol=1e-6)
+
+
 def _find(ds, dataset, content, style):
     return next(i for i, c in enumerate(ds.clips) if (c.dataset, c.content, c.style) == (dataset, content, style))
 
@@ -95,9 +101,9 @@ def test_analogy_rows_restyle_the_content_with_the_other_datasets_delta(two_data
     seen_d1 = False
     for k in range(48):
         c, x0 = rows["content"][k].numpy(), rows["x0"][k].numpy()
-        # the row's content is a copy of the clip's float32 frames (Raw: no normalisation), so its
-        # window is found by exact equality: copied bits, not computed values
-        a, a0 = next((i, j) for i, m in walks.items() for j in range(len(m) - W + 1) if np.array_equal(m[j:j + W], c))
+        # the row's content is a copy of the clip's frames (Raw: no normalisation): its window is
+        # the one that matches (_same: a tolerance far below a frame-to-frame change)
+        a, a0 = next((i, j) for i, m in walks.items() for j in range(len(m) - W + 1) if _same(m[j:j + W], c))
         assert np.allclose(x0[:, 84:87], c[:, 84:87], atol=1e-5)
         assert np.abs(x0[:, :84] - c[:, :84]).mean() > 0.01
         if a == d1n:  # dataset-1's performer: only dataset-2's style is there to analogise
@@ -110,9 +116,9 @@ def test_analogy_rows_restyle_the_content_with_the_other_datasets_delta(two_data
     # the example is a clip of the target style from the delta's dataset, of another content where there is one
     ex_walk = 0
     for k in range(48):
-        sp = rows["style"][k].numpy()  # copied bits of the example's window, as the content's above
+        sp = rows["style"][k].numpy()  # the example's window, found as the content's above
         b = next(i for i in range(len(ds.clips))
-                 if any(np.array_equal(ds.style_pos[int(ds.offsets[i]) + j:int(ds.offsets[i]) + j + W], sp)
+                 if any(_same(ds.style_pos[int(ds.offsets[i]) + j:int(ds.offsets[i]) + j + W], sp)
                         for j in range(int(ds.offsets[i + 1] - ds.offsets[i]) - W + 1)))
         assert ds.clips[b].style == labels[k]
         ex_walk += ds.clips[b].content == "walk"
@@ -137,5 +143,5 @@ def test_analogy_rows_can_keep_to_the_styles_the_contents_dataset_never_records(
     assert {ds.styles[i] for i in rows[LABEL].tolist()} == {"proud"}
     d2 = [ds.motion[int(ds.offsets[i]):int(ds.offsets[i + 1])] for i, c in enumerate(ds.clips)
           if c.dataset == "dataset-2" and c.style == "normal"]
-    for c in rows["content"].numpy():  # copied bits of a clip's window (Raw: no normalisation)
-        assert any(np.array_equal(m[j:j + 40], c) for m in d2 for j in range(len(m) - 39))
+    for c in rows["content"].numpy():  # a window of a clip (Raw: no normalisation)
+        assert any(_same(m[j:j + 40], c) for m in d2 for j in range(len(m) - 39))
