@@ -114,7 +114,8 @@ def load_settings(args: argparse.Namespace) -> tuple[LiveConfig, dict]:
 
 
 def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool, compile: bool = False,
-                    ground: bool = True, sampling_steps: int = 2, hop: int = 1, lookahead: int = 0):
+                    ground: bool = True, sampling_steps: int = 2, hop: int = 1, lookahead: int = 0,
+                    condition: bool = True):
     """The real streaming Stylizer when it is importable and a checkpoint exists, else the
     pass-through. -> (stylizer, one-line reason)."""
     if passthrough:
@@ -134,7 +135,8 @@ def choose_stylizer(style: str | None, checkpoint: str | None, passthrough: bool
 
         st = Stylizer.from_checkpoint(path=checkpoint, style=style,
                                       settings=StreamSettings(compile=compile, ground=GroundSettings(enabled=ground),
-                                                              steps=sampling_steps, hop=hop, lookahead=lookahead))
+                                                              steps=sampling_steps, hop=hop, lookahead=lookahead,
+                                                              condition=condition))
     except (FileNotFoundError, CheckpointError) as e:
         # only a missing *default* checkpoint falls back; a named or corrupt one is an error
         if checkpoint or "not found" not in str(e):
@@ -201,7 +203,7 @@ async def _main(cfg: LiveConfig, extra: dict) -> int:
     if cfg.record_dir:  # an unwritable --record fails now, not after the warm-up or at exit
         record_folder(cfg.record_dir)
     stylizer, why = choose_stylizer(cfg.style, extra["checkpoint"], extra["passthrough"], cfg.compile, cfg.ground,
-                                    cfg.sampling_steps, cfg.hop, cfg.lookahead)
+                                    cfg.sampling_steps, cfg.hop, cfg.lookahead, cfg.condition)
     if cfg.workers > 1 and stylizer.checkpoint_path is not None:  # the pass-through has nothing to share out
         from .procpool import ProcessPool
 

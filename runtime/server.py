@@ -105,6 +105,11 @@ class LiveConfig:
     ground: bool = setting(True, flag="--no-ground", action="store_false",
                            help="publish the model's motion without the grounding stage (the performer's foot plants "
                                 "locked, leg IK, the floor, body limits); per avatar: the 'ground' control message")
+    # the model sees each joint inside the data's range; the style goes onto the performer's own
+    # joint (model/motion/condition.py)
+    condition: bool = setting(True, flag="--no-condition", action="store_false",
+                              help="feed the model the input's joints as they come, even where they leave every range "
+                                   "the training data reaches (another rig's twisted wrists and knees)")
     # newest wins: a frame that waited longer than this for the stylizer is not stylised (dropped,
     # "superseded"), so a slow or contended machine sheds frames instead of queueing latency
     max_lag_s: float = setting(0.08, metavar="SECONDS",
@@ -132,6 +137,8 @@ class LiveConfig:
             raise ValueError(f"compile must be true or false, got {self.compile!r}")
         if not isinstance(self.step_inline, bool):
             raise ValueError(f"step_inline must be true or false, got {self.step_inline!r}")
+        if not isinstance(self.condition, bool):
+            raise ValueError(f"condition must be true or false, got {self.condition!r}")
         if not isinstance(self.ground, bool):
             raise ValueError(f"ground must be true or false, got {self.ground!r}")
         if not (isinstance(self.allowed_hosts, (list, tuple)) and all(isinstance(h, str) for h in self.allowed_hosts)):

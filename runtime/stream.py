@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from umsd_live.model.motion import ground as gnd
+from umsd_live.model.motion.condition import condition
 from umsd_live.model.motion.features import D_STYLE, encode, style_positions
 from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion import quat_np as qn
@@ -105,6 +106,9 @@ class StreamSettings:
     # legs by two-bone IK, toes above the floor, body limits when strength > 1. On by default;
     # per stream it can be turned off (Stylizer.set_ground)
     ground: gnd.GroundSettings = field(default_factory=gnd.GroundSettings)
+    # the model sees each joint inside the data's range (model/motion/condition.py); the style
+    # offset it makes is applied to the performer's own joint. Off: the model sees the input as is
+    condition: bool = True
 
     @staticmethod
     def from_dict(d: dict) -> "StreamSettings":
@@ -384,6 +388,10 @@ class Stylizer:
         new = {"last_t": float(frames.t[-1]), "frames_in": st.frames_in + len(frames)} if len(frames) else {}
         grid, new["resample"] = self.resampler.step(frames, st.resample)
         if len(grid):
+            if self.settings.condition and self.limits is not None:
+                # the offsets are taken against this pose and applied to the input frames
+                rot_c, _ = condition(grid.rot, self.limits)
+                grid = PoseFrames(grid.t, rot_c.astype(grid.rot.dtype, copy=False), grid.root_pos)
             feats, yaws, new["encoder"] = encode_frames(grid, st.encoder)
             new["grid_in"] = st.grid_in + tuple((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k]))
                                                 for k in range(len(grid)))

@@ -41,6 +41,8 @@ class StreamCommandSettings:
     json: bool = setting(False, action="store_true", help="print a JSON summary")
     no_ground: bool = setting(False, action="store_true", help="skip the grounding stage (the performer's foot "
                               "plants, leg IK, the floor, body limits)")
+    no_condition: bool = setting(False, action="store_true", help="feed the model the input's joints as they come, "
+                                 "even outside every range the training data reaches (model/motion/condition.py)")
     png: str | None = setting(None, help="also draw content, style example and result side by side into this PNG "
                                          "(needs --style: a bank style has no clip to draw)")
 
@@ -88,7 +90,8 @@ def run(args) -> int:
 
     settings = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
                               lookahead=args.lookahead if args.lookahead is not None else d.lookahead,
-                              steps=args.steps, ground=GroundSettings(enabled=not args.no_ground))
+                              steps=args.steps, ground=GroundSettings(enabled=not args.no_ground),
+                              condition=not args.no_condition)
     if args.png and not args.style:
         print("umsd stream: --png needs --style CLIP.bvh (a bank style has no example clip to draw)")
         return 2

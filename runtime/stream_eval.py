@@ -73,6 +73,8 @@ class EvalStreamSettings:
     smooth_stages: int | None = setting(None, choices=(1, 2, 3, 4),
                                         help="one-pole stages of that low-pass (default: StreamSettings')")
     no_ground: bool = setting(False, action="store_true", help="turn the stylizer's grounding stage off")
+    no_condition: bool = setting(False, action="store_true",
+                                 help="feed the model the input's joints as they come (model/motion/condition.py)")
     pairs: int = setting(64)
     paired: int = setting(24, help="paired-error cases (dataset-2 normal takes into the dataset-2 styles; 0 = none)")
     seed: int = setting(0)
@@ -105,7 +107,7 @@ def run(args) -> int:
         s = StreamSettings(hop=args.hop if args.hop is not None else d.hop,
                            lookahead=args.lookahead if args.lookahead is not None else d.lookahead, steps=args.steps,
                            smooth_s=args.smooth_s if args.smooth_s is not None else d.smooth_s,
-                           smooth_stages=args.smooth_stages or d.smooth_stages)
+                           smooth_stages=args.smooth_stages or d.smooth_stages, condition=not args.no_condition)
     except ValueError as e:
         print(f"umsd eval-stream: {e}", file=sys.stderr)
         return 2
@@ -121,12 +123,13 @@ def run(args) -> int:
         + (f" strength {args.strength:g}" if args.strength != 1.0 else "") \
         + (f" smooth {s.smooth_stages} x {s.smooth_s:g} s"
            if (s.smooth_s, s.smooth_stages) != (d.smooth_s, d.smooth_stages) else "") \
-        + (" no ground" if args.no_ground else "")
+        + (" no ground" if args.no_ground else "") + (" no condition" if args.no_condition else "")
     boundaries = list(range(s.hop, args.max_frames + 10 * s.hop, s.hop)) if s.hop > 1 else None
     result = evaluate(ds, models, [(label, fn)], args.pairs, args.seed, args.max_frames, boundaries,
                       not args.no_progress, max(args.paired, 0))
     result.update({"checkpoint": sty.checkpoint_path, "mode": "runtime", "steps": s.steps, "hop": s.hop,
                    "lookahead": s.lookahead, "distilled": sty.distilled, "strength": args.strength,
-                   "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages, "grounded": not args.no_ground})
+                   "smooth_s": s.smooth_s, "smooth_stages": s.smooth_stages, "grounded": not args.no_ground,
+                   "conditioned": not args.no_condition})
     report(result, models, args.json)
     return 0

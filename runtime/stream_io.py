@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from umsd_live.model.motion import quat_np as qn
-from umsd_live.model.motion.features import D_MOTION
+from umsd_live.model.motion.features import D_MOTION, HEMISPHERE
 from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.resample import MODEL_FPS
 
@@ -90,8 +90,9 @@ def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.
 
     `features.encode` (the reference; tests/test_stream_engine.py compares them) continued
     across calls, in NumPy (see model/motion/quat_np.py for why): backward differences and
-    the quaternion signs continue from the previous call's last frame; the stream's first
-    frame is its own predecessor (zero velocity and yaw rate).
+    the quaternion signs continue from the previous call's last frame (the stream's first
+    frame's go toward features.HEMISPHERE); the stream's first frame is its own predecessor
+    (zero velocity and yaw rate).
     """
     n = len(frames)
     if n == 0:
@@ -105,10 +106,9 @@ def encode_frames(frames: PoseFrames, st: EncoderState) -> tuple[np.ndarray, np.
     yq = qn.yaw_quat(yaw)  # (N, 4)
     enc = rot.copy()
     enc[:, 0] = qn.mul(qn.conj(yq), rot[:, 0])
-    ref = st.prev_enc
+    ref = HEMISPHERE if st.prev_enc is None else st.prev_enc  # the stream's first frame: the data's signs
     for k in range(n):  # sign chain: each frame in the hemisphere of the previous encoded frame
-        if ref is not None:
-            enc[k] = qn.toward(enc[k], ref)
+        enc[k] = qn.toward(enc[k], ref)
         ref = enc[k]
     yaws_prev = np.concatenate(([yaw[0] if first else prev_yaw], yaw[:-1]))  # (N,)
     d = pos - np.concatenate((prev_pos, pos[:-1]))  # (N, 3) backward differences

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from umsd_live.model.motion.bvh import format_bvh, parse_bvh, read_bvh
-from umsd_live.model.motion.features import (D_MOTION, D_STYLE, decode, encode, from_vector, local_positions,
-                                   style_positions)
+from umsd_live.model.motion.features import (D_MOTION, D_STYLE, HEMISPHERE, decode, encode, from_vector,
+                                   local_positions, style_positions)
 from umsd_live.model.motion.fk import bvh_positions
 from umsd_live.model.motion.quat import (quat_angle, quat_continuous, quat_continuous_ref, quat_mul,
                                quat_normalize)
@@ -97,6 +97,34 @@ def test_quaternion_sign_continuity(clips):
     fixed = quat_continuous(torch.where(flip, -q, q), dim=0)
     same = (fixed * q).sum(-1).sign()  # +-1 per joint, constant along time
     assert torch.all(same == same[:1])  # sign() is exactly -1, 0 or 1 and torch.allclose(fixed * same[..., None], q)
+
+
+def test_hemisphere_is_the_axis_of_the_data(bandai_d1, bandai_d2):
+    """HEMISPHERE, recomputed: each joint's principal axis over every fourth clip of both
+    datasets agrees with the constant, and every frame lies far from the axis' equator, so the
+    hemisphere a frame is put in is never a coin toss on real motion."""
+    from umsd_live.model.motion.reader import read_canonical
+
+    files = sorted(bandai_d1.glob("*.bvh"))[::4] + sorted(bandai_d2.glob("*.bvh"))[::4]
+    R = np.concatenate([encode(read_canonical(p)).rot for p in files])  # (T, J, 4)
+    for j in range(NUM_JOINTS):
+        _, v = np.linalg.eigh(R[:, j].T @ R[:, j])
+        axis = v[:, -1]
+        assert abs(axis @ HEMISPHERE[j]) > 0.995, JOINTS[j]
+        assert np.abs(R[:, j] @ HEMISPHERE[j]).min() > 0.35, JOINTS[j]
+
+
+def test_encode_is_free_of_the_input_signs(clips):
+    """q and -q are one rotation: a clip whose joints come with the other sign (a retargeted rig's
+    change of basis gives any sign) encodes to the same features, every joint in HEMISPHERE."""
+    m = clips["dataset-2_run_masculine_004.bvh"]
+    rot = m.rot.copy()
+    rng = np.random.default_rng(1)
+    rot[:, rng.random(NUM_JOINTS) < 0.5] *= -1  # whole joints
+    rot[rng.random(rot.shape[:2]) < 0.1] *= -1  # and single frames
+    a, b = encode(m), encode(Motion(rot, m.root_pos, m.fps))
+    assert np.abs(a.rot - b.rot).max() < 1e-12 and np.abs(a.root - b.root).max() < 1e-9
+    assert ((a.rot * HEMISPHERE).sum(-1) > 0).all()
 
 
 def test_quat_continuous_matches_reference_twin():

@@ -168,6 +168,33 @@ def test_mt19_capture_to_canonical_feeds_the_features(other_skeletons, f):
     assert -5.0 < low < 15.0, low
 
 
+@pytest.mark.parametrize("f", ["mt19_walk_angry.bvh", "mt19_run_fast.bvh"])
+def test_a_hand_long_wrist_end_site_gives_the_hand_its_direction(other_skeletons, f):
+    """mt19's wrists have no fingers and a 14.7 cm End Site, pointing down in the rig's zero pose
+    and along the forearm in its captures: the canonical hands point where those End Sites do
+    (within 1 deg), so they bend at the wrist as little as the capture's (10-25 deg), not by the
+    85 deg its zero pose would give them."""
+    from umsd_live.model.motion import quat_np as qn
+    from umsd_live.model.motion.fk import forward_kinematics
+    from umsd_live.model.motion.skeleton import OFFSETS, PARENTS
+
+    m = read_bvh(other_skeletons / f)
+    sk = m.skeleton
+    _, ws = forward_kinematics(torch.from_numpy(m.rotations), torch.from_numpy(m.positions), sk.parents)
+    mo = retarget_to_canonical(m)
+    _, wc = forward_kinematics(torch.from_numpy(mo.rot), torch.from_numpy(OFFSETS), PARENTS)
+    for side, name in (("L", "LeftWrist"), ("R", "RightWrist")):
+        w = sk.index(name)
+        src = qn.rotate(ws[:, w].numpy(), sk.end_sites[w])
+        h = JOINTS.index(f"Hand_{side}")
+        bone = OFFSETS[h] / np.linalg.norm(OFFSETS[h])  # the canonical hand lies along its forearm at rest
+        out = qn.rotate(wc[:, h].numpy(), bone)
+        fore = qn.rotate(wc[:, h - 1].numpy(), bone)
+        assert _max_angle(src / np.linalg.norm(src, axis=-1, keepdims=True), out) < 1.0, side
+        bend = np.degrees(np.arccos(np.clip((out * fore).sum(-1), -1, 1)))
+        assert bend.mean() < 30.0, (side, bend.mean())
+
+
 def test_rest_frame_for_a_rig_whose_zero_pose_is_not_a_pose(walk):
     """The Bandai rig under game-engine names: the guesser maps it, but its zero pose is a heap of
     bones, so the result is told to need --rest-frame; with a standing frame as the rest the

@@ -98,7 +98,7 @@ def test_bad_value_is_one_line(tmp_path, capsys, text, argv, why):
 
 
 def test_live_runs_with_the_stream_settings_it_was_given(tmp_path, monkeypatch, capsys):
-    """`umsd live --sampling-steps 1 --hop 2 --lookahead 0 --duration 2` in process, on the default
+    """`umsd live --sampling-steps 1 --hop 2 --lookahead 0 --no-condition --duration 2` in process, on the default
     checkpoint, all outputs on loopback or off: the stylizer it ran with has those settings, and it
     published frames (recorded to a BVH)."""
     pytest.importorskip("umsd_live.runtime.stream")
@@ -115,11 +115,12 @@ def test_live_runs_with_the_stream_settings_it_was_given(tmp_path, monkeypatch, 
     args = _parser().parse_args(["--sampling-steps", "1", "--hop", "2", "--lookahead", "0", "--duration", "2",
                                  "--no-compile", "--zmq-pub", "off", "--vmc-out", "off", "--http-port", "0",
                                  "--osc-control-port", "0", "--stats-every", "0", "--input", "demo:30",
-                                 "--record", str(out)])
+                                 "--record", str(out), "--no-condition"])
     cfg, extra = live.load_settings(args)
     assert asyncio.run(live._main(cfg, extra)) == 0
     st = seen["stylizer"]
     assert st.settings.steps == 1 and st.settings.hop == 2 and st.settings.lookahead == 0
+    assert st.settings.condition is False
     assert len(st.timesteps) == 1 and st.engine.hop == 2
     printed = capsys.readouterr().out
     assert "UMSD streaming model" in printed and f"recorded {out}" in printed

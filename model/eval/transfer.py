@@ -38,8 +38,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.bvh import write_bvh
+from umsd_live.model.motion.condition import condition as condition_pose
 from umsd_live.model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
+from umsd_live.model.motion.ground import load_limits
 from umsd_live.model.motion.reader import MotionReadError, read_canonical, to_model_rate
 from umsd_live.model.motion.resample import MODEL_FPS, nominal_fps, resample_motion
 from umsd_live.model.motion.skeleton import Motion, canonical_to_bvh
@@ -155,12 +158,18 @@ class ModelTransfer:
 
 def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = DEFAULT_STEPS, seed: int = 0,
                     root: str = "content", out_fps: float | None = None, guidance: float = DEFAULT_GUIDANCE,
-                    ground=None) -> Motion:
+                    ground=None, condition: bool = True) -> Motion:
     """Canonical content + style clips (any rate) -> the stylised clip at out_fps (default: content's rate).
     ground: GroundSettings (model/motion/ground.py) to ground the result against the content at
-    the model's rate (the performer's plants, leg IK, the floor), or None."""
+    the model's rate (the performer's plants, leg IK, the floor), or None. condition: the model
+    sees the content's joints inside the data's range, and the style's change of a joint it moved
+    goes onto the content's own (model/motion/condition.py), as in the stream."""
     c30, s30 = to_model_rate(content), to_model_rate(style)
-    cf, sf = encode(c30), encode(s30)
+    c_rot, moved = c30.rot, 0
+    lim = load_limits() if condition else None
+    if lim is not None:
+        c_rot, moved = condition_pose(c30.rot, lim)
+    cf, sf = encode(Motion(c_rot, c30.root_pos, c30.fps, c30.name) if moved else c30), encode(s30)
     sp = style_positions(sf).reshape(s30.num_frames, D_STYLE)
     raw = sample_features(model, stats, cf.vector(), sp, steps, seed, guidance=guidance)
     x = apply_root(raw, cf.vector(), root)
@@ -170,6 +179,13 @@ def transfer_motion(model, stats, content: Motion, style: Motion, steps: int = D
     rot = torch.from_numpy(feats.rot)
     feats.rot = (rot / rot.norm(dim=-1, keepdim=True).clamp_min(1e-8)).numpy()
     out = decode(feats, name=f"{Path(content.name).stem}+{Path(style.name).stem}")
+    if moved:  # the style's change of each joint condition moved, onto the content's own joint
+        n = min(out.num_frames, c30.num_frames)
+        m = (c_rot[:n] != c30.rot[:n]).any(-1)  # (n, J)
+        rot = out.rot.copy()
+        head = rot[:n]  # a view: written through
+        head[m] = qn.mul(qn.mul(head[m], qn.conj(c_rot[:n][m])), c30.rot[:n][m])
+        out = Motion(rot, out.root_pos, out.fps, out.name)
     if ground is not None and ground.enabled:
         from umsd_live.model.motion.ground import ground_motion
 

@@ -2,7 +2,7 @@
 
 Content / denoised variable, per frame (D_MOTION = 4J + 4 = 88):
   - local joint rotations as unit quaternions (J x 4), the Hips' with its heading (yaw)
-    removed, signs continuous along time;
+    removed, signs continuous along time from a first frame put in each joint's HEMISPHERE;
   - a root track (4): ground-plane velocity in the previous frame's heading frame (vx, vz,
     cm/frame, backward difference), yaw rate (rad/frame, backward) and Hips height (cm). Integrating it from a start pose
     rebuilds the world trajectory exactly, so a walk still travels.
@@ -23,6 +23,41 @@ D_ROT = 4 * NUM_JOINTS
 D_ROOT = 4
 D_MOTION = D_ROT + D_ROOT
 D_STYLE = 3 * NUM_JOINTS
+
+
+# (J, 4) each joint's sign reference: the principal axis of its heading-free local rotations
+# over the training clips (every second clip of both Bandai datasets), rounded. q and -q are
+# one rotation, but the network reads the four numbers, and its residual output (content +
+# delta) adds the delta in the content's sign: a joint fed in the other hemisphere moves the
+# wrong way (a retargeted rig, whose quaternions come out of a change of basis with any sign,
+# raised the avatar's arms to the shoulders). Every training frame lies within 65 deg of its
+# joint's axis (|dot| >= 0.43), so the hemisphere is unambiguous there; Bandai's own Euler
+# angles put most joints in it already, all but UpperLeg_L/R (15 / 36 % of frames) and the
+# Hips (5 %), which went either way by each clip's first frame.
+# tests/test_motion_features.py recomputes the axes from the data.
+HEMISPHERE = np.array([
+    (0.716, -0.017, 0.018, 0.698),   # Hips (heading-free)
+    (0.707, 0.705, -0.035, 0.040),   # Spine
+    (0.999, -0.003, 0.006, 0.039),   # Chest
+    (0.999, -0.011, 0.002, 0.031),   # Neck
+    (1.000, -0.013, 0.008, -0.011),  # Head
+    (0.556, -0.432, -0.437, -0.560),  # Shoulder_L
+    (0.856, -0.039, -0.176, -0.485),  # UpperArm_L
+    (0.912, 0.128, -0.385, 0.062),   # LowerArm_L
+    (0.988, 0.043, 0.008, 0.146),    # Hand_L
+    (0.562, 0.460, -0.436, 0.532),   # Shoulder_R
+    (0.866, -0.025, -0.194, -0.460),  # UpperArm_R
+    (0.925, 0.024, -0.379, 0.021),   # LowerArm_R
+    (0.981, 0.057, -0.031, 0.182),   # Hand_R
+    (0.047, -0.077, 0.070, -0.993),  # UpperLeg_L
+    (0.963, 0.000, 0.268, 0.000),    # LowerLeg_L
+    (0.852, 0.026, -0.523, -0.023),  # Foot_L
+    (0.988, -0.001, -0.152, 0.000),  # Toes_L
+    (0.120, 0.991, -0.011, -0.063),  # UpperLeg_R
+    (0.967, 0.000, 0.254, 0.000),    # LowerLeg_R
+    (0.852, 0.032, -0.522, -0.001),  # Foot_R
+    (0.988, -0.001, -0.154, 0.000),  # Toes_R
+])
 
 
 @dataclass
@@ -52,6 +87,9 @@ def encode(m: Motion) -> MotionFeatures:
     rot = rot.clone()
     rot[:, 0] = hips
     rot = quat_continuous(rot, dim=0)
+    # the first frame's signs toward HEMISPHERE; the rest follow it by continuity (a flip per
+    # frame would jump where a joint strays far from its axis)
+    rot = rot * torch.where((rot[:1] * torch.from_numpy(HEMISPHERE)).sum(-1, keepdim=True) < 0, -1.0, 1.0).double()
     T = rot.shape[0]
     vel = torch.zeros(T, 3, dtype=torch.float64)
     yaw_rate = torch.zeros(T, dtype=torch.float64)

@@ -40,7 +40,8 @@ from umsd_live.model.motion.fk import forward_kinematics
 from umsd_live.model.motion.quat import (matrix_to_quat, quat_conj, quat_continuous, quat_mul,
                                quat_normalize, quat_rotate, quat_yaw)
 
-from .profiles import CHAIN_NEXT, END_SITE_ROLES, FLAT_ROLES, ROLES, SECONDARY, STANDARD_DIR, Profile
+from .profiles import (CHAIN_NEXT, END_SITE_ROLES, FLAT_ROLES, HAND_END_MIN, HAND_ROLES, ROLES, SECONDARY,
+                       STANDARD_DIR, Profile)
 
 _T = torch.float64
 FOOT_ROLES = ("Foot_L", "Toes_L", "Foot_R", "Toes_R")
@@ -129,7 +130,10 @@ class Rig:
             if np.linalg.norm(pos[c] - pos[j]) > eps:
                 return pos[c]
         end = self.end_sites.get(c)
-        if role in END_SITE_ROLES and end is not None and world is not None and np.linalg.norm(end) > eps:
+        if end is None or world is None or np.linalg.norm(end) <= eps:
+            return None
+        if role in END_SITE_ROLES or (role in HAND_ROLES and c == j and np.linalg.norm(end) >= HAND_END_MIN
+                                      * np.linalg.norm(self.offsets[j])):
             return pos[c] + quat_rotate(_q(world[c]), _q(end)).numpy()
         return None
 

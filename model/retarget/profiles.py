@@ -68,9 +68,15 @@ for _s in ("L", "R"):
     })
 # feet keep their rest frame (flat on the ground) instead of being aimed at STANDARD_DIR
 FLAT_ROLES = {"Foot_L", "Foot_R", "Toes_L", "Toes_R"}
-# leaf roles whose End Site may give the bone direction (a wrist End Site is often a stub
-# pointing anywhere, so hands never use theirs)
+# leaf roles whose End Site may give the bone direction
 END_SITE_ROLES = {"Head", "Foot_L", "Foot_R", "Toes_L", "Toes_R"}
+# A wrist End Site is often a stub pointing anywhere, so a hand uses its own only when it is a
+# hand's length (at least HAND_END_MIN of the forearm) on a wrist without fingers. mt19's is
+# (14.7 cm on a 23.3 cm forearm): it points down in the rig's zero pose, and along the forearm
+# (within 10-18 deg) in its captures, so a zero pose taken as the hand's rest bent every
+# retargeted hand by about 85 deg at the wrist.
+HAND_ROLES = {"Hand_L", "Hand_R"}
+HAND_END_MIN = 0.3
 # joints with several limbs: the left-minus-right vector of a limb pair fixes the twist
 SECONDARY: dict[str, list[tuple[str, str]]] = {
     "Hips": [("UpperLeg_L", "UpperLeg_R")],

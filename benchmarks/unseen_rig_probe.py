@@ -1,0 +1,152 @@
+"""Inputs the data never had: other rigs' clips and a Bandai walk with its wrists twisted,
+through the streaming student with the model's input conditioned (the default) and as it
+comes (`--no-condition`). Prints JSON; draws the hands' height over time.
+
+Per clip (every BVH under other-skeletons/ with more than one frame, or the paths given):
+  - conditioned: the share of joint rotations model/motion/condition.py moved into the data's
+    range;
+  - the median height change of each hand and of the head, output against input (cm), beside
+    the same for dataset-2's validation walk and run (a rig the model knows: the default style,
+    active, bends the elbows and lifts the hands by a few cm there);
+  - `--compare OUT.bvh ...`: the same change for outputs made elsewhere (say by an older commit).
+The twist probe: dataset-2's validation walk with both wrists turned 90 deg (a leaf joint: no
+joint position changes, but no clip holds such a wrist); how far the styled body (all joints
+but the hands) moves from the untwisted walk's (cm).
+
+    python benchmarks/unseen_rig_probe.py [--json docs/eval/unseen_rig_probe.json] [--png docs/eval/unseen_rig_mt19.png]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+PARTS = ("Hand_L", "Hand_R", "Head")
+
+
+def _stream(sty, mo):
+    from umsd_live.runtime.stream_cli import stream_clip
+
+    return stream_clip(sty, sty.init_state(), mo)
+
+
+def _heights(mo) -> np.ndarray:
+    """(T, 3) world heights of PARTS (cm)."""
+    from umsd_live.model.motion.skeleton import JOINTS
+
+    return mo.positions()[:, [JOINTS.index(p) for p in PARTS], 1]
+
+
+def _change(inp, out) -> dict:
+    d = np.median(_heights(out), 0) - np.median(_heights(inp), 0)
+    return {p: round(float(v), 1) for p, v in zip(PARTS, d)}
+
+
+def twist_probe(stys: dict, walk) -> dict:
+    from umsd_live.model.motion import quat_np as qn
+    from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, Motion
+
+    hands = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+    body = [j for j in range(NUM_JOINTS) if j not in hands]
+    rot = walk.rot.copy()
+    rot[:, hands] = qn.mul(rot[:, hands], np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]))
+    twisted = Motion(rot, walk.root_pos, walk.fps, walk.name)
+    res = {}
+    for name, sty in stys.items():
+        a = _stream(sty, walk).positions()[:, body]
+        b = _stream(sty, twisted).positions()[:, body]
+        d = np.linalg.norm(a - b, axis=-1)
+        res[name] = {"mean_cm": round(float(d.mean()), 2), "p99_cm": round(float(np.percentile(d, 99)), 2),
+                     "max_cm": round(float(d.max()), 2)}
+    return res
+
+
+def draw(path: str, name: str, inp, outs: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    t = np.arange(inp.num_frames) / inp.fps
+    for ax, k, part in zip(axes, (0, 1), PARTS[:2]):
+        ax.plot(t, _heights(inp)[:, k], color="0.3", lw=2, label="input")
+        for (label, mo), c in zip(outs.items(), ("tab:red", "tab:orange", "tab:blue")):
+            h = _heights(mo)[:, k]
+            ax.plot(np.arange(len(h)) / mo.fps, h, color=c, lw=1.2, label=label)
+        ax.set_title(f"{part} height")
+        ax.set_xlabel("s")
+    axes[0].set_ylabel("cm")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"{name} through the streaming student (the style bank's default)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("clips", nargs="*", help="BVH files (default: every multi-frame BVH under other-skeletons/)")
+    p.add_argument("--compare", nargs="*", default=[], metavar="OUT.bvh",
+                   help="outputs made elsewhere, one per clip in order, scored beside (the first also drawn)")
+    p.add_argument("--json")
+    p.add_argument("--png")
+    a = p.parse_args(argv)
+    import torch
+
+    from umsd_live.model.motion.condition import condition
+    from umsd_live.model.motion.ground import load_limits
+    from umsd_live.model.motion.reader import read_canonical
+    from umsd_live.model.motion.skeleton import Motion
+    from umsd_live.runtime.stream import StreamSettings, Stylizer
+
+    torch.set_num_threads(1)
+    data = Path(os.environ.get("UMSD_DATA") or Path(__file__).resolve().parents[2] / "shared" / "data")
+    d2 = data / "bandai" / "dataset-2"
+    clips = a.clips or [str(f) for f in sorted((data / "other-skeletons").glob("*.bvh"))]
+    refs = [] if a.clips else [str(d2 / "dataset-2_walk_normal_008.bvh"), str(d2 / "dataset-2_run_normal_008.bvh")]
+    stys = {"conditioned": Stylizer.from_checkpoint(settings=StreamSettings(condition=True)),
+            "as it comes": Stylizer.from_checkpoint(settings=StreamSettings(condition=False))}
+    lim = load_limits()
+    out = {"clips": {}}
+    drawn, i = None, -1
+    for c in clips:
+        mo = read_canonical(c)
+        if mo.num_frames < 2:
+            continue
+        i += 1
+        _, moved = condition(mo.rot, lim)
+        row = {"frames": mo.num_frames, "conditioned_share": round(moved / (mo.num_frames * (mo.rot.shape[1] - 1)), 3)}
+        outs = {k: _stream(s, mo) for k, s in stys.items()}
+        row.update({f"height_change_cm_{k}": _change(mo, o) for k, o in outs.items()})
+        if i < len(a.compare):
+            cmp = read_canonical(a.compare[i])
+            row["height_change_cm_compare"] = _change(mo, cmp)
+            outs = {f"compare: {Path(a.compare[i]).name}": cmp, **outs}
+        out["clips"][Path(c).name] = row
+        if drawn is None:
+            drawn = (Path(c).name, mo, outs)
+    out["reference_bandai"] = {}
+    for c in refs:
+        mo = read_canonical(c)
+        out["reference_bandai"][Path(c).name] = {f"height_change_cm_{k}": _change(mo, _stream(s, mo))
+                                                 for k, s in stys.items()}
+    walk = read_canonical(d2 / "dataset-2_walk_normal_008.bvh")
+    out["twist_probe"] = twist_probe(stys, Motion(walk.rot, walk.root_pos, walk.fps, walk.name))
+    if a.png and drawn:
+        draw(a.png, *drawn)
+    if a.json:
+        from umsd_live.model.eval.evaluate import write_json
+
+        write_json(out, a.json)
+    print(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

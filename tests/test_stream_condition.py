@@ -1,0 +1,96 @@
+"""The pose the model sees (model/motion/condition.py) and the stream's indifference to how an
+input writes its rotations: quaternion signs, and joint rotations no training clip reaches."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from umsd_live.model.motion import ground as gnd
+from umsd_live.model.motion import quat_np as qn
+from umsd_live.model.motion.condition import MARGIN_DEG, condition
+from umsd_live.model.motion.reader import read_canonical
+from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, Motion
+
+HANDS = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+
+
+@pytest.fixture(scope="module")
+def limits():
+    lim = gnd.load_limits()
+    assert lim is not None, "model/checkpoints/limits.json is committed"
+    return lim
+
+
+def _box_excess(rot: np.ndarray, lim) -> np.ndarray:
+    """(N, J-1) how far (rad) each joint's log map lies outside the data's box (0 inside)."""
+    r = gnd.qlog(qn.mul(qn.conj(lim.mean)[None, 1:], rot[:, 1:]))
+    return np.maximum(r - lim.hi[None, 1:], lim.lo[None, 1:] - r).max(-1).clip(0)
+
+
+def test_condition_leaves_real_motion_alone(bandai_d1, bandai_d2, limits):
+    """The walks, runs and waves of both datasets: under 1 % of the joint rotations move, and
+    those only onto the box's margin; the Hips and every joint inside come back bit for bit."""
+    files = sorted(bandai_d1.glob("*walk*_00[12].bvh"))[:12] + sorted(bandai_d2.glob("*_001.bvh"))
+    moved = total = 0
+    for p in files:
+        rot = read_canonical(p).rot
+        out, n = condition(rot, limits)
+        inside = _box_excess(rot, limits) <= np.radians(MARGIN_DEG)
+        assert np.array_equal(out[:, 0], rot[:, 0]) and np.array_equal(out[:, 1:][inside], rot[:, 1:][inside])
+        assert n == int((~inside).sum())
+        moved, total = moved + n, total + rot.shape[0] * (NUM_JOINTS - 1)
+    assert moved / total < 0.01
+
+
+def test_condition_brings_another_rigs_twisted_joints_into_the_box(other_skeletons, limits):
+    """mt19's retargeted collars and knees carry its rig's axes (outside the data's box and its
+    margin in most frames, where Bandai's are in under 1 %): conditioned, every joint is within
+    the margin, the same rotation up to the part outside, and in the hemisphere it came in."""
+    rot = read_canonical(other_skeletons / "mt19_walk_angry.bvh").rot
+    out, n = condition(rot, limits)
+    assert n > 0.1 * rot.shape[0] * (NUM_JOINTS - 1)
+    collars = [JOINTS.index("Shoulder_L") - 1, JOINTS.index("Shoulder_R") - 1]
+    assert (_box_excess(rot, limits)[:, collars] > np.radians(MARGIN_DEG)).mean() > 0.5
+    assert _box_excess(out, limits).max() <= np.radians(MARGIN_DEG) + 1e-9
+    assert ((out * rot).sum(-1) > 0).all()
+    assert np.abs(np.linalg.norm(out, axis=-1) - 1).max() < 1e-12
+
+
+def _positions(m: Motion) -> np.ndarray:
+    return m.positions()
+
+
+@pytest.fixture(scope="module")
+def walk(bandai_d2) -> Motion:
+    m = read_canonical(bandai_d2 / "dataset-2_walk_normal_008.bvh")
+    return Motion(m.rot[:240].copy(), m.root_pos[:240].copy(), m.fps)
+
+
+def _styled(walk: Motion, rot: np.ndarray, condition_on: bool = True) -> np.ndarray:
+    from umsd_live.runtime.stream import StreamSettings, Stylizer
+    from umsd_live.runtime.stream_cli import stream_clip
+
+    sty = Stylizer.from_checkpoint(settings=StreamSettings(condition=condition_on))
+    return _positions(stream_clip(sty, sty.init_state(), Motion(rot, walk.root_pos, walk.fps)))
+
+
+def test_stream_is_free_of_the_input_signs(walk):
+    """The same walk with four joints' quaternions negated (as a retargeted rig or a VMC sender
+    may write them) streams to the same motion."""
+    flip = walk.rot.copy()
+    flip[:, [JOINTS.index(n) for n in ("Neck", "Hand_L", "UpperLeg_R", "Foot_R")]] *= -1
+    a, b = _styled(walk, walk.rot), _styled(walk, flip)
+    assert np.abs(a - b).max() < 1e-3  # cm
+
+
+def test_stream_keeps_the_body_when_the_wrists_come_twisted(walk):
+    """Both wrists turned 90 deg (a leaf joint: no joint position changes, but no training clip
+    holds such a wrist): the styled body moves by under 3 cm on average from the untwisted
+    walk's (the model fed the twist as it comes: 8.3 cm, up to 52 cm, the arms swung up)."""
+    tw = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+    rot = walk.rot.copy()
+    rot[:, HANDS] = qn.mul(rot[:, HANDS], tw)
+    body = [j for j in range(NUM_JOINTS) if j not in HANDS]
+    a, b = _styled(walk, walk.rot)[:, body], _styled(walk, rot)[:, body]
+    d = np.linalg.norm(a - b, axis=-1)  # (T, J-2) cm
+    assert d.mean() < 3.0 and np.percentile(d, 99) < 10.0
