@@ -9,6 +9,7 @@ Per clip (every BVH under other-skeletons/ with more than one frame, or the path
     the same for dataset-2's validation walk and run (a rig the model knows: the default style,
     active, bends the elbows and lifts the hands by a few cm there);
   - `--compare OUT.bvh ...`: the same change for outputs made elsewhere (say by an older commit).
+The step's cost per input frame on the first clip, the two stylizers called in turn.
 The twist probe: dataset-2's validation walk with both wrists turned 90 deg (a leaf joint: no
 joint position changes, but no clip holds such a wrist); how far the styled body (all joints
 but the hands) moves from the untwisted walk's (cm).
@@ -63,6 +64,33 @@ def twist_probe(stys: dict, walk) -> dict:
         d = np.linalg.norm(a - b, axis=-1)
         res[name] = {"mean_cm": round(float(d.mean()), 2), "p99_cm": round(float(np.percentile(d, 99)), 2),
                      "max_cm": round(float(d.max()), 2)}
+    return res
+
+
+def step_cost(stys: dict, mo, rounds: int = 3) -> dict:
+    """ms per input frame of Stylizer.step, one frame per call as live, each stylizer on its own
+    stream and the two called in turn on every frame (the machine's drift hits both alike)."""
+    import time
+
+    from umsd_live.model.motion.frames import PoseFrames
+    from umsd_live.model.motion.resample import nominal_fps
+
+    T = mo.num_frames
+    fr = PoseFrames(np.arange(T) / nominal_fps(mo.fps), mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
+    costs = {k: [] for k in stys}
+    for _ in range(rounds):
+        sts = {k: s.init_state() for k, s in stys.items()}
+        for i in range(T):
+            for k, s in stys.items():
+                t0 = time.perf_counter()
+                _, sts[k] = s.step(fr.slice(i, i + 1), sts[k])
+                costs[k].append(time.perf_counter() - t0)
+    res = {}
+    for k, c in costs.items():
+        c = np.array(c) * 1e3
+        res[k] = {"ms_per_input_frame_median": round(float(np.median(c)), 4),
+                  "ms_per_input_frame_mean": round(float(c.mean()), 4),
+                  "ms_per_input_frame_p99": round(float(np.percentile(c, 99)), 4)}
     return res
 
 
@@ -138,6 +166,10 @@ def main(argv=None) -> int:
                                                  for k, s in stys.items()}
     walk = read_canonical(d2 / "dataset-2_walk_normal_008.bvh")
     out["twist_probe"] = twist_probe(stys, Motion(walk.rot, walk.root_pos, walk.fps, walk.name))
+    if drawn is not None:  # the first clip, the two stylizers interleaved
+        for s in stys.values():
+            s.warmup(1)
+        out["step_cost"] = {"clip": drawn[0], **step_cost(stys, drawn[1])}
     if a.png and drawn:
         draw(a.png, *drawn)
     if a.json:

@@ -78,7 +78,8 @@ def run(args) -> int:
     from .stream import StreamSettings, Stylizer
     from .stream_cli import stream_clip
 
-    settings = StreamSettings(steps=steps, ground=GroundSettings(enabled=not args.no_ground))
+    settings = StreamSettings(steps=steps, ground=GroundSettings(enabled=not args.no_ground),
+                              condition=not args.no_condition)
     try:
         content = read_canonical(args.content)
         style = read_canonical(args.style)

@@ -221,6 +221,9 @@ class TransferSettings:
     no_ground: bool = setting(False, action="store_true",
                               help="skip the grounding stage (the content's foot plants, leg IK, the floor; on by "
                                    "default with --root content)")
+    no_condition: bool = setting(False, action="store_true",
+                                 help="feed the model the content's joints as they come, even outside every range the "
+                                      "training data reaches (model/motion/condition.py)")
     threads: int = setting(1, help="torch CPU threads (default 1: batch-1 sampling of this model gains nothing from "
                                    "more, and loses much when the cores are shared; 0 = torch default)")
 
@@ -247,7 +250,8 @@ def run(args: argparse.Namespace) -> int:
 
         # grounding locks the content's plants in world space: it needs the content's root path
         ground = None if args.no_ground or args.root != "content" else GroundSettings()
-        out = transfer_motion(model, stats, content, style, steps, args.seed, args.root, args.fps, guidance, ground)
+        out = transfer_motion(model, stats, content, style, steps, args.seed, args.root, args.fps, guidance, ground,
+                              condition=not args.no_condition)
         dt = time.perf_counter() - t0
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_bvh(args.out, canonical_to_bvh(out))
