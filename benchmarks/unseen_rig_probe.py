@@ -9,7 +9,8 @@ Per clip (every BVH under other-skeletons/ with more than one frame, or the path
     the same for dataset-2's validation walk and run (a rig the model knows: the default style,
     active, bends the elbows and lifts the hands by a few cm there);
   - `--compare OUT.bvh ...`: the same change for outputs made elsewhere (say by an older commit).
-The step's cost per input frame on the first clip, the two stylizers called in turn.
+The step's cost per input frame on the first clip and on dataset-2's walk, the two stylizers
+called in turn (traced window graphs, as `umsd stream` runs them).
 The twist probe: dataset-2's validation walk with both wrists turned 90 deg (a leaf joint: no
 joint position changes, but no clip holds such a wrist); how far the styled body (all joints
 but the hands) moves from the untwisted walk's (cm).
@@ -69,7 +70,8 @@ def twist_probe(stys: dict, walk) -> dict:
 
 def step_cost(stys: dict, mo, rounds: int = 3) -> dict:
     """ms per input frame of Stylizer.step, one frame per call as live, each stylizer on its own
-    stream and the two called in turn on every frame (the machine's drift hits both alike)."""
+    stream and the two called in turn on every frame, first one then the other (the machine's
+    drift and the caches hit both alike)."""
     import time
 
     from umsd_live.model.motion.frames import PoseFrames
@@ -81,7 +83,8 @@ def step_cost(stys: dict, mo, rounds: int = 3) -> dict:
     for _ in range(rounds):
         sts = {k: s.init_state() for k, s in stys.items()}
         for i in range(T):
-            for k, s in stys.items():
+            # the order swaps every frame: the one called first pays for the other's cache misses
+            for k, s in (list(stys.items()) if i % 2 == 0 else list(stys.items())[::-1]):
                 t0 = time.perf_counter()
                 _, sts[k] = s.step(fr.slice(i, i + 1), sts[k])
                 costs[k].append(time.perf_counter() - t0)
@@ -159,17 +162,18 @@ def main(argv=None) -> int:
         out["clips"][Path(c).name] = row
         if drawn is None:
             drawn = (Path(c).name, mo, outs)
+    walk = read_canonical(d2 / "dataset-2_walk_normal_008.bvh")
     out["reference_bandai"] = {}
     for c in refs:
         mo = read_canonical(c)
         out["reference_bandai"][Path(c).name] = {f"height_change_cm_{k}": _change(mo, _stream(s, mo))
                                                  for k, s in stys.items()}
-    walk = read_canonical(d2 / "dataset-2_walk_normal_008.bvh")
     out["twist_probe"] = twist_probe(stys, Motion(walk.rot, walk.root_pos, walk.fps, walk.name))
-    if drawn is not None:  # the first clip, the two stylizers interleaved
-        for s in stys.values():
-            s.warmup(1)
-        out["step_cost"] = {"clip": drawn[0], **step_cost(stys, drawn[1])}
+    for s in stys.values():
+        s.warmup(1)
+    out["step_cost"] = {}  # the first clip and dataset-2's walk, the two stylizers interleaved
+    for name, mo in ([drawn[:2]] if drawn else []) + [(walk.name, walk)]:
+        out["step_cost"][Path(name).name] = step_cost(stys, mo)
     if a.png and drawn:
         draw(a.png, *drawn)
     if a.json:

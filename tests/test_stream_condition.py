@@ -7,7 +7,7 @@ import pytest
 
 from umsd_live.model.motion import ground as gnd
 from umsd_live.model.motion import quat_np as qn
-from umsd_live.model.motion.condition import MARGIN_DEG, condition
+from umsd_live.model.motion.condition import MARGIN_DEG, condition, condition_ref
 from umsd_live.model.motion.reader import read_canonical
 from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, Motion
 
@@ -54,6 +54,26 @@ def test_condition_brings_another_rigs_twisted_joints_into_the_box(other_skeleto
     assert _box_excess(out, limits).max() <= np.radians(MARGIN_DEG) + 1e-9
     assert ((out * rot).sum(-1) > 0).all()
     assert np.abs(np.linalg.norm(out, axis=-1) - 1).max() < 1e-12
+
+
+@pytest.mark.parametrize("name", ["mt19_walk_angry.bvh", "mt19_run_fast.bvh", "mt19_walk_sad.bvh", "twisted"])
+def test_condition_matches_its_reference_twin(other_skeletons, bandai_d2, limits, name):
+    """The stream's float loop against the NumPy twin, frame by frame and as a whole clip, on
+    another rig's captures and on a Bandai walk with its wrists twisted 90 deg (float32 in, as the
+    stream feeds it): the same joints moved, the same rotations."""
+    if name == "twisted":
+        rot = read_canonical(bandai_d2 / "dataset-2_walk_normal_008.bvh").rot.copy()
+        rot[:, HANDS] = qn.mul(rot[:, HANDS], np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0]))
+    else:
+        rot = read_canonical(other_skeletons / name).rot
+    rot = rot.astype(np.float32)
+    ref, n_ref = condition_ref(rot, limits)
+    fast, n = condition(rot, limits)
+    assert n == n_ref > 0
+    assert np.abs(np.asarray(fast, np.float64) - ref).max() < 1e-12
+    by_frame = [condition(rot[i:i + 1], limits) for i in range(0, len(rot), 7)]
+    assert sum(k for _, k in by_frame) == int((ref[::7] != rot[::7].astype(np.float64)).any(-1).sum())
+    assert max(np.abs(np.asarray(o, np.float64) - ref[i * 7:i * 7 + 1]).max() for i, (o, _) in enumerate(by_frame)) < 1e-12
 
 
 def _positions(m: Motion) -> np.ndarray:

@@ -40,7 +40,7 @@ import torch
 
 from umsd_live.model.motion import quat_np as qn
 from umsd_live.model.motion.bvh import write_bvh
-from umsd_live.model.motion.condition import condition as condition_pose
+from umsd_live.model.motion.condition import condition_ref as condition_pose
 from umsd_live.model.motion.features import D_MOTION, D_ROT, D_STYLE, MotionFeatures, decode, encode, style_positions
 from umsd_live.model.motion.ground import load_limits
 from umsd_live.model.motion.reader import MotionReadError, read_canonical, to_model_rate
