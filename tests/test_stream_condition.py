@@ -35,9 +35,13 @@ def test_condition_leaves_real_motion_alone(bandai_d1, bandai_d2, limits):
     for p in files:
         rot = read_canonical(p).rot
         out, n = condition(rot, limits)
-        inside = _box_excess(rot, limits) <= np.radians(MARGIN_DEG)
+        # 1e-9 rad either side of the margin: a joint on the boundary may go either way on
+        # another CPU's arctan2; every other joint is decided, and an untouched one is copied bits
+        excess = _box_excess(rot, limits)
+        inside, outside = excess < np.radians(MARGIN_DEG) - 1e-9, excess > np.radians(MARGIN_DEG) + 1e-9
         assert np.array_equal(out[:, 0], rot[:, 0]) and np.array_equal(out[:, 1:][inside], rot[:, 1:][inside])
-        assert n == int((~inside).sum())
+        assert (out[:, 1:][outside] != rot[:, 1:][outside]).any(-1).all()
+        assert int(outside.sum()) <= n <= int((~inside).sum())
         moved, total = moved + n, total + rot.shape[0] * (NUM_JOINTS - 1)
     assert moved / total < 0.01
 
@@ -69,10 +73,12 @@ def test_condition_matches_its_reference_twin(other_skeletons, bandai_d2, limits
     rot = rot.astype(np.float32)
     ref, n_ref = condition_ref(rot, limits)
     fast, n = condition(rot, limits)
-    assert n == n_ref > 0
+    # the counts may differ by a joint on the box's boundary (the two compute its log map
+    # differently in the last bits), whose move is then below 1e-12 anyway
+    assert n_ref > 0 and abs(n - n_ref) <= 2
     assert np.abs(np.asarray(fast, np.float64) - ref).max() < 1e-12
     by_frame = [condition(rot[i:i + 1], limits) for i in range(0, len(rot), 7)]
-    assert sum(k for _, k in by_frame) == int((ref[::7] != rot[::7].astype(np.float64)).any(-1).sum())
+    assert abs(sum(k for _, k in by_frame) - int((ref[::7] != rot[::7].astype(np.float64)).any(-1).sum())) <= 2
     assert max(np.abs(np.asarray(o, np.float64) - ref[i * 7:i * 7 + 1]).max() for i, (o, _) in enumerate(by_frame)) < 1e-12
 
 
