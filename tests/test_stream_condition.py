@@ -1,5 +1,6 @@
 """The pose the model sees (model/motion/condition.py) and the stream's indifference to how an
-input writes its rotations: quaternion signs, and joint rotations no training clip reaches."""
+input writes its rotations: quaternion signs, joint rotations no training clip reaches, and
+the rig a walk was recorded on."""
 from __future__ import annotations
 
 import numpy as np
@@ -120,3 +121,26 @@ def test_stream_keeps_the_body_when_the_wrists_come_twisted(walk):
     a, b = _styled(walk, walk.rot)[:, body], _styled(walk, rot)[:, body]
     d = np.linalg.norm(a - b, axis=-1)  # (T, J-2) cm
     assert d.mean() < 3.0 and np.percentile(d, 99) < 10.0
+
+
+@pytest.mark.parametrize("rig", ["cmu31", "vrm", "mt19"])
+def test_a_walk_through_another_rig_streams_to_the_same_motion(bandai_d2, rig):
+    """A Bandai walk retargeted onto another rig (other joint names, rest pose, local axes, bone
+    lengths, and for mt19 no toes), then read back as a user's file would be: the styled body
+    relative to its Hips matches the original walk's styled body within 0.5 cm on average."""
+    from umsd_live.model.motion.bvh import read_bvh
+    from umsd_live.model.retarget import retarget_bvh
+    from umsd_live.model.retarget.api import any_to_canonical
+
+    src = bandai_d2 / "dataset-2_walk_normal_008.bvh"
+    m = read_bvh(src)
+    other = any_to_canonical(retarget_bvh(m, rig).motion)
+    walk = read_canonical(src)
+    T = 150
+    base = Motion(walk.rot[:T].copy(), walk.root_pos[:T].copy(), walk.fps)
+    moved = Motion(other.rot[:T].copy(), other.root_pos[:T].copy(), other.fps)
+    pa = _styled(base, base.rot)
+    pb = _styled(moved, moved.rot)
+    # relative to the Hips: the root path is scaled by the ratio of the rigs' leg lengths
+    d = np.linalg.norm((pa - pa[:, :1]) - (pb - pb[:, :1]), axis=-1)
+    assert d.mean() < 0.5, d.mean()
