@@ -369,10 +369,15 @@ class Stylizer:
             if not np.isfinite(a).all():
                 bad = int(np.argwhere(~np.isfinite(a.reshape(n, -1)))[0][0])
                 raise StreamInputError(f"stream {i}: frame {bad} has NaN/inf in {name}")
-        short = (frames.rot * frames.rot).sum(-1) < 0.25  # |q| < 0.5
+        n2 = (frames.rot * frames.rot).sum(-1)  # (N, J) |q|^2
+        short = n2 < 0.25  # |q| < 0.5
         if short.any():
             bad = int(np.argwhere(short)[0][0])
             raise StreamInputError(f"stream {i}: frame {bad} has a zero-length rotation quaternion")
+        if np.abs(n2 - 1.0).max() > 1e-4:
+            # a sender's scaled or rounded quaternions: the network reads the four numbers and the
+            # output is offset * input, so both want unit ones (float32 rounding is 1e-7)
+            frames = replace(frames, rot=(frames.rot / np.sqrt(n2)[..., None]).astype(frames.rot.dtype))
         t = frames.t
         if (st.last_t is None or t[0] > st.last_t) and (n == 1 or (t[1:] > t[:-1]).all()):
             return frames  # the common case: time moves forward

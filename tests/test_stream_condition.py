@@ -110,6 +110,14 @@ def test_stream_is_free_of_the_input_signs(walk):
     assert np.abs(a - b).max() < 1e-3  # cm
 
 
+def test_stream_is_free_of_the_input_quaternions_lengths(walk):
+    """The same walk with every quaternion scaled (0.7 to 1.6, a sender that does not normalise)
+    streams to the same motion: the stylizer normalises what it accepts."""
+    scale = np.random.default_rng(2).uniform(0.7, 1.6, walk.rot.shape[:2] + (1,))
+    a, b = _styled(walk, walk.rot), _styled(walk, walk.rot * scale)
+    assert np.abs(a - b).max() < 1e-3  # cm
+
+
 def test_stream_keeps_the_body_when_the_wrists_come_twisted(walk):
     """Both wrists turned 90 deg (a leaf joint: no joint position changes, but no training clip
     holds such a wrist): the styled body moves by under 3 cm on average from the untwisted
