@@ -47,10 +47,11 @@ class RemoteState:
     frames_out: int = 0
     rejected: int = 0
     frames_done: int = 0  # model frames denoised (StreamState.frames_done)
+    conditioned: int = 0  # StreamState.conditioned
 
 
 def _counters(st) -> tuple:
-    return (st.frames_in, st.frames_out, st.rejected, st.frames_done)
+    return (st.frames_in, st.frames_out, st.rejected, st.frames_done, st.conditioned)
 
 
 class _Worker:
@@ -332,8 +333,8 @@ class ProcessPool:
 
     @staticmethod
     def _mirror(st: RemoteState, c) -> RemoteState:
-        """st with the worker's counters c (frames_in, frames_out, rejected, frames_done)."""
-        return replace(st, **dict(zip(("frames_in", "frames_out", "rejected", "frames_done"), c)))
+        """st with the worker's counters c (frames_in, frames_out, rejected, frames_done, conditioned)."""
+        return replace(st, **dict(zip(("frames_in", "frames_out", "rejected", "frames_done", "conditioned"), c)))
 
     def step_many(self, items: list[tuple[PoseFrames, RemoteState]]) -> list:
         """As Stylizer.step_many; every worker with streams in `items` runs its share at once."""

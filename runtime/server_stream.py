@@ -24,6 +24,7 @@ import torch
 from umsd_live.adapters.base import OutFrame, Source, now, wall
 from umsd_live.model.motion.frames import PoseFrames
 from umsd_live.model.motion.quat import quat_slerp
+from umsd_live.model.motion.skeleton import NUM_JOINTS
 
 HISTORY_S = 4.0
 _NO_T = np.zeros(0)  # shared, read-only: an empty history
@@ -280,11 +281,21 @@ class AvatarStream:
         lat = s.summary(s.period_ms)
         dropped = s.dropped + self.source.counters.dropped
         lat_txt = "-" if lat["n"] == 0 else f"{lat['median_ms']:.1f}/{lat['p99_ms']:.1f} ms"
+        off = self.conditioned_share()
         line = (f"  [{self.name}] {self.source.kind:<4} in {s.period_in / period_s:5.1f} fps  out "
                 f"{s.period_out / period_s:5.1f} fps  latency med/p99 {lat_txt}  dropped {dropped}"
-                f"{'  STALE (holding last pose)' if self.stale else ''}  style {self.style}")
+                f"{'  STALE (holding last pose)' if self.stale else ''}  style {self.style}"
+                # a rig or tracker the data never had: say so (docs/unseen_rigs.md)
+                f"{f'  joints off the data range {100 * off:.0f} %' if off is not None and off >= 0.05 else ''}")
         s.period_ms, s.period_in, s.period_out = [], 0, 0
         return line
+
+    def conditioned_share(self) -> float | None:
+        """Of the joint rotations the model has seen, the share that lay outside the training
+        data's range and were moved into it (model/motion/condition.py); None without a model."""
+        st = self.state
+        c, done = getattr(st, "conditioned", None), getattr(st, "frames_done", 0)
+        return None if c is None else c / max(1, done * (NUM_JOINTS - 1))  # every joint but the Hips
 
     def stats_dict(self) -> dict:
         s = self.stats
@@ -292,7 +303,8 @@ class AvatarStream:
                 "fps": round(self.fps, 2), "frames_in": s.frames_in, "frames_out": s.frames_out,
                 "held_out": s.held_out, "stale": self.stale, "stale_events": s.stale_events,
                 "dropped_inbox": s.dropped, "source_counters": self.source.counters.as_dict(),
-                "latency": s.summary(s.latencies_ms), "style": self.style, "strength": self.strength}
+                "latency": s.summary(s.latencies_ms), "style": self.style, "strength": self.strength,
+                "conditioned_share": None if (c := self.conditioned_share()) is None else round(c, 4)}
 
 
 def _blend(r0, p0, r1, p1, w: float):

@@ -147,6 +147,7 @@ class StreamState:
     frames_in: int = 0
     frames_out: int = 0
     rejected: int = 0
+    conditioned: int = 0  # joint rotations the model saw moved into the data's range (condition.py)
 
     @property
     def frames_done(self) -> int:
@@ -395,8 +396,10 @@ class Stylizer:
         if len(grid):
             if self.settings.condition and self.limits is not None:
                 # the offsets are taken against this pose and applied to the input frames
-                rot_c, _ = condition(grid.rot, self.limits)
-                grid = PoseFrames(grid.t, rot_c.astype(grid.rot.dtype, copy=False), grid.root_pos)
+                rot_c, k = condition(grid.rot, self.limits)
+                if k:
+                    new["conditioned"] = st.conditioned + k
+                    grid = PoseFrames(grid.t, rot_c.astype(grid.rot.dtype, copy=False), grid.root_pos)
             feats, yaws, new["encoder"] = encode_frames(grid, st.encoder)
             new["grid_in"] = st.grid_in + tuple((float(grid.t[k]), grid.rot[k], grid.root_pos[k], float(yaws[k]))
                                                 for k in range(len(grid)))

@@ -152,3 +152,20 @@ def test_a_walk_through_another_rig_streams_to_the_same_motion(bandai_d2, rig):
     # relative to the Hips: the root path is scaled by the ratio of the rigs' leg lengths
     d = np.linalg.norm((pa - pa[:, :1]) - (pb - pb[:, :1]), axis=-1)
     assert d.mean() < 0.5, d.mean()
+
+
+def test_the_stream_counts_the_joints_it_conditioned(other_skeletons, walk):
+    """StreamState.conditioned (the server's `conditioned_share`), one frame a call as live:
+    mt19's collars and knees count, Bandai's walk barely does."""
+    from umsd_live.model.motion.frames import PoseFrames
+    from umsd_live.runtime.stream import Stylizer
+
+    sty = Stylizer.from_checkpoint()
+    shares = {}
+    for name, mo in (("mt19", read_canonical(other_skeletons / "mt19_walk_angry.bvh")), ("bandai", walk)):
+        fr = PoseFrames(np.arange(mo.num_frames) / mo.fps, mo.rot.astype(np.float32), mo.root_pos.astype(np.float32))
+        st = sty.init_state()
+        for a in range(mo.num_frames):
+            _, st = sty.step(fr.slice(a, a + 1), st)
+        shares[name] = st.conditioned / (st.frames_done * (NUM_JOINTS - 1))
+    assert shares["mt19"] > 0.1 and shares["bandai"] < 0.01

@@ -47,6 +47,24 @@ def test_pool_equals_in_process_stylizer(pool):
     assert np.abs(got[0].rot - got[1].rot).max() > 1e-3  # different styles: the check has teeth
 
 
+def test_the_pool_mirrors_the_conditioned_count(pool):
+    """The demo with both wrists turned 90 deg (outside every range the data reaches): the
+    workers' streams count the joints the model saw moved into range, as in-process ones do."""
+    from umsd_live.model.motion import quat_np as qn
+    from umsd_live.model.motion.skeleton import JOINTS
+
+    fr = demo_frames(1.0)
+    hands = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+    rot = fr.rot.copy()
+    rot[:, hands] = qn.mul(rot[:, hands], np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])).astype(np.float32)
+    fr = PoseFrames(fr.t, rot, fr.root_pos)
+    _, remote = _feed(pool.step_many, [pool.init_state(style="old", seed=0), pool.init_state(style="old", seed=1)], fr)
+    sty = Stylizer.from_checkpoint()
+    _, local = _feed(sty.step_many, [sty.init_state(style="old", seed=0)], fr)
+    assert local[0].conditioned > local[0].frames_done  # more than one joint a model frame
+    assert [st.conditioned for st in remote] == [local[0].conditioned] * 2
+
+
 def test_bad_input_and_controls(pool):
     fr = demo_frames(1.0)
     a, b = pool.init_state(seed=1), pool.init_state(seed=2)
