@@ -26,7 +26,6 @@ Both overall and on the styles only dataset-1 records.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 import numpy as np
@@ -125,11 +124,9 @@ def main(argv=None) -> int:
             "sra": round(100 * float(hit.mean()), 1), "sra_dataset1_only": round(100 * float(hit[only1].mean()), 1),
             "analogy_ratio_by_style": {S: round(float(ratios[[c[3] == S for c in cs]].mean()), 3)
                                        for S in sorted({c[3] for c in cs})}}
-    if a.json:
-        from umsd_live.model.eval.evaluate import write_json
+    from umsd_live.model.eval.evaluate import emit_json
 
-        write_json(result, a.json)
-    print(json.dumps(result, indent=1))
+    emit_json(result, a.json)
     return 0
 
 

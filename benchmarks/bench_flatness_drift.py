@@ -13,7 +13,6 @@ preceding section (the 2-process pool, 4-24 streams) runs first, as in `umsd ben
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
@@ -78,11 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     out["elapsed_s_total"] = round(t_end, 2)
     out["young_stream_first_10s_ms"] = med(y[y[:, 1] < 10, 2])
     out["young_stream_all_ms"] = med(y[:, 2])
-    if args.json:
-        from umsd_live.model.eval.evaluate import write_json
+    from umsd_live.model.eval.evaluate import emit_json
 
-        write_json(out, args.json)
-    print(json.dumps(out, indent=1))
+    emit_json(out, args.json)
     return 0
 
 

@@ -10,7 +10,6 @@ per call as live) with grounding on and off, interleaved in rounds.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -97,11 +96,9 @@ def main(argv=None) -> int:
     frames = demo_frames(a.seconds + 1.0)
     out = {"machine_noise": machine_noise(2.0), "grounding": grounding_cost(frames, a.seconds + 1.0),
            "fast_vs_ref": twin_costs(frames, a.seconds + 1.0), "stylizer_step": step_costs(frames, a.seconds)}
-    if a.json:
-        from umsd_live.model.eval.evaluate import write_json
+    from umsd_live.model.eval.evaluate import emit_json
 
-        write_json(out, a.json)
-    print(json.dumps(out, indent=1))
+    emit_json(out, a.json)
     return 0
 
 

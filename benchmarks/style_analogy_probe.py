@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 
 import numpy as np
@@ -85,11 +84,9 @@ def main(argv=None) -> int:
         "sra_dataset1_only_styles": round(100 * float(np.mean([h for t in only1 for h in hits[t]])), 1),
         "dataset1_only_styles": sorted(only1),
         "predicted": dict(collections.Counter(str(y) for y in pred).most_common())}
-    if a.json:
-        from umsd_live.model.eval.evaluate import write_json
+    from umsd_live.model.eval.evaluate import emit_json
 
-        write_json(out, a.json)
-    print(json.dumps(out, indent=1))
+    emit_json(out, a.json)
     return 0
 
 

@@ -20,7 +20,6 @@ but the hands) moves from the untwisted walk's (cm).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -176,11 +175,9 @@ def main(argv=None) -> int:
         out["step_cost"][Path(name).name] = step_cost(stys, mo)
     if a.png and drawn:
         draw(a.png, *drawn)
-    if a.json:
-        from umsd_live.model.eval.evaluate import write_json
+    from umsd_live.model.eval.evaluate import emit_json
 
-        write_json(out, a.json)
-    print(json.dumps(out, indent=1))
+    emit_json(out, a.json)
     return 0
 
 

@@ -12,6 +12,8 @@ from umsd_live.model.motion.condition import MARGIN_DEG, condition, condition_re
 from umsd_live.model.motion.reader import read_canonical
 from umsd_live.model.motion.skeleton import JOINTS, NUM_JOINTS, Motion
 
+from floats import assert_same_bits
+
 HANDS = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
 
 
@@ -40,7 +42,8 @@ def test_condition_leaves_real_motion_alone(bandai_d1, bandai_d2, limits):
         # another CPU's arctan2; every other joint is decided, and an untouched one is copied bits
         excess = _box_excess(rot, limits)
         inside, outside = excess < np.radians(MARGIN_DEG) - 1e-9, excess > np.radians(MARGIN_DEG) + 1e-9
-        assert np.array_equal(out[:, 0], rot[:, 0]) and np.array_equal(out[:, 1:][inside], rot[:, 1:][inside])
+        assert_same_bits(out[:, 0], rot[:, 0], p.name)  # copies: the Hips and every joint inside
+        assert_same_bits(out[:, 1:][inside], rot[:, 1:][inside], p.name)
         assert (out[:, 1:][outside] != rot[:, 1:][outside]).any(-1).all()
         assert int(outside.sum()) <= n <= int((~inside).sum())
         moved, total = moved + n, total + rot.shape[0] * (NUM_JOINTS - 1)

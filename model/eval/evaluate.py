@@ -433,6 +433,13 @@ def write_json(result: dict, path: str) -> None:
         json.dump(result, f, indent=1, default=lambda o: asdict(o) if hasattr(o, "__dataclass_fields__") else str(o))
 
 
+def emit_json(result: dict, path: str | None) -> None:
+    """A benchmark's result: written to `path` when one is given, and printed."""
+    if path:
+        write_json(result, path)
+    print(json.dumps(result, indent=1))
+
+
 def as_validation(ds):
     """Every clip of ds as a validation clip (a held-out evaluation folder)."""
     from dataclasses import replace

@@ -29,33 +29,18 @@ import numpy as np
 
 from . import quat_np as qn
 from .ground import BodyLimits, qexp, qlog
-from .ground_fast import _inner_box, _mul, _qexp
+from .ground_fast import _lim_consts, _mul, _qexp
 
 MARGIN_DEG = 5.0  # beyond the data's box before a joint is moved: real motion stays bit for bit
-_CACHE: list = [None, None, None]  # [the BodyLimits last seen, its margin, its constants as floats]
-
-
-def _consts(lim: BodyLimits, margin_deg: float):
-    """Per joint 1..J-1: (j, mean, ball, lo, hi, inner box) of the widened box, as floats."""
-    if _CACHE[0] is not lim or _CACHE[1] != margin_deg:  # identity: the limits load once per stylizer
-        m = math.radians(margin_deg)
-        lo, hi = (lim.lo - m).tolist(), (lim.hi + m).tolist()
-        rows = []
-        for j in range(1, len(lo)):
-            r_in = min(min(-a, b) for a, b in zip(lo[j], hi[j])) - 1e-9
-            ball = math.cos(0.5 * r_in) if r_in > 0 else 2.0
-            rows.append((j, tuple(lim.mean[j].tolist()), ball, tuple(lo[j]), tuple(hi[j]), _inner_box(lo[j], hi[j])))
-        _CACHE[:] = [lim, margin_deg, tuple(rows)]
-    return _CACHE[2]
-
-
 def condition(rot: np.ndarray, lim: BodyLimits, margin_deg: float = MARGIN_DEG) -> tuple[np.ndarray, int]:
     """`condition_ref`, frame by frame in floats: the same joints moved, the same rotations to
     1e-12 (tests/test_stream_condition.py). Returns `rot` itself when nothing moves."""
-    joints = _consts(lim, margin_deg)
+    joints, _ = _lim_consts(lim, math.radians(margin_deg))  # the body limits' constants, widened
     out, n = rot, 0
     for f in range(rot.shape[0]):
         q = rot[f].tolist()
+        # the test of ground_fast._limits, written out for the same reason (calls cost more than
+        # the arithmetic); only the clip differs (no widening to the input's own pose here)
         for j, (aw, ax, ay, az), ball, (l0, l1, l2), (h0, h1, h2), (w_in, L0, L1, L2, H0, H1, H2) in joints:
             bw, bx, by, bz = q[j]
             w = aw * bw + ax * bx + ay * by + az * bz  # mean . q, the w of conj(mean) * q

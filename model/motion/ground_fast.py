@@ -166,23 +166,27 @@ def _pole(hip, knee, ankle, toe):
 # ---------------------------------------------------------------------------------------
 # body limits (ground.apply_limits), one frame of all J joints as nested floats
 
-_LIM_CACHE: list = [None, None]  # [the BodyLimits last seen, its constants as floats]
+_LIM_CACHE: dict = {}  # margin (rad) -> (the BodyLimits last seen, its constants as floats)
 _SPINE_OFFS = [tuple(float(x) for x in OFFSETS[j]) for j in (1, 2, 3)]
 _HEAD_OFF = tuple(float(x) for x in OFFSETS[HEAD])
 
 
-def _lim_consts(lim: BodyLimits):
-    if _LIM_CACHE[0] is not lim:  # identity, not equality: the limits are loaded once per stylizer
+def _lim_consts(lim: BodyLimits, margin: float = 0.0):
+    """The limits' per-joint constants as floats, for the data's box widened by `margin` (rad)
+    on every side: 0 here, model/motion/condition.py's margin for the model's input."""
+    hit = _LIM_CACHE.get(margin)
+    if hit is None or hit[0] is not lim:  # identity, not equality: the limits are loaded once per stylizer
+        lo, hi = lim.lo - margin, lim.hi + margin
         # the ball inside each joint's box (log map about its mean): a rotation of angle under
         # r_in has every log component under r_in, so it is inside the box; cos(r_in / 2) is
         # the |w| of conj(mean) * q it needs (a box that does not hold the mean: never, 2.0)
-        r_in = np.minimum(-lim.lo, lim.hi).min(-1) - 1e-9  # (J,) rad
+        r_in = np.minimum(-lo, hi).min(-1) - 1e-9  # (J,) rad
         ball = [math.cos(0.5 * r) if r > 0 else 2.0 for r in r_in.tolist()]
         # per joint 1..J-1: (j, mean, ball, lo, hi, inner) as tuples, zipped once, not indexed per frame
         joints = tuple((j, tuple(m), b, tuple(l), tuple(h), _inner_box(l, h)) for j, m, b, l, h in
-                       zip(range(len(ball)), lim.mean.tolist(), ball, lim.lo.tolist(), lim.hi.tolist()))[1:]
-        _LIM_CACHE[0], _LIM_CACHE[1] = lim, (joints, math.radians(float(lim.tilt_max)))
-    return _LIM_CACHE[1]
+                       zip(range(len(ball)), lim.mean.tolist(), ball, lo.tolist(), hi.tolist()))[1:]
+        hit = _LIM_CACHE[margin] = (lim, (joints, math.radians(float(lim.tilt_max))))
+    return hit[1]
 
 
 def _inner_box(lo, hi):
