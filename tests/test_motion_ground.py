@@ -54,7 +54,7 @@ def test_ik_reaches_a_reachable_target_within_1mm_and_keeps_bone_lengths(bandai_
     d /= np.linalg.norm(d, axis=-1, keepdims=True)
     target = hip + d * (L * rng.uniform(0.4, 0.9, hip.shape[:2]))[..., None]
     r1, r2 = G.two_bone_ik(hip, knee, ankle, target, np.broadcast_to(G._L1, hip.shape[:2]),
-                           np.broadcast_to(G._L2, hip.shape[:2]), G.knee_pole(hip, knee, ankle, toe))
+                           np.broadcast_to(G._L2, hip.shape[:2]), G.knee_pole(hip, knee, ankle, wr[:, :, 0]))
     thigh = qn.mul(r1, wr[:, :, 0])
     shin = qn.mul(r2, qn.mul(r1, wr[:, :, 1]))
     # apply as local rotations and run the skeleton's own FK: the ankle lands on the target
@@ -162,6 +162,59 @@ def test_streamed_walk_keeps_each_plant_within_1cm(bandai_d2):
     print(f"{n_seg} toe contacts, largest ground-plane movement inside one {worst:.3f} cm, "
           f"largest height off the performer's {worst_y:.3f} cm")
     assert n_seg >= 6 and worst < 1.0 and worst_y < 1.0
+
+
+def test_knee_hinge_is_the_datas_bent_knee_direction(data_dir):
+    """KNEE_HINGE recomputed: the mean direction, in the thigh's world frame, of the knee's offset
+    from the hip-ankle line over bent knees (over 8 cm), on every sixth training clip."""
+    from umsd_live.model.motion.dataset import parse_name, split_of
+
+    files = sorted((data_dir / "bandai").glob("dataset-*/*.bvh"))
+    got = {0: [], 1: []}
+    for f in files[::6]:
+        d, c, s, _, t = parse_name(f.name)
+        if split_of(d, c, s, t) != "train":
+            continue
+        m = _clip(f)
+        pos, wr = G.leg_fk(m.rot, m.root_pos)
+        h, k, a = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
+        u = (a - h) / np.linalg.norm(a - h, axis=-1, keepdims=True)
+        off = (k - h) - ((k - h) * u).sum(-1, keepdims=True) * u
+        n = np.linalg.norm(off, axis=-1)
+        for L in (0, 1):
+            bent = n[:, L] > 8.0
+            got[L].append(qn.rotate(qn.conj(wr[bent, L, 0]), off[bent, L] / n[bent, L][:, None]))
+    for L in (0, 1):
+        v = np.concatenate(got[L])
+        mean = v.mean(0)
+        assert len(v) > 5000 and np.linalg.norm(mean) > 0.95  # concentrated: a hinge
+        ang = np.degrees(np.arccos(np.clip(mean / np.linalg.norm(mean) @ G.KNEE_HINGE[L], -1, 1)))
+        assert ang < 2.0, (L, ang)
+
+
+def test_a_kick_streamed_through_the_ik_keeps_its_knees(bandai_d1):
+    """A kick (the leg raised straight to 80-110 cm) through the student with grounding, against
+    the same without it and the input: no leg joint jumps more than 15 cm a frame past what both
+    do at that frame. The knee's side came from the styled leg alone, and where the model had
+    put that foot back on the floor, the IK swung the rebuilt knee round the raised leg: 40 cm
+    in one frame, 14 frames of the clip over 10 cm (5 after the hinge and the agreement, at most 11.9 cm)."""
+    from umsd_live.model.motion.ground import GroundSettings
+    from umsd_live.model.motion.skeleton import JOINTS
+    from umsd_live.runtime.stream import StreamSettings, Stylizer
+    from umsd_live.runtime.stream_cli import stream_clip
+
+    m = _clip(bandai_d1 / "dataset-1_kick_normal_001.bvh")
+    legs = [JOINTS.index(f"{n}_{s}") for s in "LR" for n in ("LowerLeg", "Foot", "Toes")]
+    P = {}
+    for on in (True, False):
+        sty = Stylizer.from_checkpoint(settings=StreamSettings(ground=GroundSettings(enabled=on)))
+        P[on] = stream_clip(sty, sty.init_state("normal"), m).positions()[:m.num_frames]
+    step = lambda p: np.linalg.norm(np.diff(p[:, legs], axis=0), axis=-1)  # noqa: E731 (T - 1, 6) cm a frame
+    past = step(P[True]) - np.maximum(step(m.positions()), step(P[False]))
+    print(f"worst leg joint step past the input's and the raw output's: {past.max():.1f} cm; "
+          f"frames over 10 cm: {int((past.max(1) > 10).sum())}")
+    assert m.positions()[:, legs[5], 1].max() > 80  # the clip does kick
+    assert past.max() < 15.0
 
 
 def test_strength_two_stays_inside_the_body_limits(bandai_d2):

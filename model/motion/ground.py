@@ -312,11 +312,27 @@ def apply_limits(rot: np.ndarray, in_rot: np.ndarray, lim: BodyLimits) -> np.nda
 # ---------------------------------------------------------------------------------------
 # leg IK
 
-def knee_pole(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, toe: np.ndarray) -> np.ndarray:
-    """The side a knee bends to (..., 3): where the knee stands off the hip-ankle line, plus a
-    little of where the foot points, which decides when the leg is (nearly) straight, so the
-    pole never swings round the leg from one frame to the next."""
-    return (knee - 0.5 * (hip + ankle)) + 0.2 * (toe - ankle)
+# The direction a knee bends, in its thigh's frame, per leg (left, right): the mean over the
+# training clips' bent knees (over 8 cm off the hip-ankle line) of that offset's direction, in
+# the hip joint's world frame. 95 % of those frames bend within 16 deg of it (99 %: 33 deg);
+# tests/test_motion_ground.py recomputes it from the data.
+KNEE_HINGE = np.array([[0.3411, 0.0, 0.9400], [-0.3492, 0.0, -0.9370]])
+HINGE_CM = 10.0  # its weight in knee_pole: a bent knee's own side wins, a straight leg's hinge decides
+# The styled knee's side is the IK's only while the styled leg points where the IK sends it: its
+# hip -> ankle within POLE_AGREE[0] of hip -> target fully, beyond POLE_AGREE[1] not at all (then
+# the performer's, whose leg does reach there). A model that put a kicking foot back on the floor
+# left a bent knee pointing anywhere round the raised leg the IK rebuilt (40 cm knee jumps a frame).
+POLE_AGREE = (math.cos(math.radians(20.0)), math.cos(math.radians(50.0)))
+
+
+def knee_pole(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, thigh: np.ndarray) -> np.ndarray:
+    """The side a knee bends to (..., L, 3) from world hip, knee, ankle (..., L, 3) and the thigh's
+    world rotation (..., L, 4): where the knee stands off the hip-ankle line, plus HINGE_CM of the
+    hinge's direction (KNEE_HINGE turned by the thigh). A straight leg has no side of its own: its
+    knee wanders a few cm either side of the line, and a kicking or dancing leg that crossed it
+    swung the solved knee 40 cm round the leg in one frame. The hinge turns with the thigh, so
+    it is continuous, and it is where a real knee bends."""
+    return (knee - 0.5 * (hip + ankle)) + HINGE_CM * qn.rotate(thigh, KNEE_HINGE)
 
 
 SOFT = 0.97  # soft IK starts at this fraction of the leg's length
@@ -487,8 +503,9 @@ def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, ro
     hipw, kw, aw = pos[:, :, 0], pos[:, :, 1], pos[:, :, 2]
     # the knee bends to the side the styled knee does, blended with the performer's by pole_style
     # (unit poles, so neither wins by its length)
-    pole = _blend_pole(knee_pole(*(in_pos[:, :, i] for i in range(4))), knee_pole(*(pos[:, :, i] for i in range(4))),
-                       s.pole_style)
+    pole = _blend_pole(knee_pole(*(in_pos[:, :, i] for i in range(3)), in_wr[:, :, 0]),
+                       knee_pole(*(pos[:, :, i] for i in range(3)), wr[:, :, 0]),
+                       s.pole_style * pole_agreement(aw - hipw, tgt - hipw))
     r1, r2 = two_bone_ik(hipw, kw, aw, tgt, _L1, _L2, pole)
     thigh = qn.mul(r1, wr[:, :, 0])  # (N, L, 4) world
     shin = qn.mul(r2, qn.mul(r1, wr[:, :, 1]))
@@ -527,10 +544,18 @@ def ground_frames_ref(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, ro
     return out, root, C, new
 
 
-def _blend_pole(p_in: np.ndarray, p_sty: np.ndarray, share: float) -> np.ndarray:
-    """Knee poles (..., 3) of the performer and of the styled pose -> the one the IK uses."""
-    if share <= 0:
-        return p_in
+def pole_agreement(leg: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """(..., 3) the styled leg's hip -> ankle and the IK's hip -> target -> (...) in [0, 1]: how
+    much the styled knee's side counts (POLE_AGREE, smoothstep in the cosine)."""
+    c = (leg * want).sum(-1) / np.maximum(_norm(leg, axis=-1) * _norm(want, axis=-1), 1e-9)
+    x = np.clip((c - POLE_AGREE[1]) / (POLE_AGREE[0] - POLE_AGREE[1]), 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _blend_pole(p_in: np.ndarray, p_sty: np.ndarray, share) -> np.ndarray:
+    """Knee poles (..., 3) of the performer and of the styled pose, the styled one's share (a
+    number or (...)) -> the one the IK uses (unit poles, so neither wins by its length)."""
+    share = np.asarray(share, np.float64)[..., None]
     u_in = p_in / np.maximum(_norm(p_in, axis=-1, keepdims=True), 1e-9)
     u_sty = p_sty / np.maximum(_norm(p_sty, axis=-1, keepdims=True), 1e-9)
     return (1.0 - share) * u_in + share * u_sty
@@ -575,7 +600,7 @@ def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root
 
 
 __all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_frames_ref", "ground_motion",
-           "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "leg_fk", "torso_tilt", "LIMITS_PATH"]
+           "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "knee_pole", "pole_agreement", "KNEE_HINGE", "leg_fk", "torso_tilt", "LIMITS_PATH"]
 
 
 def main(argv=None) -> int:

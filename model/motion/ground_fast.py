@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from .ground import (ANKLE_REST, HEAD, LEGS, NECK, REST_L, SOFT, TOE_REST, BodyLimits, GroundSettings,
-                     GroundState, _LEG_OFFS, _L1, _L2)
+from .ground import (ANKLE_REST, HEAD, HINGE_CM, KNEE_HINGE, LEGS, NECK, POLE_AGREE, REST_L, SOFT, TOE_REST,
+                     BodyLimits, GroundSettings, GroundState, _LEG_OFFS, _L1, _L2)
 from .skeleton import LEFT_HIP, OFFSETS, RIGHT_HIP
 
 _J9 = [0] + [j for leg in LEGS for j in leg]  # Hips, then each leg's hip, knee, ankle, toe
@@ -31,7 +31,9 @@ _OFF = [[tuple(float(x) for x in _LEG_OFFS[L, i]) for i in range(4)] for L in ra
 _L1S, _L2S = [float(x) for x in _L1], [float(x) for x in _L2]
 _LF = [math.sqrt(sum(x * x for x in _OFF[L][3])) for L in range(2)]  # foot length, ankle -> toe
 _LL = [a + b for a, b in zip(_L1S, _L2S)]  # (L,) leg length
+_HINGE = [tuple(HINGE_CM * float(x) for x in KNEE_HINGE[L]) for L in range(2)]  # (L, 3) scaled, thigh frame
 _REACH_SOFT = [SOFT * x + 0.2 for x in _LL]
+_AGREE_LO, _AGREE_SPAN = POLE_AGREE[1], POLE_AGREE[0] - POLE_AGREE[1]
 _DEFAULT = GroundSettings()
 _ACROSS = tuple(float(x) for x in OFFSETS[LEFT_HIP] - OFFSETS[RIGHT_HIP])  # quat_np.heading_angle's axis
 
@@ -156,11 +158,11 @@ def _out_index(N, J):
     return _OUT_INDEX[N, J]
 
 
-def _pole(hip, knee, ankle, toe):
-    """ground.knee_pole."""
-    return ((knee[0] - 0.5 * (hip[0] + ankle[0])) + 0.2 * (toe[0] - ankle[0]),
-            (knee[1] - 0.5 * (hip[1] + ankle[1])) + 0.2 * (toe[1] - ankle[1]),
-            (knee[2] - 0.5 * (hip[2] + ankle[2])) + 0.2 * (toe[2] - ankle[2]))
+def _pole(hip, knee, ankle, thigh, L):
+    """ground.knee_pole of leg L."""
+    h0, h1, h2 = _rot(thigh, _HINGE[L])
+    return ((knee[0] - 0.5 * (hip[0] + ankle[0])) + h0, (knee[1] - 0.5 * (hip[1] + ankle[1])) + h1,
+            (knee[2] - 0.5 * (hip[2] + ankle[2])) + h2)
 
 
 # ---------------------------------------------------------------------------------------
@@ -425,26 +427,27 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
         hips_w = qs[0]
         res = []
         for L in range(2):
-            (sp, sr), (ip, _) = fk[L], fk_in[L]
+            (sp, sr), (ip, ir) = fk[L], fk_in[L]
             hip, knee, ankle = (sp[0][0], sp[0][1] - drop, sp[0][2]), (sp[1][0], sp[1][1] - drop, sp[1][2]), \
                 (sp[2][0], sp[2][1] - drop, sp[2][2])
-            if share >= 1.0:  # the twin's 0 * u_in + u_s, exactly
-                # _unit(_pole(*sp), 1e-9) written out: the drop moves all four joints alike, so the pole keeps
-                (h0, h1, h2), (k0, k1, k2), (a0, a1, a2), (t0, t1, t2) = sp
-                p0 = (k0 - 0.5 * (h0 + a0)) + 0.2 * (t0 - a0)
-                p1 = (k1 - 0.5 * (h1 + a1)) + 0.2 * (t1 - a1)
-                p2 = (k2 - 0.5 * (h2 + a2)) + 0.2 * (t2 - a2)
-                pn = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-                if pn < 1e-9:
-                    pn = 1e-9
-                pole = (p0 / pn, p1 / pn, p2 / pn)
-            elif share > 0:
-                u_in, u_s = _unit(_pole(*ip), 1e-9), _unit(_pole(*sp), 1e-9)
-                pole = ((1.0 - share) * u_in[0] + share * u_s[0], (1.0 - share) * u_in[1] + share * u_s[1],
-                        (1.0 - share) * u_in[2] + share * u_s[2])
-            else:
-                pole = _pole(*ip)
             tgt = tgts[L]
+            # the drop moves hip, knee and ankle alike, so the styled pole is the undropped pose's
+            w = share
+            if share > 0:  # ground.pole_agreement: the styled side counts while its leg points at the target
+                v0, v1, v2 = ankle[0] - hip[0], ankle[1] - hip[1], ankle[2] - hip[2]
+                g0, g1, g2 = tgt[0] - hip[0], tgt[1] - hip[1], tgt[2] - hip[2]
+                nn = math.sqrt((v0 * v0 + v1 * v1 + v2 * v2) * (g0 * g0 + g1 * g1 + g2 * g2))
+                x = ((v0 * g0 + v1 * g1 + v2 * g2) / (nn if nn > 1e-9 else 1e-9) - _AGREE_LO) / _AGREE_SPAN
+                x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
+                w = share * x * x * (3.0 - 2.0 * x)
+            if w >= 1.0:  # the twin's 0 * u_in + u_s, exactly
+                pole = _unit(_pole(sp[0], sp[1], sp[2], sr[0], L), 1e-9)
+            elif w > 0:
+                u_in, u_s = _unit(_pole(ip[0], ip[1], ip[2], ir[0], L), 1e-9), _unit(_pole(sp[0], sp[1], sp[2], sr[0], L), 1e-9)
+                pole = ((1.0 - w) * u_in[0] + w * u_s[0], (1.0 - w) * u_in[1] + w * u_s[1],
+                        (1.0 - w) * u_in[2] + w * u_s[2])
+            else:
+                pole = _pole(ip[0], ip[1], ip[2], ir[0], L)
             l1, l2 = _L1S[L], _L2S[L]
             D = (tgt[0] - hip[0], tgt[1] - hip[1], tgt[2] - hip[2])
             d = math.sqrt(D[0] * D[0] + D[1] * D[1] + D[2] * D[2])
