@@ -326,3 +326,25 @@ def test_xfer_pairs_are_the_inference_task(motion_dataset):
     assert 30 < counts[0] < 90 and 55 < counts[1] < 125 and 115 < counts[2] < 185
     with pytest.raises(ValueError, match="non-negative"):
         s.sample(4, "mixed", mix=(1, -1, 0))
+
+
+def test_pair_sampler_balanced_dcc_holds_every_content_alike(motion_dataset):
+    """balance_dcc: dcc items draw the content uniformly. Drawn by clip, the six contents recorded
+    once, in `normal` only (punch, kick, slash, dance, call, respond), are about 1 % of the items."""
+    ds = motion_dataset
+    contents = sorted({ds.clips[i].content for i in ds.indices("train")})
+    rare = {c for c in contents if sum(ds.clips[i].content == c for i in ds.indices("train")) <= 2}
+    assert {"punch", "kick", "dance-short"} <= rare
+    share = {}
+    for bal in (False, True):
+        s = PairSampler(ds, "train", window=24, seed=2, balance_dcc=bal)
+        b = s.sample(1500, "dcc")
+        got = [ds.clips[int(i)].content for i in b.content_clip]
+        share[bal] = np.mean([c in rare for c in got])
+        assert_same_bits(b.target, b.content)  # still the identity: the target is the content
+        for k in range(0, 1500, 50):
+            a, e = ds.clips[int(b.content_clip[k])], ds.clips[int(b.style_clip[k])]
+            assert a.style == e.style  # the example has the content's own style
+    n = len(rare) / len(contents)  # the uniform share, 6 / 22
+    assert share[False] < 0.05
+    assert abs(share[True] - n) < 0.05, (share, n)

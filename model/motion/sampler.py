@@ -107,7 +107,7 @@ class PairSampler(_Base):
 
     def __init__(self, ds, split: str = "train", window: int = 60, seed: int = 0, align: str = "linear",
                  aligned=None, progress: bool = False, compose: bool = False, normal_anchors: float | None = None,
-                 balance_styles: bool = False, balance_examples: bool = False):
+                 balance_styles: bool = False, balance_examples: bool = False, balance_dcc: bool = False):
         super().__init__(ds, split, window, seed)
         if align not in ("linear", "dtw"):
             raise ValueError(f"align must be 'linear' or 'dtw', got {align!r}")
@@ -124,6 +124,11 @@ class PairSampler(_Base):
             same = by_style[clips[i].style]
             p = [j for j in same if clips[j].content != clips[i].content]
             self.dcc_partners[i] = p or [j for j in same if j != i] or [i]
+        # balance_dcc: dcc items draw a content uniformly, then a clip of it. Drawn by clip, the
+        # contents recorded only once and only in `normal` (punch, kick, slash, dance, call, respond:
+        # 6 of 631 training clips) came up in about 1 dcc item of 500, and the student, restyling a
+        # punch as `normal`, dropped the guard (hands 40 cm off: benchmarks/content_hold_probe.py)
+        self._dcc_contents = [by_content[c] for c in sorted(by_content)] if balance_dcc else None
         # dsc partners: same content, different style (none for single-style contents)
         self.dsc_partners = {i: [j for j in by_content[clips[i].content] if clips[j].style != clips[i].style]
                              for i in self.idx}
@@ -222,6 +227,10 @@ class PairSampler(_Base):
         elif kind == 1:
             a = self.dsc_anchors[int(self.rng.integers(len(self.dsc_anchors)))]
             ps = self.dsc_partners[a]
+        elif self._dcc_contents is not None:
+            clips = self._dcc_contents[int(self.rng.integers(len(self._dcc_contents)))]
+            a = clips[int(self.rng.integers(len(clips)))]
+            ps = self.dcc_partners[a]
         else:
             a = self.idx[int(self.rng.integers(len(self.idx)))]
             ps = self.dcc_partners[a]

@@ -133,6 +133,9 @@ class DistillSettings:
                                             "1 = no teacher samples")
     paired_dcc: float = setting(0.2, help="share of those paired windows whose style example has the content's own "
                                           "style (target = the content)")
+    paired_dcc_balance: bool = setting(False, action="store_true", help="those dcc windows draw their content "
+                                       "uniformly (then a clip of it), so the contents recorded once, in one style "
+                                       "(punch, kick, dance), are held as often as the walks")
     paired_direct: bool = setting(False, action="store_true", help="paired windows from normal <-> styled pairs only, "
                                   "anchors drawn uniformly (no styled -> styled pairs composed through a normal take)")
     paired_balance: bool = setting(False, action="store_true", help="paired transfer windows draw their target style "
@@ -338,7 +341,8 @@ def _with_paired(pool: dict | None, args, norm, ds, out: Path, main: bool = True
     n = args.pool if pool is None else paired_rows(args.paired_share, pool["x0"].shape[0])
     paired = _saved_rows(out / "paired_pool.pt", args.resume, main, lambda: build_paired_pool(
         norm, ds, n, args.window, args.seed, dcc_share=args.paired_dcc, progress=main, compose=not args.paired_direct,
-        balance_styles=args.paired_balance, balance_examples=args.paired_example_balance))
+        balance_styles=args.paired_balance, balance_examples=args.paired_example_balance,
+        balance_dcc=args.paired_dcc_balance))
     for share, name, build in ((args.free_share, "free_pool.pt", build_free_rows),
                                (args.analogy_share, "analogy_pool.pt",
                                 lambda *a: build_analogy_rows(*a, unrecorded_only=args.analogy_unrecorded))):
@@ -527,6 +531,7 @@ def _run(args, env: "dist.DistEnv") -> int:
                                  "paired_share": args.paired_share, "paired_dcc": args.paired_dcc,
                                  "paired_direct": bool(args.paired_direct), "paired_balance": bool(args.paired_balance),
                                  "paired_mirror": bool(args.paired_mirror),
+                                 "paired_dcc_balance": bool(args.paired_dcc_balance),
                                  "paired_example_balance": bool(args.paired_example_balance),
                                  "style_weight": args.style_weight, "free_share": args.free_share,
                                  "free_keep": args.free_keep, "analogy_share": args.analogy_share,

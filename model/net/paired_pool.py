@@ -33,11 +33,13 @@ FREE = "free"  # (N,) bool an unpaired row (build_free_rows): x0 is the content,
 
 def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float = 0.2, bs: int = 64,
                       progress: bool = True, compose: bool = True, normal_anchors: float = 0.5,
-                      balance_styles: bool = False, balance_examples: bool = False) -> dict[str, torch.Tensor]:
+                      balance_styles: bool = False, balance_examples: bool = False,
+                      balance_dcc: bool = False) -> dict[str, torch.Tensor]:
     """n windows: (1 - dcc_share) DTW-aligned transfer items, dcc_share dcc items -> pool rows (KEYS).
     compose=False: normal <-> styled pairs only, anchors drawn uniformly (the first paired stage's pool).
     balance_styles: transfer targets drawn uniformly over styles; balance_examples: their style
-    examples drawn uniformly over the datasets that record the style (PairSampler)."""
+    examples drawn uniformly over the datasets that record the style; balance_dcc: dcc items drawn
+    uniformly over the contents (PairSampler)."""
     from tqdm import tqdm
 
     from umsd_live.model.motion.sampler import PairSampler
@@ -46,7 +48,7 @@ def build_paired_pool(norm, ds, n: int, window: int, seed: int, dcc_share: float
         raise ValueError(f"dcc share must be in [0, 1), got {dcc_share}")
     sampler = PairSampler(ds, "train", window, seed=seed + 29, align="dtw", progress=progress, compose=compose,
                           normal_anchors=normal_anchors if compose else None, balance_styles=balance_styles,
-                          balance_examples=balance_examples)
+                          balance_examples=balance_examples, balance_dcc=balance_dcc)
     g = torch.Generator().manual_seed(seed + 31)
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in KEYS + (LABEL,)}
     have = 0
