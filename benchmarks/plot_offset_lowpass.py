@@ -1,5 +1,5 @@
 """The runtime's style-offset low-pass, old (one stage, 0.1 s) against the default (two stages of
-0.05 s): analytic gain and the gain measured through Stylizer._smooth on 4-degree sinusoids.
+StreamSettings.smooth_s, 0.055 s): analytic gain and the gain measured through Stylizer._smooth on 4-degree sinusoids.
 
     .venv/bin/python benchmarks/plot_offset_lowpass.py   # -> docs/eval/offset_lowpass.png
 """
@@ -48,7 +48,9 @@ def main():
     fm = np.array([0.5, 1, 2, 3, 5, 7, 10, 13])
     fig, ax = plt.subplots(figsize=(7, 4))
     for (tau, n, lab, c) in ((0.1, 1, "before: 1 stage, 0.1 s (delay 84 ms)", "tab:gray"),
-                             (0.05, 2, "default: 2 stages, 0.05 s (delay 70 ms)", "tab:blue")):
+                             (0.05, 2, "2 stages, 0.05 s (delay 70 ms; the default until stage 6)", "tab:cyan"),
+                             (StreamSettings().smooth_s, 2, f"default: 2 stages, {StreamSettings().smooth_s} s (delay 80 ms)",
+                              "tab:blue")):
         ax.plot(f, gain(tau, n, f), color=c, label=lab)
         ax.plot(fm, [measured(sty, tau, n, x) for x in fm], "o", color=c, ms=4)
     ax.axvspan(1, 3, color="tab:green", alpha=0.1, label="gait / style motion (1-3 Hz)")

@@ -98,8 +98,11 @@ class StreamSettings:
     # latency is unchanged. Two stages of 0.05 s against the single 0.1 s stage used before, at
     # the 30 fps grid: less delay at low frequencies (70 against 84 ms), more of the style's
     # own 1-3 Hz motion kept (gain 0.73 against 0.63 at 2 Hz), the same at 5 Hz (0.32) and
-    # less of the jitter near 15 Hz (0.10 against 0.17).
-    smooth_s: float = 0.05
+    # less of the jitter near 15 Hz (0.10 against 0.17). 0.055 s since the stage-6 student
+    # (docs/eval/paired_student.md): its jerk ratio on the evaluation's pairs was 1.211 at
+    # 0.05, over the grounding issue's 1.2, and 1.178 at 0.055, for 80 ms of style delay at low
+    # frequencies instead of 70 (gain 0.69 at 2 Hz, 0.28 at 5 Hz, 0.09 at 15 Hz).
+    smooth_s: float = 0.055
     smooth_stages: int = 2
     crossfade_s: float = 0.5
     # grounding after the model (model/motion/ground.py): the performer's foot plants locked,

@@ -119,3 +119,23 @@ def test_style_bank_and_strength(bandai_d2):
     src = _world(fr)
     d_full, d_half, d_zero = (np.abs(x - src).mean() for x in (full, half, zero))
     assert d_zero < 1e-3 and d_zero < d_half < d_full
+
+
+def test_a_punch_restyled_as_its_own_style_keeps_its_guard(bandai_d1):
+    """Restyling a normal take as `normal` asks for the take back. The validation punch (a guard
+    held up, strikes thrown) through the committed student: its hands stay within 22 cm of the
+    performer's on average, in the body frame. The stage-5 student, which had seen punches in
+    about 1 identity window in 500, dropped the guard: 40.0 cm, elbows unbent by 75-89 deg
+    (benchmarks/content_hold_probe.py; stage 6: 14.1)."""
+    from umsd_live.model.eval.metrics import body_frame
+    from umsd_live.model.motion.skeleton import JOINTS
+    from umsd_live.runtime.stream_cli import stream_clip
+
+    m = canonical_from_bvh(read_bvh(bandai_d1 / "dataset-1_punch_normal_002.bvh"))
+    sty = Stylizer.from_checkpoint()
+    out = stream_clip(sty, sty.init_state("normal"), m)
+    hands = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+    T = m.num_frames
+    d = np.linalg.norm(body_frame(out.positions()[:T])[:, hands] - body_frame(m.positions()[:T])[:, hands], axis=-1)
+    print(f"hands from the performer's: mean {d.mean():.1f} cm")
+    assert d.mean() < 22.0

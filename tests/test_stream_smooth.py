@@ -54,7 +54,7 @@ def _measured_gain(sty, settings, f: float, n: int = 600) -> float:
     return float(np.hypot(*coef)) / amp
 
 
-@pytest.mark.parametrize("stages,tau", [(2, 0.05), (1, 0.1)])
+@pytest.mark.parametrize("stages,tau", [(2, 0.055), (2, 0.05), (1, 0.1)])
 @pytest.mark.parametrize("f", [1.0, 2.0, 5.0, 10.0])
 def test_gain_is_the_cascades(stylizer, stages, tau, f):
     measured = _measured_gain(stylizer, StreamSettings(smooth_s=tau, smooth_stages=stages), f)
@@ -63,9 +63,9 @@ def test_gain_is_the_cascades(stylizer, stages, tau, f):
 
 def test_default_keeps_more_style_and_less_jitter_than_one_stage():
     d = StreamSettings()
-    assert (d.smooth_stages, d.smooth_s) == (2, 0.05)
-    assert _gain(d.smooth_s, d.smooth_stages, 2.0) > _gain(0.1, 1, 2.0) + 0.08  # 0.73 vs 0.63
-    assert _gain(d.smooth_s, d.smooth_stages, 15.0) < _gain(0.1, 1, 15.0) - 0.05  # 0.10 vs 0.17
+    assert (d.smooth_stages, d.smooth_s) == (2, 0.055)  # 0.05 before the stage-6 student (its jerk)
+    assert _gain(d.smooth_s, d.smooth_stages, 2.0) > _gain(0.1, 1, 2.0) + 0.04  # 0.69 vs 0.63
+    assert _gain(d.smooth_s, d.smooth_stages, 15.0) < _gain(0.1, 1, 15.0) - 0.05  # 0.09 vs 0.17
 
 
 def test_constant_offset_and_sign_flips_pass_unchanged(stylizer):
