@@ -345,6 +345,6 @@ def test_pair_sampler_balanced_dcc_holds_every_content_alike(motion_dataset):
         for k in range(0, 1500, 50):
             a, e = ds.clips[int(b.content_clip[k])], ds.clips[int(b.style_clip[k])]
             assert a.style == e.style  # the example has the content's own style
-    n = len(rare) / len(contents)  # the uniform share, 6 / 22
+    n = len(rare) / len(contents)  # the uniform share, 6 / 24
     assert share[False] < 0.05
     assert abs(share[True] - n) < 0.05, (share, n)

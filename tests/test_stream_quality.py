@@ -125,8 +125,9 @@ def test_a_punch_restyled_as_its_own_style_keeps_its_guard(bandai_d1):
     """Restyling a normal take as `normal` asks for the take back. The validation punch (a guard
     held up, strikes thrown) through the committed student: its hands stay within 22 cm of the
     performer's on average, in the body frame. The stage-5 student, which had seen punches in
-    about 1 identity window in 500, dropped the guard: 40.0 cm, elbows unbent by 75-89 deg
-    (benchmarks/content_hold_probe.py; stage 6: 14.1)."""
+    about 1 identity window in 3000 (the six single-take contents together: 1 in 500), dropped
+    the guard: 40.0 cm, elbows unbent by 75-89 deg (benchmarks/content_hold_probe.py; stage 6:
+    14.0)."""
     from umsd_live.model.eval.metrics import body_frame
     from umsd_live.model.motion.skeleton import JOINTS
     from umsd_live.runtime.stream_cli import stream_clip

@@ -443,7 +443,8 @@ def ground_frames_fast(t: np.ndarray, in_rot: np.ndarray, in_root: np.ndarray, r
             if w >= 1.0:  # the twin's 0 * u_in + u_s, exactly
                 pole = _unit(_pole(sp[0], sp[1], sp[2], sr[0], L), 1e-9)
             elif w > 0:
-                u_in, u_s = _unit(_pole(ip[0], ip[1], ip[2], ir[0], L), 1e-9), _unit(_pole(sp[0], sp[1], sp[2], sr[0], L), 1e-9)
+                u_in = _unit(_pole(ip[0], ip[1], ip[2], ir[0], L), 1e-9)
+                u_s = _unit(_pole(sp[0], sp[1], sp[2], sr[0], L), 1e-9)
                 pole = ((1.0 - w) * u_in[0] + w * u_s[0], (1.0 - w) * u_in[1] + w * u_s[1],
                         (1.0 - w) * u_in[2] + w * u_s[2])
             else:

@@ -126,8 +126,9 @@ class PairSampler(_Base):
             self.dcc_partners[i] = p or [j for j in same if j != i] or [i]
         # balance_dcc: dcc items draw a content uniformly, then a clip of it. Drawn by clip, the
         # contents recorded only once and only in `normal` (punch, kick, slash, dance, call, respond:
-        # 6 of 631 training clips) came up in about 1 dcc item of 500, and the student, restyling a
-        # punch as `normal`, dropped the guard (hands 40 cm off: benchmarks/content_hold_probe.py)
+        # 6 of 631 training clips) were 1 % of the dcc items, 1 window of the pool in 500, and the
+        # student, restyling a punch as `normal`, dropped the guard (hands 40 cm off:
+        # benchmarks/content_hold_probe.py)
         self._dcc_contents = [by_content[c] for c in sorted(by_content)] if balance_dcc else None
         # dsc partners: same content, different style (none for single-style contents)
         self.dsc_partners = {i: [j for j in by_content[clips[i].content] if clips[j].style != clips[i].style]
