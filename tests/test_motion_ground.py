@@ -197,7 +197,8 @@ def test_a_kick_streamed_through_the_ik_keeps_its_knees(bandai_d1):
     the same without it and the input: no leg joint jumps more than 15 cm a frame past what both
     do at that frame. The knee's side came from the styled leg alone, and where the model had
     put that foot back on the floor, the IK swung the rebuilt knee round the raised leg: 40 cm
-    in one frame, 14 frames of the clip over 10 cm (5 after the hinge and the agreement, at most 11.9 cm)."""
+    in one frame, 14 frames of the clip over 10 cm (5 after the hinge and the agreement, at most
+    11.9 cm). With the stage-6 student the old IK still jumps 23.8 cm (3 frames), the new 8.3 (0)."""
     from umsd_live.model.motion.ground import GroundSettings
     from umsd_live.model.motion.skeleton import JOINTS
     from umsd_live.runtime.stream import StreamSettings, Stylizer
