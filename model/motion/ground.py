@@ -600,7 +600,8 @@ def ground_motion(in_rot: np.ndarray, in_root: np.ndarray, rot: np.ndarray, root
 
 
 __all__ = ["GroundSettings", "GroundState", "BodyLimits", "init_state", "ground_frames", "ground_frames_ref", "ground_motion",
-           "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "knee_pole", "pole_agreement", "KNEE_HINGE", "leg_fk", "torso_tilt", "LIMITS_PATH"]
+           "fit_limits", "apply_limits", "load_limits", "two_bone_ik", "knee_pole", "pole_agreement", "KNEE_HINGE",
+           "leg_fk", "torso_tilt", "LIMITS_PATH"]
 
 
 def main(argv=None) -> int:
