@@ -47,30 +47,25 @@ def default_clips(data: Path) -> list[tuple[str, str]]:
 
 
 def hold(inp, out) -> dict:
-    from umsd_live.model.eval.metrics import body_frame
+    from umsd_live.model.eval.metrics import HAND_JOINTS, body_frame, hand_hold
     from umsd_live.model.motion import quat_np as qn
     from umsd_live.model.motion.skeleton import JOINTS
 
     T = min(inp.num_frames, out.num_frames)
     pi, po = inp.positions()[:T], out.positions()[:T]
-    bi, bo = body_frame(pi), body_frame(po)
-    hands = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
     elbows = [JOINTS.index("LowerArm_L"), JOINTS.index("LowerArm_R")]
-    d = np.linalg.norm(bo - bi, axis=-1)  # (T, J)
+    d = np.linalg.norm(body_frame(po) - body_frame(pi), axis=-1)  # (T, J)
     w = np.abs(np.clip(qn.mul(qn.conj(inp.rot[:T, elbows]), out.rot[:T, elbows])[..., 0], -1, 1))
-    return {"hands_cm": round(float(d[:, hands].mean()), 1), "body_cm": round(float(d.mean()), 1),
-            "hands_dy_cm": [round(float(np.median(po[:, j, 1] - pi[:, j, 1])), 1) for j in hands],
+    return {"hands_cm": round(hand_hold(po, pi), 1), "body_cm": round(float(d.mean()), 1),
+            "hands_dy_cm": [round(float(np.median(po[:, j, 1] - pi[:, j, 1])), 1) for j in HAND_JOINTS],
             "elbow_deg": [round(float(np.degrees(np.median(2 * np.arccos(w[:, k])))), 0) for k in (0, 1)]}
 
 
 def leg_jumps(inp, out, raw) -> dict:
-    from umsd_live.model.motion.skeleton import JOINTS
+    from umsd_live.model.eval.metrics import leg_jump_excess
 
-    legs = [JOINTS.index(f"{n}_{s}") for s in "LR" for n in ("LowerLeg", "Foot", "Toes")]
-    T = min(inp.num_frames, out.num_frames, raw.num_frames)
-    step = lambda m: np.linalg.norm(np.diff(m.positions()[:T, legs], axis=0), axis=-1)  # noqa: E731 (T-1, 6)
-    past = step(out) - np.maximum(step(inp), step(raw))
-    return {"leg_jumps": int((past.max(1) > 10.0).sum()), "leg_jump_worst_cm": round(float(past.max()), 1)}
+    past = leg_jump_excess(out.positions(), inp.positions(), raw.positions())
+    return {"leg_jumps": int((past > 10.0).sum()), "leg_jump_worst_cm": round(float(past.max()), 1)}
 
 
 def main(argv=None) -> int:

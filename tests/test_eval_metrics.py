@@ -212,3 +212,24 @@ def test_posture_head_and_tilt(walk):
     upside = (pos - hips) * np.array([1.0, -1.0, 1.0]) + hips
     assert M.head_above_neck_fraction(upside) == 0.0
     assert M.torso_tilt(upside).min() > 160.0
+
+
+def test_hand_hold_and_leg_jump_excess_on_a_real_walk(bandai_d2):
+    """hand_hold: 0 for the clip itself, free of the path and heading, the hands' shift when they
+    move; leg_jump_excess: 0 or less when the output moves as the input does, the added jump
+    where one knee is thrown 30 cm for a frame."""
+    P = canonical_from_bvh(read_bvh(bandai_d2 / "dataset-2_walk_normal_008.bvh")).positions()
+    assert M.hand_hold(P, P) == 0.0
+    c, s = np.cos(0.7), np.sin(0.7)
+    turned = P @ np.array([[c, 0, -s], [0, 1, 0], [s, 0, c]]) + np.array([50.0, 0.0, -20.0])
+    assert M.hand_hold(turned, P) < 1e-6  # the same motion walked elsewhere, facing elsewhere
+    lifted = P.copy()
+    lifted[:, M.HAND_JOINTS, 1] += 7.0
+    assert M.hand_hold(lifted, P) == pytest.approx(7.0, abs=1e-6)
+    assert M.leg_jump_excess(P, P, P).max() <= 1e-9
+    jumped = P.copy()
+    jumped[40, M.LEG_IK_JOINTS[0]] += np.array([30.0, 0.0, 0.0])  # the left knee, one frame
+    ex = M.leg_jump_excess(jumped, P, P)
+    assert ex.shape == (len(P) - 1,)
+    assert ex[39] > 25.0 and ex[40] > 25.0  # into the jump and back out of it
+    assert np.delete(ex, [39, 40]).max() <= 1e-9

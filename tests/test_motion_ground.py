@@ -199,22 +199,20 @@ def test_a_kick_streamed_through_the_ik_keeps_its_knees(bandai_d1):
     put that foot back on the floor, the IK swung the rebuilt knee round the raised leg: 40 cm
     in one frame, 14 frames of the clip over 10 cm (5 after the hinge and the agreement, at most
     11.9 cm). With the stage-6 student the old IK still jumps 23.8 cm (3 frames), the new 8.3 (0)."""
+    from umsd_live.model.eval.metrics import TOE_JOINTS, leg_jump_excess
     from umsd_live.model.motion.ground import GroundSettings
-    from umsd_live.model.motion.skeleton import JOINTS
     from umsd_live.runtime.stream import StreamSettings, Stylizer
     from umsd_live.runtime.stream_cli import stream_clip
 
     m = _clip(bandai_d1 / "dataset-1_kick_normal_001.bvh")
-    legs = [JOINTS.index(f"{n}_{s}") for s in "LR" for n in ("LowerLeg", "Foot", "Toes")]
     P = {}
     for on in (True, False):
         sty = Stylizer.from_checkpoint(settings=StreamSettings(ground=GroundSettings(enabled=on)))
         P[on] = stream_clip(sty, sty.init_state("normal"), m).positions()[:m.num_frames]
-    step = lambda p: np.linalg.norm(np.diff(p[:, legs], axis=0), axis=-1)  # noqa: E731 (T - 1, 6) cm a frame
-    past = step(P[True]) - np.maximum(step(m.positions()), step(P[False]))
+    past = leg_jump_excess(P[True], m.positions(), P[False])  # (T - 1,) cm a frame
     print(f"worst leg joint step past the input's and the raw output's: {past.max():.1f} cm; "
-          f"frames over 10 cm: {int((past.max(1) > 10).sum())}")
-    assert m.positions()[:, legs[5], 1].max() > 80  # the clip does kick
+          f"frames over 10 cm: {int((past > 10).sum())}")
+    assert m.positions()[:, TOE_JOINTS[1], 1].max() > 80  # the clip does kick
     assert past.max() < 15.0
 
 

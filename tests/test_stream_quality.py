@@ -128,15 +128,12 @@ def test_a_punch_restyled_as_its_own_style_keeps_its_guard(bandai_d1):
     about 1 identity window in 3000 (the six single-take contents together: 1 in 500), dropped
     the guard: 40.0 cm, elbows unbent by 75-89 deg (benchmarks/content_hold_probe.py; stage 6:
     14.0)."""
-    from umsd_live.model.eval.metrics import body_frame
-    from umsd_live.model.motion.skeleton import JOINTS
+    from umsd_live.model.eval.metrics import hand_hold
     from umsd_live.runtime.stream_cli import stream_clip
 
     m = canonical_from_bvh(read_bvh(bandai_d1 / "dataset-1_punch_normal_002.bvh"))
     sty = Stylizer.from_checkpoint()
     out = stream_clip(sty, sty.init_state("normal"), m)
-    hands = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
-    T = m.num_frames
-    d = np.linalg.norm(body_frame(out.positions()[:T])[:, hands] - body_frame(m.positions()[:T])[:, hands], axis=-1)
-    print(f"hands from the performer's: mean {d.mean():.1f} cm")
-    assert d.mean() < 22.0
+    d = hand_hold(out.positions(), m.positions())
+    print(f"hands from the performer's: mean {d:.1f} cm")
+    assert d < 22.0

@@ -70,6 +70,7 @@ PLANT_HEIGHT = 3.0  # cm above the input's toe level
 TOE_FLOOR_PERCENTILE = 5.0
 TOE_JOINTS = [JOINTS.index("Toes_L"), JOINTS.index("Toes_R")]
 HAND_JOINTS = [JOINTS.index("Hand_L"), JOINTS.index("Hand_R")]
+LEG_IK_JOINTS = [JOINTS.index(f"{n}_{s}") for s in "LR" for n in ("LowerLeg", "Foot", "Toes")]  # what the IK moves
 HIPS, NECK, HEAD = JOINTS.index("Hips"), JOINTS.index("Neck"), JOINTS.index("Head")
 
 
@@ -304,6 +305,24 @@ def hand_swing_spread(pos: np.ndarray) -> float:
     """RMS distance (cm) of the hands from their mean position in the body frame, mean of both."""
     hands = body_frame(pos)[:, HAND_JOINTS]  # (T, 2, 3)
     return float(np.sqrt(((hands - hands.mean(0)) ** 2).sum(-1).mean(0)).mean())
+
+
+def hand_hold(out: np.ndarray, inp: np.ndarray) -> float:
+    """Mean distance (cm) of the output's hands from the input's in the body frame (path and
+    heading do not count), over the frames both have: how far a restyle moved a gesture."""
+    out, inp = _check_pos(out, "hand_hold"), _check_pos(inp, "hand_hold")
+    T = min(len(out), len(inp))
+    return float(np.linalg.norm(body_frame(out[:T])[:, HAND_JOINTS] - body_frame(inp[:T])[:, HAND_JOINTS], axis=-1).mean())
+
+
+def leg_jump_excess(out: np.ndarray, inp: np.ndarray, raw: np.ndarray) -> np.ndarray:
+    """(T - 1,) per frame, cm: how much further a knee, ankle or toe of the grounded output moves
+    than both the input and the ungrounded output do at that frame (the largest over the six
+    joints). What the grounding stage adds, such as a knee swung round a raised leg."""
+    out, inp, raw = (_check_pos(p, "leg_jump_excess") for p in (out, inp, raw))
+    T = min(len(out), len(inp), len(raw))
+    step = lambda p: np.linalg.norm(np.diff(p[:T, LEG_IK_JOINTS], axis=0), axis=-1)  # noqa: E731 (T - 1, 6)
+    return (step(out) - np.maximum(step(inp), step(raw))).max(1)
 
 
 def head_above_neck_fraction(pos: np.ndarray) -> float:
