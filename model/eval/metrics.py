@@ -312,7 +312,8 @@ def hand_hold(out: np.ndarray, inp: np.ndarray) -> float:
     heading do not count), over the frames both have: how far a restyle moved a gesture."""
     out, inp = _check_pos(out, "hand_hold"), _check_pos(inp, "hand_hold")
     T = min(len(out), len(inp))
-    return float(np.linalg.norm(body_frame(out[:T])[:, HAND_JOINTS] - body_frame(inp[:T])[:, HAND_JOINTS], axis=-1).mean())
+    d = body_frame(out[:T])[:, HAND_JOINTS] - body_frame(inp[:T])[:, HAND_JOINTS]  # (T, 2, 3)
+    return float(np.linalg.norm(d, axis=-1).mean())
 
 
 def leg_jump_excess(out: np.ndarray, inp: np.ndarray, raw: np.ndarray) -> np.ndarray:
